@@ -1,0 +1,259 @@
+"""UR3 kinematics for the controller: the flange pose from UR's DH table,
+the TCP pose and its geometric Jacobian, and the control points of the
+paper's Figure 6 with their partial Jacobians."""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
+
+# (a [m], d [m], alpha [rad]) of the CB3 UR3, standard DH, theta_i = q_i.
+# Universal Robots, "DH parameters for calculations of kinematics and
+# dynamics". models/ur3.urdf is generated from this table.
+UR3_DH = (
+    (0.0, 0.1519, math.pi / 2),
+    (-0.24365, 0.0, 0.0),
+    (-0.21325, 0.0, 0.0),
+    (0.0, 0.11235, math.pi / 2),
+    (0.0, 0.08535, -math.pi / 2),
+    (0.0, 0.0819, 0.0),
+)
+JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+               "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
+NUM_JOINTS = 6
+# 180 deg/s for joints 1-3, 360 deg/s for joints 4-6 (UR3 CB3 manual).
+VELOCITY_LIMITS = np.array([math.pi] * 3 + [2 * math.pi] * 3)
+TCP_FRAME = "tcp"
+
+
+def flange_pose_dh(q):
+    """The pose (4x4 homogeneous matrix) of UR's tool flange (`tool0`) in
+    the UR base frame, as the product of the official DH transforms
+    Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i).
+
+    This is independent of Drake so that anyone can check the plant's
+    kinematics against UR's table.
+    """
+    q = np.asarray(q, dtype=float)
+    if q.shape != (NUM_JOINTS,):
+        raise ValueError(f"q must have shape (6,), not {q.shape}")
+    pose = np.eye(4)
+    for theta, (a, d, alpha) in zip(q, UR3_DH):
+        ct, st = math.cos(theta), math.sin(theta)
+        ca, sa = math.cos(alpha), math.sin(alpha)
+        pose = pose @ np.array([
+            [ct, -st * ca, st * sa, a * ct],
+            [st, ct * ca, -ct * sa, a * st],
+            [0.0, sa, ca, d],
+            [0.0, 0.0, 0.0, 1.0],
+        ])
+    return pose
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlPoint:
+    """A point on the robot whose distance to the human is watched.
+
+    cluster: 1-5 as in the paper's Figure 6 (5 = the TCP).
+    body: the link (body name in the plant) it is fixed to.
+    offset: its position in that body's frame [m].
+    """
+
+    cluster: int
+    body: str
+    offset: tuple
+
+
+# The paper's Figure 6 places nine points in five clusters but gives no
+# coordinates. Ours: cluster 1 = three points along the upper-arm tube
+# (shoulder end, middle, elbow end), cluster 2 = three along the forearm,
+# cluster 3 = the wrist-1 housing, cluster 4 = the wrist-3 housing (where
+# the gripper is mounted), cluster 5 = the TCP. Clusters 1 and 2 use the
+# nearest of their points, as in the paper. The tube offsets along the
+# joint axes (0.1198 m, 0.0273 m) put the points on the links' axes.
+DEFAULT_CONTROL_POINTS = (
+    ControlPoint(1, "upper_arm_link", (-0.03, 0.0, 0.1198)),
+    ControlPoint(1, "upper_arm_link", (-0.122, 0.0, 0.1198)),
+    ControlPoint(1, "upper_arm_link", (-0.214, 0.0, 0.1198)),
+    ControlPoint(2, "forearm_link", (-0.03, 0.0, 0.0273)),
+    ControlPoint(2, "forearm_link", (-0.107, 0.0, 0.0273)),
+    ControlPoint(2, "forearm_link", (-0.184, 0.0, 0.0273)),
+    ControlPoint(3, "wrist_1_link", (0.0, 0.0, 0.11235)),
+    ControlPoint(4, "wrist_3_link", (0.0, 0.0, 0.0)),
+    ControlPoint(5, TCP_FRAME, (0.0, 0.0, 0.0)),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmKinematicsResult:
+    """Kinematics of one configuration, all in the world frame W.
+
+    X_WT: TCP pose (RigidTransform).
+    tcp_jacobian: (6, 6) geometric Jacobian of the TCP, rows [v; omega].
+    points: (n, 3) control-point positions.
+    point_jacobians: (n, 3, 6) translational Jacobians; the columns of the
+        joints that do not move a point's link are zero, so the partial
+        Jacobian of the paper is point_jacobians[i][:, :joint_counts[i]].
+    """
+
+    X_WT: object
+    tcp_jacobian: np.ndarray
+    points: np.ndarray
+    point_jacobians: np.ndarray
+
+
+class ArmKinematics:
+    """Evaluates the TCP and the control points of the UR3 in a plant.
+
+    It keeps a private plant context (scratch, as in Drake's and
+    manipulation's controllers), so it must not be shared between threads.
+    """
+
+    def __init__(self, plant, control_points=DEFAULT_CONTROL_POINTS,
+                 robot_instance=None):
+        self._plant = plant
+        self._context = plant.CreateDefaultContext()
+        self._world = plant.world_frame()
+        if robot_instance is None:
+            robot_instance = plant.GetModelInstanceByName("ur3")
+        self._positions = plant.num_positions()
+        if self._positions != NUM_JOINTS:
+            raise ValueError(
+                f"the plant has {self._positions} positions; the arm "
+                "kinematics expect a plant whose only joints are the UR3's")
+        self._tcp = plant.GetFrameByName(TCP_FRAME)
+        self._flange = plant.GetFrameByName("tool0", robot_instance)
+        self.control_points = tuple(control_points)
+        self.clusters = np.array([p.cluster for p in self.control_points])
+        if set(self.clusters) != {1, 2, 3, 4, 5} or \
+                np.count_nonzero(self.clusters == 5) != 1:
+            raise ValueError("control points must cover clusters 1-5 with "
+                             "exactly one TCP point (cluster 5)")
+        # Group points by frame so that each frame costs one Drake call.
+        self._groups = []
+        frames = {}
+        for i, point in enumerate(self.control_points):
+            frames.setdefault(point.body, []).append(i)
+        for name, indices in frames.items():
+            frame = plant.GetFrameByName(name)
+            offsets = np.array([self.control_points[i].offset
+                                for i in indices], dtype=float).T
+            self._groups.append((frame, np.array(indices), offsets))
+        self.joint_counts = np.array([
+            self._joints_moving(plant, robot_instance,
+                                plant.GetFrameByName(p.body).body())
+            for p in self.control_points])
+
+    @staticmethod
+    def _joints_moving(plant, robot_instance, body):
+        """How many of the arm's joints (from the base) move `body`."""
+        count = 0
+        for j, name in enumerate(JOINT_NAMES):
+            joint = plant.GetJointByName(name, robot_instance)
+            if body.index() in plant.GetBodiesKinematicallyAffectedBy(
+                    [joint.index()]):
+                count = j + 1
+        return count
+
+    def evaluate(self, q):
+        """Kinematics at joint positions q (6,); raises ValueError on a
+        wrong size or a non-finite entry instead of handing it to Drake."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (NUM_JOINTS,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"joint positions must be 6 finite numbers: {q}")
+        plant, context, world = self._plant, self._context, self._world
+        plant.SetPositions(context, q)
+        n = len(self.control_points)
+        points = np.empty((n, 3))
+        jacobians = np.empty((n, 3, NUM_JOINTS))
+        for frame, indices, offsets in self._groups:
+            points[indices] = plant.CalcPointsPositions(
+                context, frame, offsets, world).T
+            jv = plant.CalcJacobianTranslationalVelocity(
+                context, JacobianWrtVariable.kV, frame, offsets, world, world)
+            jacobians[indices] = jv.reshape(len(indices), 3, NUM_JOINTS)
+        spatial = plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kV, self._tcp, np.zeros(3), world,
+            world)
+        return ArmKinematicsResult(
+            X_WT=self._tcp.CalcPoseInWorld(context),
+            tcp_jacobian=np.vstack([spatial[3:], spatial[:3]]),
+            points=points,
+            point_jacobians=jacobians,
+        )
+
+    def flange_pose(self, q):
+        """The pose of UR's `tool0` in W computed by the plant."""
+        self._plant.SetPositions(self._context, np.asarray(q, dtype=float))
+        return self._flange.CalcPoseInWorld(self._context)
+
+    def tcp_pose(self, q):
+        """The TCP pose X_WT alone (cheaper than evaluate())."""
+        self._plant.SetPositions(self._context, np.asarray(q, dtype=float))
+        return self._tcp.CalcPoseInWorld(self._context)
+
+
+# The UR "tool down, elbow up" posture; at q1 = 0 its TCP lies at the
+# azimuth below, so a seed for another TCP position turns q1 by the
+# difference.
+_TOOL_DOWN_POSTURE = np.array([0.0, -math.pi / 2, math.pi / 2, -math.pi / 2,
+                               -math.pi / 2, 0.0])
+_TOOL_DOWN_AZIMUTH = math.atan2(-0.11235, -0.2986)
+
+
+def tool_down_seed(p_WT):
+    """A seed for solve_tcp_ik: the elbow-up, tool-down posture turned
+    toward the horizontal direction of the TCP position p_WT."""
+    q = _TOOL_DOWN_POSTURE.copy()
+    q[0] = math.remainder(math.atan2(p_WT[1], p_WT[0]) - _TOOL_DOWN_AZIMUTH,
+                          2 * math.pi)
+    return q
+
+
+def solve_tcp_ik(kinematics, X_WT_desired, q_seed=None, iterations=300,
+                 tolerance=1e-10, max_step=0.1):
+    """Joint positions that put the TCP at a desired pose: damped Newton
+    steps on the pose error (each at most max_step rad), from q_seed or
+    from tool_down_seed(). Raises ValueError when the pose is out of
+    reach."""
+    if q_seed is None:
+        q_seed = tool_down_seed(X_WT_desired.translation())
+    q = np.array(q_seed, dtype=float)
+    for _ in range(iterations):
+        result = kinematics.evaluate(q)
+        error = pose_error(X_WT_desired, result.X_WT)
+        if np.linalg.norm(error) < tolerance:
+            return q
+        J = result.tcp_jacobian
+        step = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(6), error)
+        q = q + step * min(1.0, max_step / np.max(np.abs(step)))
+    raise ValueError(f"TCP pose out of reach (error {np.linalg.norm(error)}"
+                     f" after {iterations} steps): "
+                     f"{X_WT_desired.translation()}")
+
+
+def pose_error(X_desired, X_actual):
+    """The 6-D pose error [position; orientation], the orientation part as
+    axis * angle of R_desired R_actual^T, both in W (Siciliano's
+    axis-angle error)."""
+    position = X_desired.translation() - X_actual.translation()
+    R = (X_desired.rotation() @ X_actual.rotation().inverse()).matrix()
+    return np.concatenate([position, rotation_vector(R)])
+
+
+def rotation_vector(R):
+    """Axis * angle of a rotation matrix, robust near 0 and pi."""
+    cos_angle = max(-1.0, min(1.0, (np.trace(R) - 1.0) / 2.0))
+    angle = math.acos(cos_angle)
+    skew = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-6:
+        return skew / 2.0
+    if math.pi - angle < 1e-6:
+        # (R + R^T)/2 - cos(angle) I = (1 - cos(angle)) a a^T; the sign of
+        # the axis does not matter at pi.
+        M = (R + R.T) / 2.0 - cos_angle * np.eye(3)
+        i = int(np.argmax(np.diag(M)))
+        axis = M[i] / math.sqrt(M[i, i])
+        return axis / np.linalg.norm(axis) * angle
+    return skew * angle / (2.0 * math.sin(angle))

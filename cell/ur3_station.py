@@ -1,0 +1,242 @@
+"""The UR3 station: the arm and gripper in a discrete MultibodyPlant, driven
+through UR's `speedj` interface (joint velocity commands, acceleration
+limited) and tracked by the plant's PD actuators with gravity feed-forward.
+"""
+
+import dataclasses
+import logging
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.tree import PdControllerGains
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer, SharedPointerSystem
+
+from cell.kinematics import (
+    JOINT_NAMES,
+    NUM_JOINTS,
+    VELOCITY_LIMITS,
+    ArmKinematics,
+)
+from cell.models import add_cell_models
+
+_log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass
+class RobotConfig:
+    """The UR3 station's parameters (the `robot:` block of a scenario)."""
+
+    # Plant time step [s]: 2 ms, the UR e-Series servo period; 8 steps make
+    # one 16 ms control period.
+    time_step: float = 0.002
+    # PD gains of the joint servos [N m/rad], [N m s/rad]: stiff enough
+    # that the tracking error stays below a milliradian at the task speeds,
+    # and stable in Drake's implicit (SAP) PD actuators at 2 ms.
+    kp: list = dataclasses.field(
+        default_factory=lambda: [2000.0, 2000.0, 1000.0, 200.0, 200.0, 100.0])
+    kd: list = dataclasses.field(
+        default_factory=lambda: [100.0, 100.0, 50.0, 10.0, 10.0, 5.0])
+    # speedj acceleration of the leading axis [rad/s^2]. UR allows up to
+    # 40; 3 rad/s^2 stops a joint moving at 0.3 rad/s within 0.1 s.
+    speedj_acceleration: float = 3.0
+    # Finger speed of the 2F-85 [m/s] (Robotiq: 20-150 mm/s).
+    gripper_speed: float = 0.1
+    # Opening of the open gripper [m] (the 2F-85's stroke).
+    gripper_open_width: float = 0.085
+
+
+class SpeedjServo(LeafSystem):
+    """UR `speedj`: commanded joint velocities -> the desired state of the
+    joint servos, at the plant's rate.
+
+    The velocity reference moves toward the command with the leading axis
+    at the configured acceleration and the others scaled to arrive with it
+    (UR's semantics); the command is clipped to the joint velocity limits.
+    A command with a NaN or infinite entry is replaced by zero (the robot
+    stops), counted in the state and logged.
+    """
+
+    def __init__(self, time_step, acceleration, q0=np.zeros(NUM_JOINTS)):
+        super().__init__()
+        if not acceleration > 0:
+            raise ValueError("speedj acceleration must be positive")
+        self._h = time_step
+        self._dv_max = acceleration * time_step
+        self._command = self.DeclareVectorInputPort("qdot_command",
+                                                    NUM_JOINTS)
+        # [q_d (6), v_d (6), rejected commands (1)]
+        self._state = self.DeclareDiscreteState(
+            np.concatenate([q0, np.zeros(NUM_JOINTS), [0.0]]))
+        self.DeclareVectorOutputPort(
+            "desired_state", 2 * NUM_JOINTS, self._CalcDesiredState,
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+        self.DeclareVectorOutputPort(
+            "rejected_commands", 1, self._CalcRejected,
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=time_step, offset_sec=0.0, update=self._Update)
+
+    def set_configuration(self, context, q):
+        """Resets the reference to rest at q."""
+        context.SetDiscreteState(
+            self._state, np.concatenate([q, np.zeros(NUM_JOINTS), [0.0]]))
+
+    def _Update(self, context, discrete_state):
+        x = context.get_discrete_state(self._state).value()
+        q_d, v_d, rejected = x[:6], x[6:12], x[12]
+        command = self._command.Eval(context)
+        if not np.all(np.isfinite(command)):
+            if rejected == 0:
+                _log.warning("speedj: non-finite command %s at t = %.3f s; "
+                             "commanding zero velocity", command,
+                             context.get_time())
+            rejected += 1
+            command = np.zeros(NUM_JOINTS)
+        goal = np.clip(command, -VELOCITY_LIMITS, VELOCITY_LIMITS)
+        dv = goal - v_d
+        lead = np.max(np.abs(dv))
+        if lead > self._dv_max:
+            dv *= self._dv_max / lead
+        v_next = v_d + dv
+        discrete_state.set_value(
+            self._state,
+            np.concatenate([q_d + self._h * v_next, v_next, [rejected]]))
+
+    def _CalcDesiredState(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._state)
+                             .value()[:12])
+
+    def _CalcRejected(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._state)
+                             .value()[12:])
+
+
+class Gripper(LeafSystem):
+    """The 2F-85's fingers: the opening [m] moves toward the commanded one
+    at the finger speed (62.5 Hz, the task's rate)."""
+
+    PERIOD = 0.016
+
+    def __init__(self, speed, open_width):
+        super().__init__()
+        self._step = speed * self.PERIOD
+        self._open_width = open_width
+        self._command = self.DeclareVectorInputPort("command", 1)
+        self._opening = self.DeclareDiscreteState([open_width])
+        self.DeclareStateOutputPort("opening", self._opening)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self.PERIOD, offset_sec=0.0, update=self._Update)
+
+    def _Update(self, context, discrete_state):
+        opening = context.get_discrete_state(self._opening).value()[0]
+        goal = float(np.clip(self._command.Eval(context)[0], 0.0,
+                             self._open_width))
+        step = float(np.clip(goal - opening, -self._step, self._step))
+        discrete_state.set_value(self._opening, [opening + step])
+
+
+class TcpPose(LeafSystem):
+    """The TCP pose X_WT (RigidTransform) from the measured joint state."""
+
+    def __init__(self, control_plant):
+        super().__init__()
+        self._kinematics = ArmKinematics(control_plant)
+        self._state = self.DeclareVectorInputPort("state", 2 * NUM_JOINTS)
+        self.DeclareAbstractOutputPort(
+            "tcp_pose", lambda: AbstractValue.Make(RigidTransform()),
+            self._CalcPose)
+
+    def _CalcPose(self, context, output):
+        q = self._state.Eval(context)[:NUM_JOINTS]
+        output.set_value(self._kinematics.tcp_pose(q))
+
+
+def make_control_plant(directives):
+    """A continuous plant of the same models, for gravity feed-forward and
+    for the controllers' kinematics (no SceneGraph)."""
+    plant = MultibodyPlant(0.0)
+    add_cell_models(plant, directives)
+    plant.Finalize()
+    return plant
+
+
+def make_ur3_station(config, directives, q0):
+    """Builds the station Diagram.
+
+    Inputs: qdot_command (6, rad/s), gripper_command (1, opening in m).
+    Outputs: q, qdot, state (measured), tcp_pose (RigidTransform),
+    gripper_opening, desired_state (the servo reference),
+    rejected_commands, query_object (the SceneGraph's, for geometry).
+    The plant is the subsystem named "plant"; its scene graph
+    "scene_graph".
+    """
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder,
+                                                     config.time_step)
+    models = add_cell_models(plant, directives)
+    for name, kp, kd in zip(JOINT_NAMES, config.kp, config.kd):
+        motor = plant.GetJointActuatorByName(name.replace("_joint", "_motor"),
+                                             models.ur3)
+        motor.set_controller_gains(PdControllerGains(p=kp, d=kd))
+    plant.Finalize()
+    plant.SetDefaultPositions(models.ur3, q0)
+    control_plant = make_control_plant(directives)
+    builder.AddNamedSystem("control_plant_keep_alive",
+                           SharedPointerSystem(control_plant))
+
+    servo = builder.AddNamedSystem(
+        "speedj", SpeedjServo(config.time_step, config.speedj_acceleration,
+                              q0))
+    builder.Connect(servo.GetOutputPort("desired_state"),
+                    plant.get_desired_state_input_port(models.ur3))
+    gravity = builder.AddNamedSystem(
+        "gravity_feedforward",
+        InverseDynamics(control_plant,
+                        InverseDynamics.InverseDynamicsMode
+                        .kGravityCompensation))
+    state = plant.get_state_output_port(models.ur3)
+    builder.Connect(state, gravity.get_input_port())
+    builder.Connect(gravity.get_output_port(),
+                    plant.get_actuation_input_port(models.ur3))
+    split = builder.AddNamedSystem("state_split",
+                                   Demultiplexer([NUM_JOINTS, NUM_JOINTS]))
+    builder.Connect(state, split.get_input_port())
+    tcp = builder.AddNamedSystem("tcp_pose", TcpPose(control_plant))
+    builder.Connect(state, tcp.get_input_port())
+    gripper = builder.AddNamedSystem(
+        "gripper", Gripper(config.gripper_speed, config.gripper_open_width))
+
+    builder.ExportInput(servo.GetInputPort("qdot_command"), "qdot_command")
+    builder.ExportInput(gripper.get_input_port(), "gripper_command")
+    builder.ExportOutput(split.get_output_port(0), "q")
+    builder.ExportOutput(split.get_output_port(1), "qdot")
+    builder.ExportOutput(state, "state")
+    builder.ExportOutput(tcp.get_output_port(), "tcp_pose")
+    builder.ExportOutput(gripper.get_output_port(), "gripper_opening")
+    builder.ExportOutput(servo.GetOutputPort("desired_state"),
+                         "desired_state")
+    builder.ExportOutput(servo.GetOutputPort("rejected_commands"),
+                         "rejected_commands")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    station = builder.Build()
+    station.set_name("ur3_station")
+    return station
+
+
+def set_station_configuration(station, context, q):
+    """Puts the arm at rest at q: plant positions, velocities and the speedj
+    reference together (they must agree, or the servos jump)."""
+    q = np.asarray(q, dtype=float)
+    if q.shape != (NUM_JOINTS,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"q must be 6 finite joint positions: {q}")
+    plant = station.GetSubsystemByName("plant")
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    ur3 = plant.GetModelInstanceByName("ur3")
+    plant.SetPositions(plant_context, ur3, q)
+    plant.SetVelocities(plant_context, ur3, np.zeros(NUM_JOINTS))
+    servo = station.GetSubsystemByName("speedj")
+    servo.set_configuration(servo.GetMyMutableContextFromRoot(context), q)

@@ -1,0 +1,124 @@
+"""The UR3 station's speedj behaviour: acceleration-limited steps, velocity
+clipping, holding under gravity, and bad input."""
+
+import math
+import tempfile
+import unittest
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.analysis import Simulator
+
+from cell.errors import CellInputError
+from cell.kinematics import VELOCITY_LIMITS, flange_pose_dh
+from cell.models import DEFAULT_DIRECTIVES, add_cell_models
+from cell.ur3_station import (
+    RobotConfig,
+    SpeedjServo,
+    make_ur3_station,
+    set_station_configuration,
+)
+
+Q_START = np.array([2.7, -1.65, 1.0, -0.92, -1.571, -2.0])
+
+
+def run_station(command, duration, q0=Q_START, config=None, sample=0.004):
+    """Simulates the station with a fixed command; returns (t, q, qdot, v_d)
+    sampled every `sample` seconds."""
+    config = config or RobotConfig()
+    station = make_ur3_station(config, DEFAULT_DIRECTIVES, q0)
+    simulator = Simulator(station)
+    context = simulator.get_mutable_context()
+    set_station_configuration(station, context, q0)
+    station.GetInputPort("qdot_command").FixValue(context, command)
+    station.GetInputPort("gripper_command").FixValue(context, [0.085])
+    rows = []
+    for t in np.arange(0.0, duration + 1e-9, sample):
+        simulator.AdvanceTo(t)
+        rows.append((t, station.GetOutputPort("q").Eval(context).copy(),
+                     station.GetOutputPort("qdot").Eval(context).copy(),
+                     station.GetOutputPort("desired_state").Eval(context)[6:]
+                     .copy()))
+    t = np.array([r[0] for r in rows])
+    return (t, np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
+            np.array([r[3] for r in rows]), context)
+
+
+class TestSpeedj(unittest.TestCase):
+    def test_step_reached_at_configured_acceleration_then_tracked(self):
+        config = RobotConfig(speedj_acceleration=2.0)
+        command = np.array([0.4, -0.2, 0.3, 0.1, 0.0, -0.4])
+        t, q, qdot, v_d, _ = run_station(command, 1.0, config=config)
+        # The leading axes (|0.4|) reach the command after 0.4 / 2 = 0.2 s;
+        # every joint arrives at the same time (UR's synchronised ramp).
+        lead_time = 0.4 / 2.0
+        before = t < lead_time - 0.01
+        ramp = np.outer(np.minimum(t, lead_time) / lead_time, command)
+        np.testing.assert_allclose(v_d, ramp, atol=2.0 * 0.002 + 1e-9)
+        moving = command != 0
+        self.assertTrue(np.all(np.abs(v_d[before][:, moving])
+                               < np.abs(command[moving]) - 1e-3))
+        # Measured acceleration of the leading axis in the ramp.
+        inside = (t > 0.04) & (t < lead_time - 0.04)
+        accel = np.polyfit(t[inside], qdot[inside, 0], 1)[0]
+        self.assertAlmostEqual(accel, 2.0, delta=0.1)
+        # Then tracked: RMS velocity error after the ramp.
+        after = t > lead_time + 0.1
+        rms = np.sqrt(np.mean((qdot[after] - command) ** 2))
+        print(f"\n  speedj tracking RMS error after the ramp: {rms:.2e} rad/s")
+        self.assertLess(rms, 5e-3)
+
+    def test_commands_above_the_limits_are_clipped(self):
+        command = np.array([10.0, 0.0, 0.0, -20.0, 0.0, 0.0])
+        config = RobotConfig(speedj_acceleration=40.0)
+        t, q, qdot, v_d, _ = run_station(command, 0.6, config=config)
+        np.testing.assert_allclose(v_d[-1], np.clip(command, -VELOCITY_LIMITS,
+                                                    VELOCITY_LIMITS))
+        self.assertLess(np.max(np.abs(qdot[-20:, 0])), math.pi * 1.01)
+        self.assertAlmostEqual(qdot[-1, 3], -2 * math.pi, delta=0.05)
+
+    def test_zero_command_holds_the_stretched_arm_under_gravity(self):
+        # Upper arm and forearm horizontal: the largest gravity torques.
+        stretched = np.array([0.0, 0.0, 0.0, -math.pi / 2, 0.0, 0.0])
+        t, q, qdot, v_d, context = run_station(np.zeros(6), 10.0,
+                                               q0=stretched, sample=0.5)
+        drift = max(np.linalg.norm(flange_pose_dh(qi)[:3, 3]
+                                   - flange_pose_dh(stretched)[:3, 3])
+                    for qi in q)
+        print(f"\n  stretched-arm drift over 10 s: {drift * 1e6:.3f} um")
+        self.assertLess(drift, 1e-3)
+
+    def test_nan_command_stops_and_is_counted(self):
+        servo = SpeedjServo(0.002, 3.0, Q_START)
+        context = servo.CreateDefaultContext()
+        servo.get_input_port().FixValue(context, [0.1, math.nan, 0, 0, 0, 0])
+        update = servo.EvalUniquePeriodicDiscreteUpdate(context)
+        x = update.get_vector(0).value()
+        np.testing.assert_array_equal(x[6:12], 0.0)
+        np.testing.assert_array_equal(x[:6], Q_START)
+        self.assertEqual(x[12], 1.0)
+
+    def test_servo_period_is_the_plant_step(self):
+        servo = SpeedjServo(0.002, 3.0)
+        attribute = servo.GetUniquePeriodicDiscreteUpdateAttribute()
+        self.assertAlmostEqual(attribute.period_sec(), 0.002)
+
+
+class TestModelErrors(unittest.TestCase):
+    def test_missing_directives_file_is_named(self):
+        with self.assertRaises(CellInputError) as caught:
+            add_cell_models(MultibodyPlant(0.0), "/nonexistent/cell.yaml")
+        self.assertIn("/nonexistent/cell.yaml", str(caught.exception))
+
+    def test_broken_directives_file_is_named(self):
+        with tempfile.NamedTemporaryFile("w", suffix=".dmd.yaml",
+                                         delete=False) as f:
+            f.write("directives:\n- add_model: {name: x, file: nothere.sdf}\n")
+        with self.assertRaises(CellInputError) as caught:
+            add_cell_models(MultibodyPlant(0.0), f.name)
+        self.assertIn(f.name, str(caught.exception))
+        self.assertIn("nothere.sdf", str(caught.exception))
+
+
+if __name__ == "__main__":
+    unittest.main()
