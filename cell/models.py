@@ -59,7 +59,8 @@ def add_cell_models(plant, directives=DEFAULT_DIRECTIVES):
         raise CellInputError(path, f"cannot load model directives: {e}") \
             from None
     for name in (ROBOT_INSTANCE, GRIPPER_INSTANCE) + tuple(
-            f"station_{s}" for s in STATION_NAMES):
+            f"station_{s}" for s in STATION_NAMES) + tuple(
+            f"cube_{s}" for s in "ABC"):
         if not plant.HasModelInstanceNamed(name):
             raise CellInputError(path, f"no model instance named '{name}'")
     return CellModels(
@@ -68,12 +69,37 @@ def add_cell_models(plant, directives=DEFAULT_DIRECTIVES):
     )
 
 
-def station_slots(plant, context):
-    """The slot position (3,) in W of every station, from the plant."""
+@dataclasses.dataclass(frozen=True)
+class StationLayout:
+    """Where the stations are, read from the plant (the directives are the
+    one source of truth).
+
+    slots: station name -> centre of its plate's top face in W (3,).
+    cube_edges: "A", "B", "C" -> the edge of the cube that station (and
+    its pick-zone twin a, b, c) holds [m].
+    """
+
+    slots: dict
+    cube_edges: dict
+
+    def cube_top(self, station):
+        """Centre of the top face of the cube stored at `station`."""
+        return self.slots[station] + [0.0, 0.0,
+                                      self.cube_edges[station.upper()]]
+
+
+def station_layout(plant):
+    """The StationLayout of a finalized plant, at its default context."""
+    context = plant.CreateDefaultContext()
     slots = {}
     for name in STATION_NAMES:
         instance = plant.GetModelInstanceByName(f"station_{name}")
         frame = plant.GetFrameByName("slot", instance)
         slots[name] = frame.CalcPoseInWorld(context).translation().copy()
-    return slots
-
+    edges = {}
+    for name in "ABC":
+        cube = plant.GetModelInstanceByName(f"cube_{name}")
+        top = plant.GetFrameByName("top", cube).CalcPoseInWorld(context)
+        bottom = plant.GetFrameByName("bottom", cube).CalcPoseInWorld(context)
+        edges[name] = float(top.translation()[2] - bottom.translation()[2])
+    return StationLayout(slots, edges)

@@ -1,0 +1,229 @@
+"""Skeleton fusion: the two Kinect skeletons mapped into the world frame and
+combined by an optimization into the paper's 15-joint optimized skeleton.
+
+The cost, after Yeung, Kwok & Wang 2013 (duplex Kinects), is
+    sum_s sum_j w_sj |x_j - p_sj|^2 + lambda sum_b (|x_a - x_b| - L_b)^2
+with weights w_sj from the tracking state and from how squarely the
+operator faces sensor s, and bone lengths L_b learnt from well-tracked
+frames; it is solved by a few Gauss-Newton steps from the weighted mean.
+"""
+
+import dataclasses
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from cell.kinect import KINECT_PERIOD
+from cell.skeleton import (
+    UPPER_BODY,
+    UPPER_BODY_BONES,
+    UPPER_BODY_INDICES,
+    BodyFrame,
+    FusedSkeleton,
+    JointType,
+    TrackingState,
+)
+
+_N = len(UPPER_BODY)
+_BONES = np.array(UPPER_BODY_BONES)
+_SHOULDER_LEFT = UPPER_BODY.index(JointType.ShoulderLeft)
+_SHOULDER_RIGHT = UPPER_BODY.index(JointType.ShoulderRight)
+_SPINE_BASE = UPPER_BODY.index(JointType.SpineBase)
+_SPINE_SHOULDER = UPPER_BODY.index(JointType.SpineShoulder)
+
+
+@dataclasses.dataclass
+class FusionConfig:
+    """The fusion (the `fusion:` block of a scenario)."""
+
+    # Data older than this is stale [s]: 6 frames, so two lost frames on
+    # top of the 2-frame latency still count as fresh.
+    max_age: float = 0.2
+    # Weights by tracking state (NotTracked joints are never used).
+    weight_tracked: float = 1.0
+    weight_inferred: float = 0.1
+    # Floor of the viewing-angle weight (a sensor seeing the operator from
+    # the side still counts a little).
+    min_view_weight: float = 0.2
+    # lambda of the bone-length term (relative to a Tracked joint).
+    bone_weight: float = 4.0
+    # Gauss-Newton steps per frame.
+    iterations: int = 3
+    # Fusion runs this long after the master's trigger [s], once the
+    # slave's frame has reached the master PC.
+    processing_delay: float = 0.004
+    # Calibrated extrinsics (written by `hrc-cell calibrate`); empty: the
+    # sensors' nominal poses.
+    extrinsics_file: str = ""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FusionState:
+    """What the fusion remembers between frames."""
+
+    fused: FusedSkeleton
+    bone_sums: np.ndarray
+    bone_counts: np.ndarray
+    last_samples: tuple     # sample time of each sensor's last frame used
+
+    def __deepcopy__(self, memo):
+        return self
+
+
+class SkeletonFusion(LeafSystem):
+    """Fuses N Kinect BodyFrames (LeafSystem, 30 Hz).
+
+    Inputs: body_frame_0 ... body_frame_{N-1} (BodyFrame).
+    Output: fused (FusedSkeleton in W). It is invalid when no sensor has
+    fresh data (both lost, or older than max_age); with one sensor it is
+    that sensor alone, with a lower confidence.
+    """
+
+    def __init__(self, config, extrinsics, offset=None):
+        super().__init__()
+        self._config = config
+        self._extrinsics = list(extrinsics)
+        self._R = [X.rotation().matrix() for X in self._extrinsics]
+        self._p = [X.translation() for X in self._extrinsics]
+        self._eyes = np.array(self._p)
+        self._inputs = [
+            self.DeclareAbstractInputPort(
+                f"body_frame_{i}", AbstractValue.Make(BodyFrame.empty("")))
+            for i in range(len(self._extrinsics))]
+        initial = FusionState(FusedSkeleton.invalid(),
+                              np.zeros(len(_BONES)), np.zeros(len(_BONES)),
+                              (-np.inf,) * len(self._extrinsics))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(initial))
+        self.DeclareAbstractOutputPort(
+            "fused", lambda: AbstractValue.Make(FusedSkeleton.invalid()),
+            self._CalcFused,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+        if offset is None:
+            offset = config.processing_delay
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            period_sec=KINECT_PERIOD, offset_sec=offset, update=self._Update)
+
+    def _CalcFused(self, context, output):
+        output.set_value(context.get_abstract_state(self._state)
+                         .get_value().fused)
+
+    def _Update(self, context, state):
+        previous = context.get_abstract_state(self._state).get_value()
+        frames = [port.Eval(context) for port in self._inputs]
+        state.get_mutable_abstract_state(self._state).set_value(
+            self.fuse(previous, frames, context.get_time()))
+
+    def fuse(self, previous, frames, time):
+        """One fusion step: the new FusionState from the sensors' frames."""
+        config = self._config
+        rejected = previous.fused.rejected_nonfinite
+        positions, weights, stamps, used = [], [], [], []
+        last_samples = list(previous.last_samples)
+        for s, frame in enumerate(frames):
+            if not frame.body_tracked or \
+                    time - frame.sample_time > config.max_age:
+                continue
+            p_C = np.array(frame.positions[UPPER_BODY_INDICES])
+            tracking = np.array(frame.tracking[UPPER_BODY_INDICES])
+            finite = np.all(np.isfinite(p_C), axis=1)
+            if frame.sample_time > last_samples[s]:
+                rejected += int(np.count_nonzero(~finite))
+                last_samples[s] = frame.sample_time
+            tracking[~finite] = TrackingState.NotTracked
+            p_C[~finite] = 0.0
+            positions.append(p_C @ self._R[s].T + self._p[s])
+            weights.append(np.select(
+                [tracking == TrackingState.Tracked,
+                 tracking == TrackingState.Inferred],
+                [config.weight_tracked, config.weight_inferred], 0.0))
+            stamps.append(frame.sample_time)
+            used.append(s)
+        if not positions or not np.any(np.sum(weights, axis=0) > 0):
+            return FusionState(
+                FusedSkeleton.invalid(previous.fused.stamp, rejected),
+                previous.bone_sums, previous.bone_counts,
+                tuple(last_samples))
+        positions = np.array(positions)
+        weights = np.array(weights)
+        weights = weights * self._view_weights(positions, weights,
+                                               used)[:, None]
+        total = weights.sum(axis=0)
+        seen = total > 0
+        mean = np.zeros((_N, 3))
+        mean[seen] = (np.einsum("sj,sjk->jk", weights, positions)[seen] /
+                      total[seen, None])
+        if not np.all(seen):
+            # Joints no sensor sees: hold the last estimate if there is one,
+            # else the mean of the raw guesses; their confidence is zero.
+            fallback = (previous.fused.positions if previous.fused.valid
+                        else positions.mean(axis=0))
+            mean[~seen] = fallback[~seen]
+        bone_sums, bone_counts = self._learn_bones(previous, mean, total)
+        x = self._optimize(mean, total, bone_sums, bone_counts)
+        confidence = total / (total + 0.5)
+        fused = FusedSkeleton(x, confidence, max(stamps), True, len(used),
+                              rejected)
+        return FusionState(fused, bone_sums, bone_counts,
+                           tuple(last_samples))
+
+    def _view_weights(self, positions, weights, used):
+        """cos of the angle between the operator's chest normal and the
+        direction to each sensor, floored at min_view_weight."""
+        total = weights.sum(axis=0)
+        key = [_SHOULDER_LEFT, _SHOULDER_RIGHT, _SPINE_BASE, _SPINE_SHOULDER]
+        if np.any(total[key] <= 0):
+            return np.ones(len(used))
+        mean = np.einsum("sj,sjk->jk", weights[:, key], positions[:, key]) \
+            / total[key, None]
+        across = mean[0] - mean[1]                 # right -> left shoulder
+        up = mean[3] - mean[2]
+        normal = np.cross(across, up)              # the chest faces this way
+        normal /= max(np.linalg.norm(normal), 1e-9)
+        chest = mean[3]
+        result = []
+        for s in used:
+            to_sensor = self._eyes[s] - chest
+            to_sensor /= np.linalg.norm(to_sensor)
+            result.append(max(self._config.min_view_weight,
+                              float(normal @ to_sensor)))
+        return np.array(result)
+
+    @staticmethod
+    def _learn_bones(previous, mean, total):
+        """Running mean of each bone's length over frames where both of its
+        joints are seen as Tracked by a sensor facing the operator."""
+        a, b = _BONES[:, 0], _BONES[:, 1]
+        good = (total[a] >= 0.5) & (total[b] >= 0.5)
+        lengths = np.linalg.norm(mean[a] - mean[b], axis=1)
+        return (previous.bone_sums + np.where(good, lengths, 0.0),
+                previous.bone_counts + good)
+
+    def _optimize(self, mean, total, bone_sums, bone_counts):
+        """Gauss-Newton on the fusion cost from the weighted mean."""
+        known = bone_counts > 0
+        if not np.any(known):
+            return mean
+        bones = _BONES[known]
+        lengths = bone_sums[known] / bone_counts[known]
+        lam = self._config.bone_weight
+        a, b = bones[:, 0], bones[:, 1]
+        rows = np.arange(len(bones))[:, None]
+        columns_a = 3 * a[:, None] + np.arange(3)
+        columns_b = 3 * b[:, None] + np.arange(3)
+        data = np.repeat(total, 3) + 1e-6
+        x = mean.copy()
+        for _ in range(self._config.iterations):
+            delta = x[a] - x[b]
+            length = np.linalg.norm(delta, axis=1)
+            u = delta / np.maximum(length, 1e-9)[:, None]
+            # Jacobian of the bone residuals |x_a - x_b| - L_b.
+            jacobian = np.zeros((len(bones), 3 * _N))
+            jacobian[rows, columns_a] = u
+            jacobian[rows, columns_b] = -u
+            H = lam * jacobian.T @ jacobian
+            H[np.diag_indices_from(H)] += data
+            gradient = data * (x - mean).ravel() + lam * jacobian.T @ (
+                length - lengths)
+            x = x - np.linalg.solve(H, gradient).reshape(_N, 3)
+        return x

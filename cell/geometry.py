@@ -1,0 +1,75 @@
+"""Vectorized segment and capsule distances: the true human-robot clearance
+and the Kinects' lines of sight."""
+
+import numpy as np
+
+_EPS = 1e-12
+
+
+def _unit_clip(x):
+    return np.minimum(np.maximum(x, 0.0), 1.0)
+
+
+def segment_distances(p1, q1, p2, q2):
+    """Distances between segments [p1, q1] and [p2, q2] (arrays (..., 3),
+    broadcast against each other), after Ericson, Real-Time Collision
+    Detection §5.1.9, with the degenerate (point) cases handled."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a = np.einsum("...k,...k->...", d1, d1)
+    e = np.einsum("...k,...k->...", d2, d2)
+    f = np.einsum("...k,...k->...", d2, r)
+    c = np.einsum("...k,...k->...", d1, r)
+    b = np.einsum("...k,...k->...", d1, d2)
+    a_safe = np.where(a > _EPS, a, 1.0)
+    e_safe = np.where(e > _EPS, e, 1.0)
+    denom = a * e - b * b
+    parallel = denom <= _EPS * np.maximum(a * e, _EPS)
+    s = np.where(parallel, 0.0,
+                 _unit_clip((b * f - c * e) / np.where(parallel, 1.0, denom)))
+    t = (b * s + f) / e_safe
+    s = np.where(t < 0.0, _unit_clip(-c / a_safe),
+                 np.where(t > 1.0, _unit_clip((b - c) / a_safe), s))
+    t = _unit_clip(t)
+    # Degenerate segments (points).
+    first_point = a <= _EPS
+    second_point = e <= _EPS
+    s = np.where(first_point, 0.0,
+                 np.where(second_point, _unit_clip(-c / a_safe), s))
+    t = np.where(second_point, 0.0,
+                 np.where(first_point, _unit_clip(f / e_safe), t))
+    gap = (p1 + d1 * s[..., None]) - (p2 + d2 * t[..., None])
+    return np.sqrt(np.einsum("...k,...k->...", gap, gap))
+
+
+def capsule_clearance(capsules_a, capsules_b):
+    """The smallest surface distance between two sets of capsules (negative
+    when they overlap), and the index pair (i, j) where it occurs."""
+    if len(capsules_a.radii) == 0 or len(capsules_b.radii) == 0:
+        return np.inf, (-1, -1)
+    d = segment_distances(capsules_a.starts[:, None], capsules_a.ends[:, None],
+                          capsules_b.starts[None], capsules_b.ends[None])
+    d = d - capsules_a.radii[:, None] - capsules_b.radii[None]
+    i, j = np.unravel_index(np.argmin(d), d.shape)
+    return float(d[i, j]), (int(i), int(j))
+
+
+def sight_blocked(eye, targets, capsules, skip=None):
+    """For each target point (n, 3), whether the line of sight from `eye`
+    passes through a capsule. `skip` (n, m) bool marks target-capsule pairs
+    to ignore (a joint is never hidden by the limb it belongs to)."""
+    if len(capsules.radii) == 0:
+        return np.zeros(len(targets), dtype=bool)
+    eye = np.broadcast_to(eye, targets.shape)
+    d = segment_distances(eye[:, None], targets[:, None],
+                          capsules.starts[None], capsules.ends[None])
+    hit = d < capsules.radii[None]
+    if skip is not None:
+        hit &= ~skip
+    return np.any(hit, axis=1)
+
+
+def point_capsule_distances(points, capsules):
+    """Surface distance (n, m) from each point to each capsule."""
+    return segment_distances(points[:, None], points[:, None],
+                             capsules.starts[None],
+                             capsules.ends[None]) - capsules.radii[None]

@@ -1,0 +1,347 @@
+"""The simulated operator: a kinematic human at the table doing the human
+half of the paper's assembly cycle (Figure 3), with minimum-jerk reaches,
+two-link arm inverse kinematics with a natural elbow, and torso lean."""
+
+import dataclasses
+import functools
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from cell.skeleton import (
+    NUM_KINECT_JOINTS,
+    Capsules,
+    JointType,
+    Skeleton,
+    body_capsules,
+)
+
+J = JointType
+HUMAN_PHASES = ("take_A", "glue_A", "take_B", "prepare_AB", "take_C",
+                "assemble", "check_deliver")
+# The phases that reach into the collaborative zone, and their station.
+TAKE_STATIONS = {0: "A", 2: "B", 4: "C"}
+COLLABORATION_MODES = ("responsive", "sequential")
+
+
+@dataclasses.dataclass
+class HumanPhaseDurations:
+    """Nominal duration of each human phase [s] (scenario inputs: the paper
+    reports only the cycle totals)."""
+
+    take_A: float = 2.0
+    glue_A: float = 12.5
+    take_B: float = 2.0
+    prepare_AB: float = 31.0
+    take_C: float = 2.0
+    assemble: float = 30.0
+    check_deliver: float = 32.5
+
+    def as_array(self):
+        return np.array([getattr(self, name) for name in HUMAN_PHASES])
+
+
+@dataclasses.dataclass
+class OperatorConfig:
+    """The operator (the `operator:` block of a scenario)."""
+
+    # Stature [m]; segment lengths are fractions of it (Winter, after
+    # Drillis & Contini).
+    stature: float = 1.75
+    # Pelvis position on the floor plan, W [m]; the operator faces -x.
+    position: list[float] = dataclasses.field(
+        default_factory=lambda: [0.82, 0.0])
+    # Floor height in W [m] (the table top is z = 0, 0.9 m above it).
+    floor_z: float = -0.9
+    durations: HumanPhaseDurations = dataclasses.field(
+        default_factory=HumanPhaseDurations)
+    # Peak hand speed of a reach [m/s] (minimum-jerk: peak = 1.875 D / T).
+    peak_hand_speed: float = 1.3
+    # Hand rest positions while working on the table, W [m].
+    work_right: list[float] = dataclasses.field(
+        default_factory=lambda: [0.6, 0.12, 0.1])
+    work_left: list[float] = dataclasses.field(
+        default_factory=lambda: [0.6, -0.12, 0.1])
+    # The first cycle starts this long after t = 0 [s].
+    start_delay: float = 0.5
+    # Randomization, each a uniform relative (or absolute, for the target)
+    # spread drawn from the scenario seed: stature once, the others per
+    # cycle.
+    stature_jitter: float = 0.0
+    duration_jitter: float = 0.0
+    hand_speed_jitter: float = 0.0
+    target_jitter: float = 0.0       # [m], per axis
+
+
+def minimum_jerk(start, end, s):
+    """Flash & Hogan's minimum-jerk blend at normalized time s in [0, 1]."""
+    s = min(max(s, 0.0), 1.0)
+    return start + (end - start) * (s**3 * (10 - 15 * s + 6 * s * s))
+
+
+class _Body:
+    """Segment lengths of a human of stature H (fractions of H)."""
+
+    def __init__(self, H):
+        self.pelvis_height = 0.53 * H
+        self.trunk = 0.288 * H
+        self.neck = 0.04 * H
+        self.head = 0.075 * H
+        self.shoulder_half_width = 0.13 * H
+        self.shoulder_drop = 0.02 * H
+        self.upper_arm = 0.186 * H
+        self.forearm = 0.146 * H
+        self.wrist_to_hand = 0.045 * H
+        self.hand_to_tip = 0.055 * H
+        self.hip_half_width = 0.095 * H
+        self.thigh = 0.245 * H
+        self.shank = 0.22 * H
+        self.foot = 0.1 * H
+
+    @property
+    def reach(self):
+        return self.upper_arm + self.forearm + self.wrist_to_hand
+
+
+class OperatorModel(LeafSystem):
+    """The operator (LeafSystem, phase logic at 62.5 Hz).
+
+    Input: robot_in_zone (1): the robot occupies the collaborative zone
+    (used in sequential mode only: the operator then waits before a take).
+    Outputs: skeleton (Skeleton, 25 joints in W), body (Capsules),
+    phase (4): [cycle, phase index into HUMAN_PHASES (-1 before the first
+    cycle), start time of the phase or of the wait, waiting (0/1)].
+    """
+
+    PERIOD = 0.016
+
+    def __init__(self, config, layout, collaboration="responsive", seed=0):
+        super().__init__()
+        if collaboration not in COLLABORATION_MODES:
+            raise ValueError(f"collaboration must be one of "
+                             f"{COLLABORATION_MODES}, not {collaboration!r}")
+        self._config = config
+        self._sequential = collaboration == "sequential"
+        self._seed = int(seed)
+        rng = np.random.default_rng([self._seed, 100])
+        stature = config.stature * (
+            1 + config.stature_jitter * rng.uniform(-1, 1))
+        self.body = _Body(stature)
+        self._pelvis = np.array([config.position[0], config.position[1],
+                                 config.floor_z + self.body.pelvis_height])
+        self._work = {"right": np.array(config.work_right, dtype=float),
+                      "left": np.array(config.work_left, dtype=float)}
+        # Hand targets: just above the cube, where the fingers close on it.
+        self._targets = {
+            s: layout.cube_top(s) + [0.0, 0.0, 0.03] for s in "ABC"}
+        self._durations = config.durations.as_array()
+        if np.any(self._durations <= 0):
+            raise ValueError("every human phase needs a positive duration")
+        self._zone = self.DeclareVectorInputPort("robot_in_zone", 1)
+        self._state = self.DeclareDiscreteState(
+            [0.0, -1.0, 0.0, 0.0])
+        self.DeclareStateOutputPort("phase", self._state)
+        self._skeleton_port = self.DeclareAbstractOutputPort(
+            "skeleton", lambda: AbstractValue.Make(
+                Skeleton(np.zeros((NUM_KINECT_JOINTS, 3)))),
+            self._CalcSkeleton)
+        self.DeclareAbstractOutputPort(
+            "body", lambda: AbstractValue.Make(Capsules.none()),
+            self._CalcBody)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self.PERIOD, offset_sec=0.0, update=self._Update)
+
+    @functools.lru_cache(maxsize=64)
+    def cycle_plan(self, cycle):
+        """(durations (7,), peak hand speed, target offsets) of one cycle,
+        drawn from the scenario seed and the cycle number alone."""
+        config = self._config
+        rng = np.random.default_rng([self._seed, 200, int(cycle)])
+        durations = self._durations * (
+            1 + config.duration_jitter * rng.uniform(-1, 1, 7))
+        speed = config.peak_hand_speed * (
+            1 + config.hand_speed_jitter * rng.uniform(-1, 1))
+        offsets = {s: config.target_jitter * rng.uniform(-1, 1, 3)
+                   for s in "ABC"}
+        return durations, speed, offsets
+
+    # Phase logic.
+
+    def _Update(self, context, discrete_state):
+        cycle, phase, start, waiting = context.get_discrete_state(
+            self._state).value()
+        t = context.get_time()
+        occupied = self._sequential and self._zone.Eval(context)[0] > 0.5
+        if phase < 0:
+            if t < self._config.start_delay:
+                return
+            phase, start, waiting = 0, t, 1
+        if waiting:
+            if occupied and int(phase) in TAKE_STATIONS:
+                return
+            start, waiting = t, 0
+        else:
+            durations = self.cycle_plan(int(cycle))[0]
+            end = start + durations[int(phase)]
+            if t < end - 1e-9:
+                return
+            phase += 1
+            if phase == len(HUMAN_PHASES):
+                cycle, phase = cycle + 1, 0
+            start = end
+            if occupied and int(phase) in TAKE_STATIONS:
+                waiting = 1
+        discrete_state.set_value(self._state, [cycle, phase, start, waiting])
+
+    # Motion.
+
+    def _hand_targets(self, cycle, phase, waiting, tau):
+        """Right and left hand positions at time tau into the phase."""
+        work = self._work
+        if phase < 0 or waiting:
+            return work["right"], work["left"]
+        durations, speed, offsets = self.cycle_plan(cycle)
+        duration = durations[phase]
+        station = TAKE_STATIONS.get(phase)
+        if station is None:
+            return (work["right"] + self._busy(tau, duration, 0.0),
+                    work["left"] + self._busy(tau, duration, 1.3))
+        target = self._targets[station] + offsets[station]
+        side = "right" if target[1] >= 0 else "left"
+        distance = np.linalg.norm(target - work[side])
+        reach = min(1.875 * distance / speed, 0.45 * duration)
+        dwell = duration - 2 * reach
+        if tau < reach:
+            hand = minimum_jerk(work[side], target, tau / reach)
+        elif tau < reach + dwell:
+            hand = target
+        else:
+            hand = minimum_jerk(target, work[side],
+                                (tau - reach - dwell) / reach)
+        other = "left" if side == "right" else "right"
+        hands = {side: hand, other: work[other]}
+        return hands["right"], hands["left"]
+
+    @staticmethod
+    def _busy(tau, duration, phase_shift):
+        """Small manipulation motions on the table (a few cm), faded in and
+        out so that the hands rest at the phase boundaries."""
+        fade = min(1.0, tau / 0.5, max(duration - tau, 0.0) / 0.5)
+        w = 2 * math.pi * tau
+        return 0.03 * fade * np.array([
+            math.sin(w / 3.1 + phase_shift), math.sin(w / 2.3 + phase_shift),
+            0.5 * math.sin(w / 1.7 + phase_shift)])
+
+    def _shoulders(self, lean):
+        """Spine top and both shoulders for a forward lean (rad)."""
+        body = self.body
+        up = np.array([-math.sin(lean), 0.0, math.cos(lean)])
+        spine_top = self._pelvis + body.trunk * up
+        lateral = np.array([0.0, 1.0, 0.0])       # the operator's right
+        right = spine_top + body.shoulder_half_width * lateral \
+            - body.shoulder_drop * up
+        left = spine_top - body.shoulder_half_width * lateral \
+            - body.shoulder_drop * up
+        return up, spine_top, right, left
+
+    def _lean_for(self, right_hand, left_hand):
+        """The smallest forward lean (up to 45 deg) that brings both hands
+        within 92 % of arm reach (bisection)."""
+        limit = 0.92 * self.body.reach
+
+        def fits(lean):
+            _, _, right, left = self._shoulders(lean)
+            return (np.linalg.norm(right_hand - right) <= limit and
+                    np.linalg.norm(left_hand - left) <= limit)
+
+        if fits(0.0):
+            return 0.0
+        low, high = 0.0, math.radians(45)
+        for _ in range(12):
+            middle = (low + high) / 2
+            if fits(middle):
+                high = middle
+            else:
+                low = middle
+        return high
+
+    def _arm(self, shoulder, hand, outward):
+        """Elbow, wrist and hand direction for a hand target (two-link IK;
+        the elbow hangs down and slightly outward, as people hold it)."""
+        body = self.body
+        reach_dir = hand - shoulder
+        reach_dir /= np.linalg.norm(reach_dir)
+        hand_dir = reach_dir + np.array([0.0, 0.0, -0.5])
+        hand_dir /= np.linalg.norm(hand_dir)
+        wrist = hand - body.wrist_to_hand * hand_dir
+        axis = wrist - shoulder
+        distance = np.linalg.norm(axis)
+        axis /= distance
+        l1, l2 = body.upper_arm, body.forearm
+        distance = min(distance, 0.999 * (l1 + l2))
+        wrist = shoulder + distance * axis
+        along = (l1**2 + distance**2 - l2**2) / (2 * distance)
+        radius = math.sqrt(max(l1**2 - along**2, 0.0))
+        pole = np.array([0.0, 0.35 * outward, -1.0])
+        pole -= pole.dot(axis) * axis
+        pole /= np.linalg.norm(pole)
+        elbow = shoulder + along * axis + radius * pole
+        hand = wrist + body.wrist_to_hand * hand_dir
+        return elbow, wrist, hand, hand_dir
+
+    def skeleton_at(self, phase_state, time):
+        """The 25 joints (25, 3) in W for a phase state and a time."""
+        cycle, phase, start, waiting = phase_state
+        right_hand, left_hand = self._hand_targets(
+            int(cycle), int(phase), bool(waiting), time - start)
+        lean = self._lean_for(right_hand, left_hand)
+        up, spine_top, right_shoulder, left_shoulder = self._shoulders(lean)
+        body = self.body
+        forward = np.array([-1.0, 0.0, 0.0])
+        lateral = np.array([0.0, 1.0, 0.0])
+        z = np.array([0.0, 0.0, 1.0])
+        p = np.empty((NUM_KINECT_JOINTS, 3))
+        p[J.SpineBase] = self._pelvis
+        p[J.SpineMid] = self._pelvis + 0.5 * body.trunk * up
+        p[J.SpineShoulder] = spine_top
+        p[J.Neck] = spine_top + body.neck * up
+        p[J.Head] = p[J.Neck] + body.head * up + 0.01 * forward
+        for side, shoulder, hand, sign in (
+                ("Right", right_shoulder, right_hand, 1.0),
+                ("Left", left_shoulder, left_hand, -1.0)):
+            elbow, wrist, hand, hand_dir = self._arm(shoulder, hand, sign)
+            p[J[f"Shoulder{side}"]] = shoulder
+            p[J[f"Elbow{side}"]] = elbow
+            p[J[f"Wrist{side}"]] = wrist
+            p[J[f"Hand{side}"]] = hand
+            p[J[f"HandTip{side}"]] = hand + body.hand_to_tip * hand_dir
+            p[J[f"Thumb{side}"]] = (wrist + 0.6 * body.wrist_to_hand *
+                                    hand_dir - 0.03 * sign * lateral)
+            hip = self._pelvis + sign * body.hip_half_width * lateral \
+                - 0.03 * z
+            knee = hip - body.thigh * z + 0.02 * forward
+            ankle = knee - body.shank * z - 0.02 * forward
+            p[J[f"Hip{side}"]] = hip
+            p[J[f"Knee{side}"]] = knee
+            p[J[f"Ankle{side}"]] = ankle
+            p[J[f"Foot{side}"]] = ankle + body.foot * forward - 0.02 * z
+        return p
+
+    def _phase_state(self, context):
+        return context.get_discrete_state(self._state).value()
+
+    def _CalcSkeleton(self, context, output):
+        t = context.get_time()
+        output.set_value(Skeleton(self.skeleton_at(
+            self._phase_state(context), t), t))
+
+    def _CalcBody(self, context, output):
+        skeleton = self._skeleton_port.Eval(context)
+        output.set_value(body_capsules(skeleton.positions))
+
+
+def phase_name(index):
+    """The human phase name of a phase index (-1: before the first)."""
+    return "idle" if index < 0 else HUMAN_PHASES[int(index)]
