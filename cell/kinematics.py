@@ -51,7 +51,7 @@ def flange_pose_dh(q):
     return pose
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass
 class ControlPoint:
     """A point on the robot whose distance to the human is watched.
 
@@ -60,28 +60,31 @@ class ControlPoint:
     offset: its position in that body's frame [m].
     """
 
-    cluster: int
-    body: str
-    offset: tuple
+    cluster: int = 5
+    body: str = TCP_FRAME
+    offset: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0])
 
 
 # The paper's Figure 6 places nine points in five clusters but gives no
 # coordinates. Ours: cluster 1 = three points along the upper-arm tube
-# (shoulder end, middle, elbow end), cluster 2 = three along the forearm,
+# (from a third of the way out to the elbow: a point at the shoulder
+# housing could not be moved away by joints 1-2), cluster 2 = three along
+# the forearm,
 # cluster 3 = the wrist-1 housing, cluster 4 = the wrist-3 housing (where
 # the gripper is mounted), cluster 5 = the TCP. Clusters 1 and 2 use the
 # nearest of their points, as in the paper. The tube offsets along the
 # joint axes (0.1198 m, 0.0273 m) put the points on the links' axes.
 DEFAULT_CONTROL_POINTS = (
-    ControlPoint(1, "upper_arm_link", (-0.03, 0.0, 0.1198)),
-    ControlPoint(1, "upper_arm_link", (-0.122, 0.0, 0.1198)),
-    ControlPoint(1, "upper_arm_link", (-0.214, 0.0, 0.1198)),
-    ControlPoint(2, "forearm_link", (-0.03, 0.0, 0.0273)),
-    ControlPoint(2, "forearm_link", (-0.107, 0.0, 0.0273)),
-    ControlPoint(2, "forearm_link", (-0.184, 0.0, 0.0273)),
-    ControlPoint(3, "wrist_1_link", (0.0, 0.0, 0.11235)),
-    ControlPoint(4, "wrist_3_link", (0.0, 0.0, 0.0)),
-    ControlPoint(5, TCP_FRAME, (0.0, 0.0, 0.0)),
+    ControlPoint(1, "upper_arm_link", [-0.07, 0.0, 0.1198]),
+    ControlPoint(1, "upper_arm_link", [-0.155, 0.0, 0.1198]),
+    ControlPoint(1, "upper_arm_link", [-0.24, 0.0, 0.1198]),
+    ControlPoint(2, "forearm_link", [-0.03, 0.0, 0.0273]),
+    ControlPoint(2, "forearm_link", [-0.107, 0.0, 0.0273]),
+    ControlPoint(2, "forearm_link", [-0.184, 0.0, 0.0273]),
+    ControlPoint(3, "wrist_1_link", [0.0, 0.0, 0.11235]),
+    ControlPoint(4, "wrist_3_link", [0.0, 0.0, 0.0]),
+    ControlPoint(5, TCP_FRAME, [0.0, 0.0, 0.0]),
 )
 
 

@@ -1,0 +1,268 @@
+"""The potential-field collision-avoidance controller of the paper (§3,
+equations (1)-(4)), as a 62.5 Hz Drake system that commands UR speedj."""
+
+import copy
+import dataclasses
+import enum
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from cell.kinematics import (
+    DEFAULT_CONTROL_POINTS,
+    NUM_JOINTS,
+    VELOCITY_LIMITS,
+    ArmKinematics,
+    ControlPoint,
+    pose_error,
+)
+from cell.skeleton import FusedSkeleton
+
+CONTROL_PERIOD = 0.016        # 62.5 Hz = two CB3 controller cycles of 8 ms
+NUM_CLUSTERS = 5
+# Task reference vector: desired TCP position (3), orientation as a
+# quaternion w, x, y, z (4), task velocity [v; omega] (6).
+REFERENCE_SIZE = 13
+
+
+def repulsive_speed(distance, v_max=0.3, rho=0.4, alpha=5.0):
+    """Equation (1): the magnitude of the repulsive velocity [m/s] at a
+    human-robot distance [m],
+        V = V_MAX / (1 + exp((2 |d| / rho - 1) alpha)).
+    Accepts arrays. With the paper's V_MAX = 0.3 m/s, rho = 0.4 m and
+    alpha = 5 it is 0.298 at 0, 0.150 at rho / 2 and 0.002 at rho.
+    """
+    exponent = np.minimum((2.0 * np.abs(distance) / rho - 1.0) * alpha, 700)
+    return v_max / (1.0 + np.exp(exponent))
+
+
+def make_reference(X_WT, v_task=np.zeros(6)):
+    """Packs a desired TCP pose and task velocity into the reference
+    vector."""
+    q = X_WT.rotation().ToQuaternion()
+    return np.concatenate([X_WT.translation(), [q.w(), q.x(), q.y(), q.z()],
+                           v_task])
+
+
+def unpack_reference(reference):
+    """(X_WT desired, v_task) from a reference vector."""
+    quaternion = Quaternion(reference[3:7] / np.linalg.norm(reference[3:7]))
+    return (RigidTransform(RotationMatrix(quaternion), reference[:3]),
+            np.asarray(reference[7:13]))
+
+
+def damped_pseudoinverse(J, damping, threshold):
+    """J^T (J J^T + lambda^2 I)^-1 with lambda growing from 0 as the
+    smallest singular value falls below `threshold` (Nakamura & Hanafusa;
+    Chiaverini): exact away from singularities, bounded near them."""
+    U, sigma, Vt = np.linalg.svd(J, full_matrices=False)
+    smallest = sigma[-1]
+    lam2 = 0.0
+    if smallest < threshold:
+        lam2 = (1.0 - (smallest / threshold) ** 2) * damping ** 2
+    return (Vt.T * (sigma / (sigma ** 2 + lam2))) @ U.T
+
+
+@dataclasses.dataclass
+class AvoidanceConfig:
+    """The controller (the `avoidance:` block of a scenario)."""
+
+    # Equation (1), the paper's values.
+    v_max: float = 0.3
+    rho: float = 0.4
+    alpha: float = 5.0
+    # K of equation (3), diagonal: position [1/s] and orientation [1/s].
+    # 4/s holds the lag behind the reference to V / K = 5 mm against the
+    # 0.02 m/s that the operator's resting hands push with, and keeps the
+    # 62.5 Hz loop with its 16 ms delay far from instability (K T = 0.06).
+    gain_position: float = 4.0
+    gain_orientation: float = 4.0
+    # Protective stop: below rho_min the robot stops, and it moves again
+    # above rho_min + resume_hysteresis [m]. The paper gives no value:
+    # 0.15 m point-to-point is about the robot's link radius plus the
+    # hand's half thickness plus three sigma of the fused hand error.
+    rho_min: float = 0.15
+    resume_hysteresis: float = 0.03
+    # Damped least squares: damping lambda_max and the singular-value
+    # threshold below which it fades in.
+    damping: float = 0.04
+    singular_threshold: float = 0.04
+    # A fused skeleton older than this stops the robot (fail closed) [s].
+    max_skeleton_age: float = 0.25
+    # The nine control points (cluster, body, offset in the body frame).
+    control_points: list[ControlPoint] = dataclasses.field(
+        default_factory=lambda: copy.deepcopy(list(DEFAULT_CONTROL_POINTS)))
+
+
+class StopReason(enum.IntEnum):
+    """Why the controller commands zero velocity."""
+
+    NONE = 0
+    TOO_CLOSE = 1            # minimum distance below rho_min
+    SKELETON_INVALID = 2     # no sensor sees the operator
+    SKELETON_STALE = 3       # the newest data is too old
+    BAD_ROBOT_STATE = 4      # non-finite joint positions or velocities
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ControllerDiagnostics:
+    """What the controller computed in its last update (all in W).
+
+    points (9, 3): control points; nearest_joint (9,): index into the
+    optimized skeleton; point_distances (9,); cluster_distances (5,);
+    cluster_points (5,): the point each cluster used; repulsive (5, 3):
+    v_rep of each cluster; tcp_resultant (6,): v_res,TCP; qdot (6,);
+    stopped, reason (StopReason), min_distance.
+    """
+
+    time: float
+    points: np.ndarray
+    nearest_joint: np.ndarray
+    point_distances: np.ndarray
+    cluster_distances: np.ndarray
+    cluster_points: np.ndarray
+    repulsive: np.ndarray
+    tcp_resultant: np.ndarray
+    qdot: np.ndarray
+    stopped: bool
+    reason: int
+    min_distance: float
+
+    def __deepcopy__(self, memo):
+        return self
+
+    @staticmethod
+    def empty(num_points):
+        return ControllerDiagnostics(
+            0.0, np.zeros((num_points, 3)), np.zeros(num_points, int),
+            np.full(num_points, np.inf), np.full(NUM_CLUSTERS, np.inf),
+            np.zeros(NUM_CLUSTERS, int), np.zeros((NUM_CLUSTERS, 3)),
+            np.zeros(6), np.zeros(NUM_JOINTS), True,
+            int(StopReason.SKELETON_INVALID), np.inf)
+
+
+class PotentialFieldController(LeafSystem):
+    """Equations (1)-(4) at 62.5 Hz (LeafSystem).
+
+    Inputs: fused (FusedSkeleton), q (6), qdot (6), reference (13, see
+    make_reference). Outputs: qdot_command (6, held between updates),
+    status (3): [stopped, reason, min distance], diagnostics
+    (ControllerDiagnostics).
+    """
+
+    def __init__(self, config, control_plant):
+        super().__init__()
+        self._config = config
+        self._kinematics = ArmKinematics(control_plant, config.control_points)
+        clusters = self._kinematics.clusters
+        self._members = [np.flatnonzero(clusters == c)
+                         for c in range(1, NUM_CLUSTERS + 1)]
+        self._counts = self._kinematics.joint_counts
+        self._K = np.array([config.gain_position] * 3 +
+                           [config.gain_orientation] * 3)
+        self._fused = self.DeclareAbstractInputPort(
+            "fused", AbstractValue.Make(FusedSkeleton.invalid()))
+        self._q = self.DeclareVectorInputPort("q", NUM_JOINTS)
+        self._qdot = self.DeclareVectorInputPort("qdot", NUM_JOINTS)
+        self._reference = self.DeclareVectorInputPort("reference",
+                                                      REFERENCE_SIZE)
+        # [qdot command (6), stopped, reason, min distance]
+        self._state = self.DeclareDiscreteState(
+            np.concatenate([np.zeros(NUM_JOINTS),
+                            [1.0, StopReason.SKELETON_INVALID, np.inf]]))
+        self._diagnostics = self.DeclareAbstractState(AbstractValue.Make(
+            ControllerDiagnostics.empty(len(clusters))))
+        ticket = {self.discrete_state_ticket(self._state)}
+        self.DeclareVectorOutputPort(
+            "qdot_command", NUM_JOINTS,
+            lambda context, output: output.SetFromVector(
+                context.get_discrete_state(self._state).value()[:6]),
+            prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort(
+            "status", 3,
+            lambda context, output: output.SetFromVector(
+                context.get_discrete_state(self._state).value()[6:]),
+            prerequisites_of_calc=ticket)
+        self.DeclareStateOutputPort("diagnostics", self._diagnostics)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            period_sec=CONTROL_PERIOD, offset_sec=0.0, update=self._Update)
+
+    def _Update(self, context, state):
+        x = context.get_discrete_state(self._state).value()
+        diagnostics = self.compute(
+            context.get_time(), self._fused.Eval(context),
+            self._q.Eval(context), self._qdot.Eval(context),
+            self._reference.Eval(context), stopped=bool(x[6]))
+        state.get_mutable_discrete_state(self._state).set_value(
+            np.concatenate([diagnostics.qdot,
+                            [diagnostics.stopped, diagnostics.reason,
+                             diagnostics.min_distance]]))
+        state.get_mutable_abstract_state(self._diagnostics).set_value(
+            diagnostics)
+
+    def compute(self, time, fused, q, qdot, reference, stopped=False):
+        """One controller update; returns ControllerDiagnostics with the
+        joint velocity command in .qdot. `stopped` is the latch from the
+        previous update (hysteresis)."""
+        config = self._config
+        n = len(self._counts)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
+            return self._stop(time, n, StopReason.BAD_ROBOT_STATE)
+        if not fused.valid:
+            return self._stop(time, n, StopReason.SKELETON_INVALID)
+        if fused.age(time) > config.max_skeleton_age:
+            return self._stop(time, n, StopReason.SKELETON_STALE)
+        kinematics = self._kinematics.evaluate(q)
+        points = kinematics.points
+        # knnsearch: the nearest skeleton joint of every control point.
+        offsets = points[:, None, :] - fused.positions[None, :, :]
+        distances = np.linalg.norm(offsets, axis=2)
+        nearest = np.argmin(distances, axis=1)
+        point_distances = distances[np.arange(n), nearest]
+        d_vectors = offsets[np.arange(n), nearest]   # human -> robot
+        # One point per cluster: the nearest of its points.
+        cluster_points = np.array([m[np.argmin(point_distances[m])]
+                                   for m in self._members])
+        d = point_distances[cluster_points]
+        speeds = repulsive_speed(d, config.v_max, config.rho, config.alpha)
+        directions = d_vectors[cluster_points] / np.maximum(d, 1e-9)[:, None]
+        repulsive = speeds[:, None] * directions                # eq. (2)
+        X_desired, v_task = unpack_reference(reference)
+        error = pose_error(X_desired, kinematics.X_WT)
+        tcp_resultant = v_task + self._K * error                # eq. (3)
+        tcp_resultant[:3] += repulsive[4]
+        command = damped_pseudoinverse(
+            kinematics.tcp_jacobian, config.damping,
+            config.singular_threshold) @ tcp_resultant           # eq. (4)
+        for c in range(4):
+            i = cluster_points[c]
+            k = self._counts[i]
+            partial = kinematics.point_jacobians[i][:, :k]
+            command[:k] += damped_pseudoinverse(
+                partial, config.damping,
+                config.singular_threshold) @ repulsive[c]
+        # Saturate at the joint limits, keeping the direction.
+        scale = np.max(np.abs(command) / VELOCITY_LIMITS)
+        if scale > 1.0:
+            command /= scale
+        min_distance = float(np.min(point_distances))
+        if stopped:
+            stopped = min_distance <= config.rho_min + config.resume_hysteresis
+        else:
+            stopped = min_distance < config.rho_min
+        if stopped:
+            command = np.zeros(NUM_JOINTS)
+        return ControllerDiagnostics(
+            time, points, nearest, point_distances, d, cluster_points,
+            repulsive, tcp_resultant, command, stopped,
+            int(StopReason.TOO_CLOSE if stopped else StopReason.NONE),
+            min_distance)
+
+    @staticmethod
+    def _stop(time, num_points, reason):
+        empty = ControllerDiagnostics.empty(num_points)
+        return dataclasses.replace(empty, time=time, reason=int(reason))
+
