@@ -8,6 +8,7 @@ import logging
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import Capsule
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
@@ -22,6 +23,7 @@ from cell.kinematics import (
     ArmKinematics,
 )
 from cell.models import add_cell_models
+from cell.skeleton import Capsules
 
 _log = logging.getLogger(__name__)
 
@@ -36,9 +38,9 @@ class RobotConfig:
     # PD gains of the joint servos [N m/rad], [N m s/rad]: stiff enough
     # that the tracking error stays below a milliradian at the task speeds,
     # and stable in Drake's implicit (SAP) PD actuators at 2 ms.
-    kp: list = dataclasses.field(
+    kp: list[float] = dataclasses.field(
         default_factory=lambda: [2000.0, 2000.0, 1000.0, 200.0, 200.0, 100.0])
-    kd: list = dataclasses.field(
+    kd: list[float] = dataclasses.field(
         default_factory=lambda: [100.0, 100.0, 50.0, 10.0, 10.0, 5.0])
     # speedj acceleration of the leading axis [rad/s^2]. UR allows up to
     # 40; 3 rad/s^2 stops a joint moving at 0.3 rad/s within 0.1 s.
@@ -87,24 +89,27 @@ class SpeedjServo(LeafSystem):
 
     def _Update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).value()
-        q_d, v_d, rejected = x[:6], x[6:12], x[12]
         command = self._command.Eval(context)
         if not np.all(np.isfinite(command)):
-            if rejected == 0:
+            if x[12] == 0:
                 _log.warning("speedj: non-finite command %s at t = %.3f s; "
                              "commanding zero velocity", command,
                              context.get_time())
-            rejected += 1
             command = np.zeros(NUM_JOINTS)
-        goal = np.clip(command, -VELOCITY_LIMITS, VELOCITY_LIMITS)
-        dv = goal - v_d
-        lead = np.max(np.abs(dv))
+            rejected = x[12] + 1
+        else:
+            rejected = x[12]
+        goal = np.minimum(np.maximum(command, -VELOCITY_LIMITS),
+                          VELOCITY_LIMITS)
+        dv = goal - x[6:12]
+        lead = np.abs(dv).max()
         if lead > self._dv_max:
             dv *= self._dv_max / lead
-        v_next = v_d + dv
-        discrete_state.set_value(
-            self._state,
-            np.concatenate([q_d + self._h * v_next, v_next, [rejected]]))
+        next_state = np.empty(13)
+        next_state[6:12] = x[6:12] + dv
+        next_state[:6] = x[:6] + self._h * next_state[6:12]
+        next_state[12] = rejected
+        discrete_state.set_value(self._state, next_state)
 
     def _CalcDesiredState(self, context, output):
         output.SetFromVector(context.get_discrete_state(self._state)
@@ -155,6 +160,46 @@ class TcpPose(LeafSystem):
         output.set_value(self._kinematics.tcp_pose(q))
 
 
+class RobotGeometry(LeafSystem):
+    """The robot's capsules (arm and gripper collision geometry) in W, from
+    the SceneGraph query object: what the Kinects' lines of sight and the
+    true human-robot clearance are computed against."""
+
+    def __init__(self, plant, scene_graph):
+        super().__init__()
+        inspector = scene_graph.model_inspector()
+        self._geometries = []
+        names = []
+        for instance in (plant.GetModelInstanceByName("ur3"),
+                         plant.GetModelInstanceByName("gripper")):
+            for body_index in plant.GetBodyIndices(instance):
+                body = plant.get_body(body_index)
+                for geometry in plant.GetCollisionGeometriesForBody(body):
+                    shape = inspector.GetShape(geometry)
+                    if isinstance(shape, Capsule):
+                        half = np.array([0.0, 0.0, shape.length() / 2])
+                        self._geometries.append(
+                            (geometry, half, shape.radius()))
+                        names.append(inspector.GetName(geometry))
+        self._names = tuple(names)
+        self._radii = np.array([g[2] for g in self._geometries])
+        self._query = self.DeclareAbstractInputPort(
+            "query_object", scene_graph.get_query_output_port().Allocate())
+        self.DeclareAbstractOutputPort(
+            "robot_geometry", lambda: AbstractValue.Make(Capsules.none()),
+            self._CalcCapsules)
+
+    def _CalcCapsules(self, context, output):
+        query = self._query.Eval(context)
+        starts, ends = [], []
+        for geometry, half, _ in self._geometries:
+            X_WG = query.GetPoseInWorld(geometry)
+            starts.append(X_WG.multiply(-half))
+            ends.append(X_WG.multiply(half))
+        output.set_value(Capsules(np.array(starts), np.array(ends),
+                                  self._radii, self._names))
+
+
 def make_control_plant(directives):
     """A continuous plant of the same models, for gravity feed-forward and
     for the controllers' kinematics (no SceneGraph)."""
@@ -170,7 +215,8 @@ def make_ur3_station(config, directives, q0):
     Inputs: qdot_command (6, rad/s), gripper_command (1, opening in m).
     Outputs: q, qdot, state (measured), tcp_pose (RigidTransform),
     gripper_opening, desired_state (the servo reference),
-    rejected_commands, query_object (the SceneGraph's, for geometry).
+    rejected_commands, robot_geometry (Capsules in W), query_object (the
+    SceneGraph's).
     The plant is the subsystem named "plant"; its scene graph
     "scene_graph".
     """
@@ -209,6 +255,10 @@ def make_ur3_station(config, directives, q0):
     builder.Connect(state, tcp.get_input_port())
     gripper = builder.AddNamedSystem(
         "gripper", Gripper(config.gripper_speed, config.gripper_open_width))
+    geometry = builder.AddNamedSystem("robot_geometry",
+                                      RobotGeometry(plant, scene_graph))
+    builder.Connect(scene_graph.get_query_output_port(),
+                    geometry.get_input_port())
 
     builder.ExportInput(servo.GetInputPort("qdot_command"), "qdot_command")
     builder.ExportInput(gripper.get_input_port(), "gripper_command")
@@ -221,6 +271,7 @@ def make_ur3_station(config, directives, q0):
                          "desired_state")
     builder.ExportOutput(servo.GetOutputPort("rejected_commands"),
                          "rejected_commands")
+    builder.ExportOutput(geometry.get_output_port(), "robot_geometry")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     station = builder.Build()
     station.set_name("ur3_station")
@@ -229,7 +280,8 @@ def make_ur3_station(config, directives, q0):
 
 def set_station_configuration(station, context, q):
     """Puts the arm at rest at q: plant positions, velocities and the speedj
-    reference together (they must agree, or the servos jump)."""
+    reference together (they must agree, or the servos jump). `context` is
+    the root context (of the station or of a diagram containing it)."""
     q = np.asarray(q, dtype=float)
     if q.shape != (NUM_JOINTS,) or not np.all(np.isfinite(q)):
         raise ValueError(f"q must be 6 finite joint positions: {q}")

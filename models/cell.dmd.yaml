@@ -6,7 +6,7 @@
 # between 0.22 m and 0.33 m from the base axis, where the UR3 (reach 0.5 m
 # from the shoulder) can hold the gripper vertical both at the z = 0.3 m
 # path plane and at the grasp height. The collaborative stations A, B, C
-# are one row along y at x = 0.26 m, the operator's side; C is the one
+# are one row along y at x = 0.30 m, the operator's side; C is the one
 # nearest the pick zone, so the robot enters through p_C and runs
 # p_C -> p_B -> p_A (Figure 5). The pick zone (a, b, c) is on the robot's
 # -y side, away from the operator.
@@ -48,17 +48,17 @@ directives:
 - add_weld:
     parent: world
     child: station_A::plate
-    X_PC: {translation: [0.26, 0.12, 0.0]}
+    X_PC: {translation: [0.3, 0.12, 0.0]}
 - add_model: {name: station_B, file: package://hrc_cell/station.sdf}
 - add_weld:
     parent: world
     child: station_B::plate
-    X_PC: {translation: [0.26, 0.0, 0.0]}
+    X_PC: {translation: [0.3, 0.0, 0.0]}
 - add_model: {name: station_C, file: package://hrc_cell/station.sdf}
 - add_weld:
     parent: world
     child: station_C::plate
-    X_PC: {translation: [0.26, -0.12, 0.0]}
+    X_PC: {translation: [0.3, -0.12, 0.0]}
 # The tower's cubes, largest at A. Drawn at their collaborative stations;
 # the task sequencer keeps the inventory of which station holds a cube.
 - add_model: {name: cube_A, file: package://hrc_cell/cube_large.sdf}

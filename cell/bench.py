@@ -1,0 +1,143 @@
+"""Benchmarks of every component, in one table: per-step costs in
+microseconds (median and p99) and real-time factors, measured in the same
+run so their ratios can be compared on a noisy machine."""
+
+import importlib.metadata
+import os
+import platform
+import time
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from cell.controller import CONTROL_PERIOD, PotentialFieldController
+from cell.diagram import build_cell
+from cell.fusion import SkeletonFusion
+from cell.kinect import KINECT_PERIOD, KinectSensor
+from cell.kinematics import ArmKinematics
+from cell.models import station_layout
+from cell.operator import OperatorModel
+from cell.skeleton import body_capsules
+from cell.ur3_station import (
+    make_control_plant,
+    make_ur3_station,
+    set_station_configuration,
+)
+
+
+def _time_calls(function, repeats):
+    """Median and p99 of one call [us]."""
+    samples = np.empty(repeats)
+    for i in range(repeats):
+        start = time.perf_counter()
+        function(i)
+        samples[i] = time.perf_counter() - start
+    return (float(np.median(samples) * 1e6),
+            float(np.percentile(samples, 99) * 1e6))
+
+
+def _real_time_factor(diagram, initialize, duration):
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    initialize(context)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return duration / (time.perf_counter() - start)
+
+
+def machine():
+    """One line naming the machine and the Drake build."""
+    import pydrake.common
+    binder = getattr(pydrake.common, "_binder", "pybind11")
+    return (f"{platform.processor() or platform.machine()}, "
+            f"{os.cpu_count()} cores, Python {platform.python_version()}, "
+            f"drake {importlib.metadata.version('drake')} ({binder})")
+
+
+def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
+                   plant_seconds=5.0):
+    """Returns a list of rows {name, median_us, p99_us, rtf, budget}."""
+    rng = np.random.default_rng(0)
+    directives = scenario.resolve(scenario.model_directives)
+    control_plant = make_control_plant(directives)
+    layout = station_layout(control_plant)
+    cell = build_cell(scenario)
+    q_home = cell.q_home
+    configurations = q_home + rng.uniform(-0.3, 0.3, (repeats, 6))
+
+    kinematics = ArmKinematics(control_plant)
+    rows = [dict(name="kinematics (9 points, all Jacobians)",
+                 **dict(zip(("median_us", "p99_us"), _time_calls(
+                     lambda i: kinematics.evaluate(configurations[i]),
+                     repeats))))]
+
+    # A moment of the cycle with the operator's hand near the robot.
+    operator = OperatorModel(scenario.operator, layout, "responsive",
+                             scenario.seed)
+    truth = operator.skeleton_at([0, 2, 0.0, 0], 0.6)
+    body = body_capsules(truth)
+    robot = cell.station.GetOutputPort("robot_geometry").Eval(
+        cell.station.GetMyContextFromRoot(cell.diagram.CreateDefaultContext()))
+    sensor = KinectSensor(scenario.kinects[0], 0, scenario.seed)
+    frames = [KinectSensor(k, i, scenario.seed).measure(
+        truth, body, robot, np.random.default_rng(i), 0.0, 0.0)
+        for i, k in enumerate(scenario.kinects)]
+    rows.append(dict(name="Kinect step (noise, FOV, occlusion)",
+                     budget_us=KINECT_PERIOD * 1e6, **dict(zip(
+                         ("median_us", "p99_us"), _time_calls(
+                             lambda i: sensor.measure(
+                                 truth, body, robot,
+                                 np.random.default_rng(i), 0.0, 0.0),
+                             repeats)))))
+
+    fusion = SkeletonFusion(scenario.fusion,
+                            [k.pose() for k in scenario.kinects])
+    state = fusion.CreateDefaultContext().get_abstract_state(0).get_value()
+    state = fusion.fuse(state, frames, 0.0)
+    rows.append(dict(name="fusion step (2 skeletons)",
+                     budget_us=KINECT_PERIOD * 1e6, **dict(zip(
+                         ("median_us", "p99_us"), _time_calls(
+                             lambda i: fusion.fuse(state, frames, 0.0),
+                             repeats)))))
+
+    controller = PotentialFieldController(scenario.avoidance, control_plant)
+    fused = state.fused
+    reference = cell.sequencer.GetOutputPort("reference").Eval(
+        cell.sequencer.GetMyContextFromRoot(
+            cell.diagram.CreateDefaultContext()))
+    rows.append(dict(name="controller update (eqs. 1-4)",
+                     budget_us=CONTROL_PERIOD * 1e6, **dict(zip(
+                         ("median_us", "p99_us"), _time_calls(
+                             lambda i: controller.compute(
+                                 fused.stamp, fused, configurations[i],
+                                 np.zeros(6), reference), repeats)))))
+
+    station = make_ur3_station(scenario.robot, directives, q_home)
+
+    def init_station(context):
+        set_station_configuration(station, context, q_home)
+        station.GetInputPort("qdot_command").FixValue(context, np.zeros(6))
+        station.GetInputPort("gripper_command").FixValue(context, [0.085])
+
+    plant_rtf = _real_time_factor(station, init_station, plant_seconds)
+    cell_rtf = _real_time_factor(cell.diagram, cell.initialize, cell_seconds)
+    rows.append(dict(name="UR3 station alone, 2 ms step", rtf=plant_rtf))
+    rows.append(dict(name="full cell (responsive)", rtf=cell_rtf))
+    rows.append(dict(name="full cell / station alone", ratio=cell_rtf /
+                     plant_rtf))
+    return rows
+
+
+def format_table(rows):
+    """The benchmark rows as a text table."""
+    lines = [f"{'benchmark':40s} {'median':>10s} {'p99':>10s} "
+             f"{'budget':>10s} {'RTF':>7s}"]
+    for row in rows:
+        def us(key):
+            return f"{row[key]:8.1f}us" if key in row else " " * 10
+        rtf = (f"{row['rtf']:6.2f}x" if "rtf" in row else
+               f"{row['ratio']:6.2f} " if "ratio" in row else " " * 7)
+        lines.append(f"{row['name']:40s} {us('median_us')} {us('p99_us')} "
+                     f"{us('budget_us')} {rtf}")
+    return "\n".join(lines)

@@ -1,0 +1,298 @@
+"""The `hrc-cell` command line: simulate the cell, compare the two
+collaboration modes, export the system graph, calibrate the Kinects, and
+benchmark a machine."""
+
+import argparse
+import csv
+import json
+import logging
+from pathlib import Path
+import sys
+import time
+
+from cell.errors import CellInputError
+
+ROOT = Path(__file__).resolve().parents[1]
+DIAGRAMS = ROOT / "diagrams"
+PAPER = {"responsive": 112.0, "sequential": 138.0, "saving": 18.0}
+
+
+class Progress:
+    """A one-line progress bar on stderr (a plain line per 10 % when stderr
+    is not a terminal, so logs stay readable)."""
+
+    def __init__(self, label, quiet=False, stream=sys.stderr):
+        self._label = label
+        self._quiet = quiet
+        self._stream = stream
+        self._tty = stream.isatty()
+        self._start = time.perf_counter()
+        self._last_step = -1
+
+    def __call__(self, sim_time, done, wanted):
+        if self._quiet:
+            return
+        wall = time.perf_counter() - self._start
+        fraction = min(1.0, done / wanted)
+        bar = "#" * int(20 * fraction) + "-" * (20 - int(20 * fraction))
+        line = (f"{self._label} [{bar}] cycle {done}/{wanted}, "
+                f"{sim_time:6.1f} s simulated, {sim_time / wall:4.1f}x "
+                "real time")
+        if self._tty:
+            self._stream.write("\r" + line)
+            self._stream.flush()
+        elif int(sim_time // 10) != self._last_step:
+            self._last_step = int(sim_time // 10)
+            self._stream.write(line + "\n")
+
+    def close(self):
+        if self._tty and not self._quiet:
+            self._stream.write("\n")
+
+
+def format_summary(summary):
+    """The run summary as a table a person reads."""
+    lines = [f"scenario {summary.scenario} ({summary.collaboration}), seed "
+             f"{summary.seed}", "",
+             f"{'cycle':>5s} {'start [s]':>10s} {'time [s]':>9s} "
+             f"{'human end':>10s} {'robot end':>10s}  waits"]
+    for c in summary.cycles:
+        waits = [f"operator before {k} {v:.1f} s"
+                 for k, v in c["human_waits"].items()]
+        waits += [f"robot before {k} {v:.1f} s"
+                  for k, v in c["robot_waits"].items()]
+        lines.append(f"{c['index'] + 1:5d} {c['start']:10.2f} "
+                     f"{c['time']:9.2f} {c['human_end']:10.2f} "
+                     f"{c['robot_end']:10.2f}  {'; '.join(waits) or '-'}")
+    lines += [
+        "",
+        f"mean cycle time               {summary.mean_cycle_time:8.2f} s",
+        f"min control-point distance    "
+        f"{summary.min_control_point_distance:8.3f} m",
+        f"min true clearance            {summary.min_clearance:8.3f} m",
+        f"protective stops              {summary.protective_stops:8d}   "
+        f"({summary.protective_stop_time:.2f} s in total)",
+        f"fail-closed stops (blind)     {summary.fail_closed_stops:8d}   "
+        f"({summary.fail_closed_time:.2f} s in total)",
+        f"largest path deviation        "
+        f"{summary.max_path_deviation * 1000:8.1f} mm "
+        f"(during {summary.max_path_deviation_operation})",
+        f"simulated / wall time         {summary.simulated_time:8.1f} s / "
+        f"{summary.wall_time:.1f} s = {summary.real_time_factor:.2f}x "
+        "real time",
+    ]
+    return "\n".join(lines)
+
+
+def _load(path, args):
+    from cell.scenario import load_scenario
+    overrides = list(getattr(args, "set", None) or [])
+    if getattr(args, "seed", None) is not None:
+        overrides.append(f"seed={args.seed}")
+    if getattr(args, "cycles", None) is not None:
+        overrides.append(f"cycles={args.cycles}")
+    return load_scenario(path, overrides)
+
+
+def _run(scenario, quiet):
+    from cell.simulation import simulate
+    progress = Progress(scenario.name, quiet)
+    try:
+        return simulate(scenario, progress=progress)
+    finally:
+        progress.close()
+
+
+def command_simulate(args):
+    scenario = _load(args.scenario, args)
+    run = _run(scenario, args.quiet)
+    print(format_summary(run.summary))
+    if args.json:
+        Path(args.json).write_text(json.dumps(run.summary.to_dict(),
+                                              indent=2) + "\n")
+        print(f"\nsummary written to {args.json}")
+    if args.records:
+        from cell.monitor import COLUMNS
+        with open(args.records, "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(COLUMNS)
+            writer.writerows(run.cell.monitor.log(run.context).array()
+                             .tolist())
+        print(f"records ({len(COLUMNS)} columns at the control rate) "
+              f"written to {args.records}")
+    return 0
+
+
+def command_compare(args):
+    results = {}
+    for path in (args.responsive, args.sequential):
+        scenario = _load(path, args)
+        results[scenario.collaboration] = _run(scenario, args.quiet).summary
+    if set(results) != {"responsive", "sequential"}:
+        raise CellInputError(args.sequential, "compare needs one responsive "
+                             "and one sequential scenario")
+    responsive = results["responsive"].mean_cycle_time
+    sequential = results["sequential"].mean_cycle_time
+    saving = 100.0 * (sequential - responsive) / sequential
+    print(f"{'':24s} {'simulated':>10s} {'paper':>8s}")
+    print(f"{'responsive cycle [s]':24s} {responsive:10.1f} "
+          f"{PAPER['responsive']:8.1f}")
+    print(f"{'sequential cycle [s]':24s} {sequential:10.1f} "
+          f"{PAPER['sequential']:8.1f}")
+    print(f"{'saving [%]':24s} {saving:10.1f} {PAPER['saving']:8.1f}")
+    waits = results["sequential"].cycles[0]["human_waits"] \
+        if results["sequential"].cycles else {}
+    for phase, seconds in waits.items():
+        print(f"{'sequential wait, ' + phase:24s} {seconds:10.1f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({
+            "responsive": results["responsive"].to_dict(),
+            "sequential": results["sequential"].to_dict(),
+            "saving_percent": saving, "paper": PAPER}, indent=2) + "\n")
+    return 0
+
+
+def command_graph(args):
+    from cell.diagram import build_cell
+    from cell.graph import write_graph
+    scenario = _load(args.scenario, args)
+    out = Path(args.out) if args.out else Path(args.scenario).parent
+    name = Path(args.scenario).stem
+    for path in write_graph(build_cell(scenario).diagram, out, name):
+        print(f"wrote {path}")
+    return 0
+
+
+def command_calibrate(args):
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from cell.calibration import calibrate, to_extrinsics_file
+    scenario = _load(args.scenario, args)
+    results = calibrate(scenario, args.duration)
+    print(f"{'sensor':8s} {'samples':>8s} {'residual':>9s} "
+          f"{'vs true: position':>18s} {'angle':>8s}")
+    for r in results:
+        print(f"{r.name:8s} {r.samples:8d} {r.residual_rms * 1000:7.1f}mm "
+              f"{r.position_error * 1000:16.1f}mm {r.angle_error_deg:7.2f}d")
+    Path(args.out).write_text(
+        "# Kinect extrinsics X_WC estimated by `hrc-cell calibrate`.\n" +
+        yaml_dump_typed(to_extrinsics_file(results)))
+    print(f"wrote {args.out}; use it with "
+          f"--set fusion.extrinsics_file={Path(args.out).resolve()}")
+    return 0
+
+
+def command_bench(args):
+    from cell.bench import format_table, machine, run_benchmarks
+    scenario = _load(args.scenario, args)
+    rows = run_benchmarks(scenario, repeats=args.repeats)
+    print(f"machine: {machine()}")
+    print(format_table(rows))
+    if args.json:
+        Path(args.json).write_text(json.dumps(
+            {"machine": machine(), "rows": rows}, indent=2) + "\n")
+    return 0
+
+
+def make_parser():
+    parser = argparse.ArgumentParser(
+        prog="hrc-cell",
+        description="Simulate the safe, responsive human-robot "
+                    "collaborative assembly cell of Scimmi et al. 2021.")
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="log Drake's and the cell's messages")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    def scenario_options(p, cycles=True):
+        p.add_argument("--seed", type=int, help="override the scenario seed")
+        if cycles:
+            p.add_argument("--cycles", type=int,
+                           help="assembly cycles to simulate")
+        p.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                       help="override a scenario field, e.g. "
+                            "avoidance.rho_min=0.12 (repeatable)")
+        p.add_argument("-q", "--quiet", action="store_true",
+                       help="no progress bar")
+
+    p = commands.add_parser(
+        "simulate", help="run a scenario and print its summary",
+        description="Runs the cell of a scenario file for N cycles and "
+                    "prints the measured cycle times, waits, distances, "
+                    "clearance and stops.")
+    p.add_argument("scenario", help="scenario YAML, e.g. "
+                                    "diagrams/responsive.yaml")
+    scenario_options(p)
+    p.add_argument("--json", metavar="FILE", help="also write the summary "
+                   "as JSON")
+    p.add_argument("--records", metavar="FILE.csv", help="also write the "
+                   "monitor's records (phases, distances, TCP) as CSV")
+    p.set_defaults(run=command_simulate)
+
+    p = commands.add_parser(
+        "compare", help="responsive vs sequential, beside the paper",
+        description="Runs a responsive and a sequential scenario and prints "
+                    "their mean cycle times and the saving beside the "
+                    "paper's 112 s, 138 s and 18 %%.")
+    p.add_argument("responsive", nargs="?",
+                   default=str(DIAGRAMS / "responsive.yaml"))
+    p.add_argument("sequential", nargs="?",
+                   default=str(DIAGRAMS / "sequential.yaml"))
+    scenario_options(p)
+    p.add_argument("--json", metavar="FILE", help="also write JSON")
+    p.set_defaults(run=command_compare)
+
+    p = commands.add_parser(
+        "graph", help="export the system graph (dot, SVG)",
+        description="Writes the scenario's Diagram as Graphviz dot (and SVG "
+                    "if Graphviz's `dot` is installed).")
+    p.add_argument("scenario")
+    p.add_argument("--out", metavar="DIR", help="output folder (default: "
+                   "the scenario's folder)")
+    p.set_defaults(run=command_graph)
+
+    p = commands.add_parser(
+        "calibrate", help="estimate the Kinects' extrinsics",
+        description="Lets the operator work in front of the sensors, fits "
+                    "each camera's pose to the observed joints (Umeyama) "
+                    "and writes the extrinsics file the fusion reads.")
+    p.add_argument("scenario")
+    p.add_argument("--out", default="extrinsics.yaml", metavar="FILE",
+                   help="where to write the extrinsics (default: "
+                        "extrinsics.yaml)")
+    p.add_argument("--duration", type=float, default=20.0,
+                   help="seconds of calibration motion (default 20)")
+    scenario_options(p, cycles=False)
+    p.set_defaults(run=command_calibrate)
+
+    p = commands.add_parser(
+        "bench", help="benchmark this machine against the budgets",
+        description="Times the controller, fusion, Kinect and kinematics "
+                    "steps and the real-time factors, in one table.")
+    p.add_argument("scenario", nargs="?",
+                   default=str(DIAGRAMS / "responsive.yaml"))
+    p.add_argument("--repeats", type=int, default=1000)
+    p.add_argument("--json", metavar="FILE", help="also write JSON")
+    scenario_options(p, cycles=False)
+    p.set_defaults(run=command_bench)
+    return parser
+
+
+def main(argv=None):
+    args = make_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else
+                        logging.WARNING, format="%(levelname)s: %(message)s")
+    try:
+        return args.run(args)
+    except CellInputError as e:
+        print(f"hrc-cell: error: {e}", file=sys.stderr)
+        return 2
+    except Exception as e:  # a stuck run, an unreadable path, ...
+        if args.verbose:
+            raise
+        print(f"hrc-cell: error: {type(e).__name__}: {e} (run with -v for "
+              "the traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,138 @@
+"""Builds the whole cell Diagram from a Scenario: operator, two Kinects,
+fusion, controller, UR3 station, task sequencer and monitor, at the 30 Hz
+and 62.5 Hz rates of the paper."""
+
+import dataclasses
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import SharedPointerSystem
+
+from cell.controller import PotentialFieldController
+from cell.fusion import SkeletonFusion
+from cell.kinect import KinectSensor
+from cell.kinematics import ArmKinematics, solve_tcp_ik
+from cell.models import station_layout
+from cell.monitor import CycleMonitor
+from cell.operator import OperatorModel
+from cell.scenario import sensor_extrinsics
+from cell.sequencer import TaskSequencer, tool_down
+from cell.ur3_station import (
+    make_control_plant,
+    make_ur3_station,
+    set_station_configuration,
+)
+
+
+@dataclasses.dataclass
+class Cell:
+    """A built cell: the Diagram and the systems a run needs to reach."""
+
+    diagram: object
+    station: object
+    operator: object
+    kinects: list
+    fusion: object
+    controller: object
+    sequencer: object
+    monitor: object
+    layout: object
+    q_home: np.ndarray
+
+    def initialize(self, context):
+        """Puts the robot at home, at rest, in a (root) context."""
+        set_station_configuration(self.station, context, self.q_home)
+        self.monitor.reset_log(context)
+
+
+def build_cell(scenario):
+    """The cell Diagram of a Scenario (see DESIGN.md §2)."""
+    builder = DiagramBuilder()
+    directives = scenario.resolve(scenario.model_directives)
+    control_plant = make_control_plant(directives)
+    builder.AddNamedSystem("control_plant_keep_alive",
+                           SharedPointerSystem(control_plant))
+    layout = station_layout(control_plant)
+    home = RigidTransform(tool_down(),
+                          [*scenario.task.home, scenario.task.path_height])
+    q_home = solve_tcp_ik(ArmKinematics(control_plant), home)
+
+    station = builder.AddNamedSystem(
+        "ur3_station", make_ur3_station(scenario.robot, directives, q_home))
+    operator = builder.AddNamedSystem("operator", OperatorModel(
+        scenario.operator, layout, scenario.collaboration, scenario.seed))
+    kinects = []
+    for i, config in enumerate(scenario.kinects):
+        kinect = builder.AddNamedSystem(
+            f"kinect_{config.name}",
+            KinectSensor(config, i, scenario.seed, master=(i == 0)))
+        builder.Connect(operator.GetOutputPort("skeleton"),
+                        kinect.GetInputPort("skeleton"))
+        builder.Connect(operator.GetOutputPort("body"),
+                        kinect.GetInputPort("body"))
+        builder.Connect(station.GetOutputPort("robot_geometry"),
+                        kinect.GetInputPort("robot_geometry"))
+        kinects.append(kinect)
+    builder.Connect(kinects[0].GetOutputPort("trigger"),
+                    kinects[1].GetInputPort("trigger"))
+    # Fusion runs once the slave's frame has reached the master PC.
+    fusion = builder.AddNamedSystem("fusion", SkeletonFusion(
+        scenario.fusion, sensor_extrinsics(scenario),
+        offset=scenario.kinects[1].trigger_delay +
+        scenario.fusion.processing_delay))
+    for i, kinect in enumerate(kinects):
+        builder.Connect(kinect.GetOutputPort("body_frame"),
+                        fusion.get_input_port(i))
+
+    controller = builder.AddNamedSystem(
+        "avoidance", PotentialFieldController(scenario.avoidance,
+                                              control_plant))
+    sequencer = builder.AddNamedSystem("task", TaskSequencer(
+        scenario.task, layout, scenario.collaboration,
+        scenario.robot.gripper_open_width))
+    monitor = builder.AddNamedSystem(
+        "monitor", CycleMonitor(sequencer.plan, scenario.monitor.period))
+
+    fused = fusion.GetOutputPort("fused")
+    builder.Connect(fused, controller.GetInputPort("fused"))
+    builder.Connect(fused, sequencer.GetInputPort("fused"))
+    builder.Connect(station.GetOutputPort("q"), controller.GetInputPort("q"))
+    builder.Connect(station.GetOutputPort("qdot"),
+                    controller.GetInputPort("qdot"))
+    builder.Connect(sequencer.GetOutputPort("reference"),
+                    controller.GetInputPort("reference"))
+    builder.Connect(controller.GetOutputPort("qdot_command"),
+                    station.GetInputPort("qdot_command"))
+    builder.Connect(sequencer.GetOutputPort("gripper_command"),
+                    station.GetInputPort("gripper_command"))
+    builder.Connect(station.GetOutputPort("tcp_pose"),
+                    sequencer.GetInputPort("tcp_pose"))
+    builder.Connect(controller.GetOutputPort("status"),
+                    sequencer.GetInputPort("controller_status"))
+    builder.Connect(operator.GetOutputPort("phase"),
+                    sequencer.GetInputPort("human_phase"))
+    builder.Connect(sequencer.GetOutputPort("robot_in_zone"),
+                    operator.GetInputPort("robot_in_zone"))
+
+    builder.Connect(operator.GetOutputPort("phase"),
+                    monitor.GetInputPort("human_phase"))
+    builder.Connect(sequencer.GetOutputPort("status"),
+                    monitor.GetInputPort("robot_status"))
+    builder.Connect(controller.GetOutputPort("status"),
+                    monitor.GetInputPort("controller_status"))
+    builder.Connect(controller.GetOutputPort("diagnostics"),
+                    monitor.GetInputPort("diagnostics"))
+    builder.Connect(station.GetOutputPort("tcp_pose"),
+                    monitor.GetInputPort("tcp_pose"))
+    builder.Connect(sequencer.GetOutputPort("reference"),
+                    monitor.GetInputPort("reference"))
+    builder.Connect(operator.GetOutputPort("body"),
+                    monitor.GetInputPort("body"))
+    builder.Connect(station.GetOutputPort("robot_geometry"),
+                    monitor.GetInputPort("robot_geometry"))
+
+    diagram = builder.Build()
+    diagram.set_name(f"hrc_cell_{scenario.collaboration}")
+    return Cell(diagram, station, operator, kinects, fusion, controller,
+                sequencer, monitor, layout, q_home)

@@ -1,0 +1,215 @@
+"""The Scenario: every parameter of a cell simulation, as a dataclass tree
+loaded from YAML with pydrake's yaml_load_typed (the pattern of Drake's
+examples/hardware_sim), overridable from the command line."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.math import RigidTransform, RollPitchYaw
+from yaml import safe_load
+
+from cell.controller import AvoidanceConfig
+from cell.errors import CellInputError
+from cell.fusion import FusionConfig
+from cell.kinect import KinectConfig
+from cell.models import DEFAULT_DIRECTIVES
+from cell.operator import COLLABORATION_MODES, OperatorConfig
+from cell.sequencer import TaskConfig
+from cell.ur3_station import RobotConfig
+
+
+def _default_kinects():
+    return [KinectConfig(name="master"), KinectConfig(name="slave")]
+
+
+@dataclasses.dataclass
+class MonitorConfig:
+    """The cycle monitor (the `monitor:` block)."""
+
+    # Sampling period of the monitor's records [s] (the control rate).
+    period: float = 0.016
+
+
+@dataclasses.dataclass
+class Scenario:
+    """A whole cell simulation."""
+
+    name: str = "cell"
+    description: str = ""
+    # "responsive" (both in the collaborative zone at once) or
+    # "sequential" (never both).
+    collaboration: str = "responsive"
+    # Seed of every random draw (noise, drops, jitter).
+    seed: int = 0
+    # Assembly cycles to simulate.
+    cycles: int = 1
+    # A cycle not finished after this long stops the run with an error [s].
+    max_cycle_time: float = 400.0
+    # Model directives (package://hrc_cell/... or a path relative to the
+    # scenario file).
+    model_directives: str = DEFAULT_DIRECTIVES
+    robot: RobotConfig = dataclasses.field(default_factory=RobotConfig)
+    operator: OperatorConfig = dataclasses.field(
+        default_factory=OperatorConfig)
+    # Two sensors: the first is the master, the second the slave.
+    kinects: list[KinectConfig] = dataclasses.field(
+        default_factory=_default_kinects)
+    fusion: FusionConfig = dataclasses.field(default_factory=FusionConfig)
+    avoidance: AvoidanceConfig = dataclasses.field(
+        default_factory=AvoidanceConfig)
+    task: TaskConfig = dataclasses.field(default_factory=TaskConfig)
+    monitor: MonitorConfig = dataclasses.field(default_factory=MonitorConfig)
+    # Where the file came from (set by load_scenario, not read from YAML).
+    source: str = ""
+
+    def resolve(self, path):
+        """A path from the scenario, relative to the scenario's folder."""
+        if not path or path.startswith("package://"):
+            return path
+        base = Path(self.source).parent if self.source else Path.cwd()
+        return str((base / path).resolve())
+
+
+def validate(scenario, path="<scenario>"):
+    """Checks what the schema cannot; raises CellInputError naming the
+    field."""
+    def fail(field, problem):
+        raise CellInputError(path, f"{field}: {problem}")
+
+    if scenario.collaboration not in COLLABORATION_MODES:
+        fail("collaboration", f"must be one of {COLLABORATION_MODES}, "
+             f"not {scenario.collaboration!r}")
+    if scenario.cycles < 1:
+        fail("cycles", "must be at least 1")
+    if len(scenario.kinects) != 2:
+        fail("kinects", f"the cell has two Kinects (master, slave), not "
+             f"{len(scenario.kinects)}")
+    names = [k.name for k in scenario.kinects]
+    if len(set(names)) != 2:
+        fail("kinects", f"sensor names must differ: {names}")
+    for i, kinect in enumerate(scenario.kinects):
+        for field in ("position", "look_at"):
+            if len(getattr(kinect, field)) != 3:
+                fail(f"kinects[{i}].{field}", "needs 3 numbers")
+        if not 0 <= kinect.drop_probability < 1:
+            fail(f"kinects[{i}].drop_probability", "must be in [0, 1)")
+    durations = dataclasses.asdict(scenario.operator.durations)
+    for name, value in durations.items():
+        if not value > 0:
+            fail(f"operator.durations.{name}", "must be positive")
+    robot = scenario.robot
+    if len(robot.kp) != 6 or len(robot.kd) != 6:
+        fail("robot.kp/kd", "need 6 gains each")
+    if not robot.time_step > 0:
+        fail("robot.time_step", "must be positive")
+    avoidance = scenario.avoidance
+    for field in ("v_max", "rho", "alpha"):
+        if not getattr(avoidance, field) > 0:
+            fail(f"avoidance.{field}", "must be positive")
+    if not 0 <= avoidance.rho_min < avoidance.rho:
+        fail("avoidance.rho_min", "must be in [0, rho)")
+    task = scenario.task
+    for field in ("pick_zone_speed", "collaborative_zone_speed",
+                  "acceleration"):
+        if not getattr(task, field) > 0:
+            fail(f"task.{field}", "must be positive")
+    if not task.lag_start < task.lag_stop:
+        fail("task.lag_start", "must be below task.lag_stop")
+
+
+def load_scenario(path, overrides=()):
+    """Loads and validates a scenario file; `overrides` are
+    "dotted.field=value" strings (value in YAML). Raises CellInputError
+    naming the file and the problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise CellInputError(path, "scenario file not found")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, filename=str(path),
+                                   defaults=Scenario())
+    except Exception as e:  # yaml_load_typed raises several types.
+        raise CellInputError(path, f"cannot load the scenario: {e}") \
+            from None
+    scenario.source = str(path.resolve())
+    for override in overrides:
+        scenario = apply_override(scenario, override, path)
+    validate(scenario, path)
+    return scenario
+
+
+def apply_override(scenario, override, path="<command line>"):
+    """Applies one "dotted.field=value" override (value parsed as YAML)."""
+    if "=" not in override:
+        raise CellInputError(path, f"override {override!r} is not "
+                             "field=value")
+    key, value = override.split("=", 1)
+    try:
+        parsed = safe_load(value)
+    except Exception as e:
+        raise CellInputError(path, f"override {override!r}: {e}") from None
+    nested = parsed
+    for part in reversed(key.strip().split(".")):
+        nested = {part: nested}
+    source = scenario.source
+    try:
+        result = yaml_load_typed(schema=Scenario, data=json.dumps(nested),
+                                 defaults=scenario)
+    except Exception as e:
+        raise CellInputError(path, f"override {override!r}: {e}") from None
+    result.source = source
+    return result
+
+
+def dump_scenario(scenario):
+    """The scenario as YAML text (for logs and summaries)."""
+    return yaml_dump_typed(scenario)
+
+
+@dataclasses.dataclass
+class SensorExtrinsics:
+    """One sensor's calibrated pose X_WC."""
+
+    name: str = ""
+    translation: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy_deg: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0])
+    residual_rms: float = 0.0
+    samples: int = 0
+
+    def pose(self):
+        return RigidTransform(RollPitchYaw(np.radians(self.rpy_deg)),
+                              self.translation)
+
+
+@dataclasses.dataclass
+class ExtrinsicsFile:
+    """What `hrc-cell calibrate` writes and the fusion reads."""
+
+    sensors: list[SensorExtrinsics] = dataclasses.field(default_factory=list)
+
+
+def sensor_extrinsics(scenario):
+    """X_WC of each Kinect as the fusion should use it: from the
+    calibration file if the scenario names one, else the nominal poses."""
+    poses = [k.pose() for k in scenario.kinects]
+    file = scenario.resolve(scenario.fusion.extrinsics_file)
+    if not file:
+        return poses
+    if not Path(file).is_file():
+        raise CellInputError(file, "extrinsics file not found "
+                             "(run `hrc-cell calibrate` to make it)")
+    try:
+        loaded = yaml_load_typed(schema=ExtrinsicsFile, filename=file)
+    except Exception as e:
+        raise CellInputError(file, f"cannot load extrinsics: {e}") from None
+    by_name = {s.name: s for s in loaded.sensors}
+    for i, kinect in enumerate(scenario.kinects):
+        if kinect.name not in by_name:
+            raise CellInputError(file, f"no extrinsics for sensor "
+                                 f"{kinect.name!r}")
+        poses[i] = by_name[kinect.name].pose()
+    return poses

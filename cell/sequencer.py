@@ -1,0 +1,370 @@
+"""The robot's task (paper §2-3, Figures 3 and 5): seven pick-and-place
+operations as planar TCP paths at z = 0.3 m between strategic nodes, with
+vertical paths to grasp and release, a timing law that waits for the robot
+when the avoidance holds it back, and the collaboration rules."""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from cell.controller import CONTROL_PERIOD, REFERENCE_SIZE, make_reference
+from cell.operator import TAKE_STATIONS
+from cell.skeleton import HAND_JOINTS_UPPER, FusedSkeleton
+
+ROBOT_OPERATIONS = ("pick_a", "place_a_A", "pick_b", "place_b_B", "pick_c",
+                    "place_c_C", "home")
+STATION_ORDER = ("a", "b", "c", "A", "B", "C")
+
+
+@dataclasses.dataclass
+class TaskConfig:
+    """The robot's task (the `task:` block of a scenario)."""
+
+    # Height of the planar paths above the table [m] (the paper's value).
+    path_height: float = 0.3
+    # Strategic nodes on the plan, x-y in W [m]: where the robot rests
+    # between cycles, and the gate between the pick zone and p_C (the
+    # robot is in the collaborative zone from leaving the gate until it
+    # is back at it).
+    home: list[float] = dataclasses.field(default_factory=lambda: [0.0, -0.22])
+    gate: list[float] = dataclasses.field(default_factory=lambda: [0.12, -0.2])
+    # Timing law: cruise speed of the TCP in the pick zone and in the
+    # collaborative zone [m/s] (slower where the operator may be), and the
+    # path acceleration [m/s^2]; the TCP stops at every strategic node.
+    pick_zone_speed: float = 0.15
+    collaborative_zone_speed: float = 0.05
+    acceleration: float = 0.3
+    # Gripper dwell at a grasp and at a release [s].
+    grasp_dwell: float = 1.0
+    release_dwell: float = 1.0
+    # The reference slows from full speed at lag_start to a stop at
+    # lag_stop of TCP lag [m], so it waits for a robot held back.
+    lag_start: float = 0.01
+    lag_stop: float = 0.03
+    # The collaborative zone: the box around stations A, B, C grown by
+    # zone_margin in x and y, from the table up to zone_height [m]. The
+    # operator's hand counts as in it hand_margin earlier.
+    zone_margin: float = 0.1
+    zone_height: float = 0.6
+    hand_margin: float = 0.05
+    # Cubes in stock at each pick station at the start.
+    stock: int = 20
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """One piece of the TCP path. A dwell has start == end and a duration.
+
+    gripper: the opening commanded when the segment begins (None: keep).
+    in_zone: the robot occupies the collaborative zone during it.
+    gate: in sequential mode, wait before it while the operator is in the
+    zone. event: inventory change when it begins ("grasp:a", "release:A").
+    """
+
+    start: np.ndarray
+    end: np.ndarray
+    speed: float = 0.0
+    dwell: float = 0.0
+    gripper: float = None
+    in_zone: bool = False
+    gate: bool = False
+    event: str = ""
+
+    @property
+    def length(self):
+        return float(np.linalg.norm(self.end - self.start))
+
+
+@dataclasses.dataclass(frozen=True)
+class Zone:
+    """An axis-aligned box in W."""
+
+    low: np.ndarray
+    high: np.ndarray
+
+    def contains(self, points, margin=0.0):
+        points = np.atleast_2d(points)
+        return np.all((points >= self.low - margin) &
+                      (points <= self.high + margin), axis=1)
+
+
+def collaborative_zone(layout, config):
+    """The box around stations A, B, C (grown by zone_margin in x, y)."""
+    slots = np.array([layout.slots[s] for s in "ABC"])
+    margin = np.array([config.zone_margin, config.zone_margin, 0.0])
+    low = slots.min(axis=0) - margin
+    high = slots.max(axis=0) + margin
+    low[2], high[2] = -0.05, config.zone_height
+    return Zone(low, high)
+
+
+def make_task_plan(layout, config, open_width=0.085):
+    """The seven operations as lists of Segments (the planned path)."""
+    z = config.path_height
+    home = np.array([*config.home, z])
+    gate = np.array([*config.gate, z])
+
+    def node(station):
+        return np.array([*layout.slots[station][:2], z])
+
+    def grasp(station):
+        edge = layout.cube_edges[station.upper()]
+        return layout.slots[station] + [0.0, 0.0, edge / 2]
+
+    def move(a, b, in_zone=False, **kw):
+        speed = (config.collaborative_zone_speed if in_zone
+                 else config.pick_zone_speed)
+        return Segment(np.array(a), np.array(b), speed=speed,
+                       in_zone=in_zone, **kw)
+
+    def pick(station, start):
+        edge = layout.cube_edges[station.upper()]
+        return [move(start, node(station)),
+                move(node(station), grasp(station)),
+                Segment(grasp(station), grasp(station),
+                        dwell=config.grasp_dwell,
+                        gripper=max(edge - 0.004, 0.0),
+                        event=f"grasp:{station}"),
+                move(grasp(station), node(station))]
+
+    def place(source, target):
+        row = {"C": ["C"], "B": ["C", "B"], "A": ["C", "B", "A"]}[target]
+        nodes = [node(s) for s in row]
+        forward = [move(gate, nodes[0], in_zone=True, gate=True)]
+        forward += [move(a, b, in_zone=True) for a, b in
+                    zip(nodes[:-1], nodes[1:])]
+        back = [move(b, a, in_zone=True) for a, b in
+                zip(nodes[:-1], nodes[1:])][::-1]
+        return ([move(node(source), gate)] + forward +
+                [move(nodes[-1], grasp(target), in_zone=True),
+                 Segment(grasp(target), grasp(target),
+                         dwell=config.release_dwell, gripper=open_width,
+                         in_zone=True, event=f"release:{target}"),
+                 move(grasp(target), nodes[-1], in_zone=True)] +
+                back + [move(nodes[0], gate, in_zone=True)])
+
+    return (
+        pick("a", home), place("a", "A"),
+        pick("b", gate), place("b", "B"),
+        pick("c", gate), place("c", "C"),
+        [move(gate, home)],
+    )
+
+
+def tool_down(yaw=0.0):
+    """The TCP orientation of the task: gripper vertical, pointing down."""
+    return RotationMatrix.MakeZRotation(yaw) @ \
+        RotationMatrix.MakeXRotation(math.pi)
+
+
+class TaskSequencer(LeafSystem):
+    """The robot's task (LeafSystem, 62.5 Hz).
+
+    Inputs: tcp_pose (RigidTransform), fused (FusedSkeleton),
+    controller_status (3: stopped, reason, min distance), human_phase (4,
+    the operator's phase output: used only to book the cubes the operator
+    takes off stations A, B, C).
+    Outputs: reference (13, for the controller), gripper_command (1),
+    robot_in_zone (1), status (7: cycle, operation (-1 idle), segment,
+    waiting at the gate, running, in zone, start pending), inventory (6:
+    cubes at a, b, c, A, B, C).
+
+    The task starts when the operator's hand (from the fused skeleton)
+    enters the collaborative zone while the robot is idle or homing.
+    Sequential mode: the robot does not pass the gate toward p_C while the
+    operator's hand is in the zone, or while it cannot see the operator.
+    """
+
+    def __init__(self, config, layout, collaboration="responsive",
+                 open_width=0.085):
+        super().__init__()
+        self._config = config
+        self._sequential = collaboration == "sequential"
+        self._plan = make_task_plan(layout, config, open_width)
+        self._zone = collaborative_zone(layout, config)
+        self._rotation = tool_down()
+        self._open_width = open_width
+        self._tcp = self.DeclareAbstractInputPort(
+            "tcp_pose", AbstractValue.Make(RigidTransform()))
+        self._fused = self.DeclareAbstractInputPort(
+            "fused", AbstractValue.Make(FusedSkeleton.invalid()))
+        self._controller = self.DeclareVectorInputPort("controller_status", 3)
+        self._human = self.DeclareVectorInputPort("human_phase", 4)
+        # [cycle, op, segment, s, sdot, dwell elapsed, running, waiting,
+        #  pending start, hand was in zone, gripper, last human phase,
+        #  last human cycle, inventory (6)]
+        initial = np.zeros(19)
+        initial[1] = -1
+        initial[10] = open_width
+        initial[11] = -1
+        initial[13:16] = config.stock
+        initial[16:19] = 1
+        self._state = self.DeclareDiscreteState(initial)
+        ticket = {self.discrete_state_ticket(self._state)}
+
+        def output(name, size, calc):
+            self.DeclareVectorOutputPort(name, size, calc,
+                                         prerequisites_of_calc=ticket)
+
+        output("reference", REFERENCE_SIZE, self._CalcReference)
+        output("gripper_command", 1, lambda c, o: o.SetAtIndex(
+            0, self._x(c)[10]))
+        output("robot_in_zone", 1, lambda c, o: o.SetAtIndex(
+            0, float(self._in_zone(self._x(c)))))
+        output("status", 7, self._CalcStatus)
+        output("inventory", 6, lambda c, o: o.SetFromVector(self._x(c)[13:]))
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=CONTROL_PERIOD, offset_sec=0.0, update=self._Update)
+
+    @property
+    def plan(self):
+        return self._plan
+
+    @property
+    def zone(self):
+        return self._zone
+
+    def _x(self, context):
+        return context.get_discrete_state(self._state).value()
+
+    def _segment(self, x):
+        op = int(x[1])
+        if op < 0:
+            return None
+        return self._plan[op][int(x[2])]
+
+    def _in_zone(self, x):
+        segment = self._segment(x)
+        return bool(x[6]) and segment is not None and segment.in_zone
+
+    def reference_position(self, x):
+        """Where the planned path puts the TCP for state x."""
+        segment = self._segment(x)
+        if segment is None:
+            return self._plan[-1][-1].end
+        if segment.length == 0:
+            return segment.start
+        return segment.start + (segment.end - segment.start) * (
+            x[3] / segment.length)
+
+    def hand_in_zone(self, fused):
+        """Whether the fused skeleton puts a hand in the zone."""
+        if not fused.valid:
+            return False
+        hands = fused.positions[list(HAND_JOINTS_UPPER)]
+        return bool(np.any(self._zone.contains(
+            hands, self._config.hand_margin)))
+
+    def _CalcReference(self, context, output):
+        x = self._x(context)
+        segment = self._segment(x)
+        velocity = np.zeros(6)
+        if segment is not None and segment.length > 0 and x[6]:
+            velocity[:3] = x[4] * (segment.end - segment.start) / \
+                segment.length
+        output.SetFromVector(make_reference(
+            RigidTransform(self._rotation, self.reference_position(x)),
+            velocity))
+
+    def _CalcStatus(self, context, output):
+        x = self._x(context)
+        output.SetFromVector([x[0], x[1], x[2], x[7], x[6],
+                              float(self._in_zone(x)), x[8]])
+
+    def _Update(self, context, discrete_state):
+        x = self._x(context).copy()
+        fused = self._fused.Eval(context)
+        hand = self.hand_in_zone(fused)
+        self._book_human_takes(x, self._human.Eval(context))
+        # A new hand entry while idle or homing starts the next cycle.
+        idle_or_homing = not x[6] or int(x[1]) == len(self._plan) - 1
+        if hand and not x[9] and idle_or_homing:
+            x[8] = 1
+        x[9] = hand
+        if not x[6]:
+            if x[8]:
+                x[0] += 1
+                x[1:9] = [0, 0, 0, 0, 0, 1, 0, 0]
+                self._begin_segment(x)
+            discrete_state.set_value(self._state, x)
+            return
+        segment = self._segment(x)
+        if segment.gate and x[3] == 0 and self._sequential and (
+                hand or not fused.valid):
+            x[7] = 1
+            x[4] = 0
+            discrete_state.set_value(self._state, x)
+            return
+        x[7] = 0
+        h = CONTROL_PERIOD
+        if segment.length == 0:
+            x[5] += h
+            done = x[5] >= segment.dwell - 1e-9
+        else:
+            self._advance(x, segment, context, h)
+            done = x[3] >= segment.length - 1e-9
+        if done:
+            self._next_segment(x)
+        discrete_state.set_value(self._state, x)
+
+    def _advance(self, x, segment, context, h):
+        """The timing law: trapezoidal speed along the segment, slowed to a
+        stop as the TCP lags behind (the reference waits for the robot)."""
+        config = self._config
+        tcp = self._tcp.Eval(context).translation()
+        lag = np.linalg.norm(self.reference_position(x) - tcp)
+        scale = np.clip((config.lag_stop - lag) /
+                        (config.lag_stop - config.lag_start), 0.0, 1.0)
+        if self._controller.Eval(context)[0] > 0.5:
+            scale = 0.0
+        remaining = segment.length - x[3]
+        target = min(segment.speed * scale,
+                     math.sqrt(2 * config.acceleration * max(remaining, 0)))
+        step = config.acceleration * h
+        x[4] = float(np.clip(target, x[4] - step, x[4] + step))
+        x[3] = min(x[3] + x[4] * h, segment.length)
+        if remaining <= 1e-6:
+            x[3] = segment.length
+
+    def _next_segment(self, x):
+        op, seg = int(x[1]), int(x[2]) + 1
+        if seg == len(self._plan[op]):
+            op, seg = op + 1, 0
+        if op == len(self._plan):
+            # Idle at home; a start already pending (an entry seen while
+            # homing) is kept.
+            x[1:8] = [-1, 0, 0, 0, 0, 0, 0]
+            return
+        x[1], x[2], x[3], x[4], x[5] = op, seg, 0, 0, 0
+        self._begin_segment(x)
+
+    def _begin_segment(self, x):
+        segment = self._segment(x)
+        if segment.gripper is not None:
+            x[10] = segment.gripper
+        if segment.event:
+            kind, station = segment.event.split(":")
+            i = 13 + STATION_ORDER.index(station)
+            x[i] += -1 if kind == "grasp" else 1
+
+    @staticmethod
+    def _book_human_takes(x, human):
+        """A take phase that just ended took the cube off its station."""
+        cycle, phase = human[0], int(human[1])
+        last_cycle, last_phase = x[12], int(x[11])
+        if (phase, cycle) != (last_phase, last_cycle):
+            if last_phase in TAKE_STATIONS and last_phase >= 0:
+                station = TAKE_STATIONS[last_phase]
+                i = 13 + STATION_ORDER.index(station)
+                x[i] = max(x[i] - 1, 0)
+            x[11], x[12] = phase, cycle
+
+
+def robot_operation_name(index):
+    """The robot operation name of an operation index (-1: idle)."""
+    return "idle" if index < 0 else ROBOT_OPERATIONS[int(index)]
+
