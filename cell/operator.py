@@ -208,8 +208,10 @@ class OperatorModel(LeafSystem):
         if station is None:
             return (work["right"] + self._busy(tau, duration, 0.0),
                     work["left"] + self._busy(tau, duration, 1.3))
+        # The hand on the station's side takes it (the operator's right is
+        # +y); the jitter moves the grasp, not the choice of hand.
+        side = "right" if self._targets[station][1] >= 0 else "left"
         target = self._targets[station] + offsets[station]
-        side = "right" if target[1] >= 0 else "left"
         distance = np.linalg.norm(target - work[side])
         reach = min(1.875 * distance / speed, 0.45 * duration)
         dwell = duration - 2 * reach
@@ -307,7 +309,9 @@ class OperatorModel(LeafSystem):
         p[J.SpineMid] = self._pelvis + 0.5 * body.trunk * up
         p[J.SpineShoulder] = spine_top
         p[J.Neck] = spine_top + body.neck * up
-        p[J.Head] = p[J.Neck] + body.head * up + 0.01 * forward
+        # The head sits a little ahead of the neck, leaning with the torso.
+        chest_forward = np.array([-math.cos(lean), 0.0, -math.sin(lean)])
+        p[J.Head] = p[J.Neck] + body.head * up + 0.01 * chest_forward
         for side, shoulder, hand, sign in (
                 ("Right", right_shoulder, right_hand, 1.0),
                 ("Left", left_shoulder, left_hand, -1.0)):

@@ -1,0 +1,88 @@
+"""Segment and capsule distances against closed forms and brute force."""
+
+import unittest
+
+import numpy as np
+
+from cell.geometry import (
+    capsule_clearance,
+    point_capsule_distances,
+    segment_distances,
+    sight_blocked,
+)
+from cell.skeleton import Capsules
+
+
+class TestSegmentDistances(unittest.TestCase):
+    def test_closed_forms(self):
+        # Crossing at right angles, 0.5 apart in z.
+        self.assertAlmostEqual(float(segment_distances(
+            np.array([-1.0, 0, 0]), np.array([1.0, 0, 0]),
+            np.array([0, -1.0, 0.5]), np.array([0, 1.0, 0.5]))), 0.5)
+        # Parallel, overlapping: the gap between the lines.
+        self.assertAlmostEqual(float(segment_distances(
+            np.array([0.0, 0, 0]), np.array([2.0, 0, 0]),
+            np.array([1.0, 0.3, 0]), np.array([3.0, 0.3, 0]))), 0.3)
+        # Collinear, disjoint: end to end.
+        self.assertAlmostEqual(float(segment_distances(
+            np.array([0.0, 0, 0]), np.array([1.0, 0, 0]),
+            np.array([1.5, 0, 0]), np.array([2.0, 0, 0]))), 0.5)
+        # A point and a segment: the perpendicular.
+        self.assertAlmostEqual(float(segment_distances(
+            np.array([0.5, 0.4, 0]), np.array([0.5, 0.4, 0]),
+            np.array([0.0, 0, 0]), np.array([1.0, 0, 0]))), 0.4)
+        # Two points.
+        self.assertAlmostEqual(float(segment_distances(
+            np.zeros(3), np.zeros(3), np.ones(3), np.ones(3))), np.sqrt(3))
+
+    def test_random_segments_against_sampling(self):
+        rng = np.random.default_rng(0)
+        for _ in range(100):
+            p1, q1, p2, q2 = rng.normal(size=(4, 3))
+            exact = float(segment_distances(p1, q1, p2, q2))
+            s = np.linspace(0, 1, 401)[:, None]
+            a = p1 + s * (q1 - p1)
+            b = p2 + s * (q2 - p2)
+            sampled = np.min(np.linalg.norm(a[:, None] - b[None], axis=2))
+            self.assertLessEqual(exact, sampled + 1e-12)
+            self.assertLess(sampled - exact, 1e-2)
+
+    def test_broadcasts(self):
+        p = np.zeros((4, 1, 3))
+        q = np.ones((4, 1, 3))
+        d = segment_distances(p, q, np.zeros((1, 5, 3)) + 2,
+                              np.zeros((1, 5, 3)) + 3)
+        self.assertEqual(d.shape, (4, 5))
+
+
+class TestCapsules(unittest.TestCase):
+    def test_clearance_of_two_capsules(self):
+        a = Capsules(np.array([[0.0, 0, 0]]), np.array([[1.0, 0, 0]]),
+                     np.array([0.1]))
+        b = Capsules(np.array([[0.5, 1.0, 0]]), np.array([[0.5, 2.0, 0]]),
+                     np.array([0.2]))
+        clearance, pair = capsule_clearance(a, b)
+        self.assertAlmostEqual(clearance, 1.0 - 0.1 - 0.2)
+        self.assertEqual(pair, (0, 0))
+        self.assertEqual(capsule_clearance(a, Capsules.none())[0], np.inf)
+
+    def test_sight_lines(self):
+        wall = Capsules(np.array([[1.0, -1, 0]]), np.array([[1.0, 1, 0]]),
+                        np.array([0.05]))
+        eye = np.zeros(3)
+        targets = np.array([[2.0, 0, 0], [2.0, 0, 1.0], [0.5, 0, 0]])
+        np.testing.assert_array_equal(sight_blocked(eye, targets, wall),
+                                      [True, False, False])
+        skip = np.array([[True], [False], [False]])
+        np.testing.assert_array_equal(
+            sight_blocked(eye, targets, wall, skip), [False, False, False])
+
+    def test_point_capsule_distances(self):
+        c = Capsules(np.array([[0.0, 0, 0]]), np.array([[0.0, 0, 1]]),
+                     np.array([0.1]))
+        d = point_capsule_distances(np.array([[0.3, 0, 0.5], [0, 0, 1.5]]), c)
+        np.testing.assert_allclose(d[:, 0], [0.2, 0.4])
+
+
+if __name__ == "__main__":
+    unittest.main()

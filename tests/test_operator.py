@@ -1,0 +1,130 @@
+"""The simulated operator: the phase timeline, human-like reaches, a
+consistent body, seeded randomness and the sequential-mode wait."""
+
+import dataclasses
+import unittest
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from cell.models import DEFAULT_DIRECTIVES, station_layout
+from cell.operator import (
+    HUMAN_PHASES,
+    OperatorConfig,
+    OperatorModel,
+    minimum_jerk,
+)
+from cell.scenario import TaskConfig
+from cell.sequencer import collaborative_zone
+from cell.skeleton import UPPER_BODY_BONES, UPPER_BODY_INDICES, JointType
+from cell.ur3_station import make_control_plant
+
+LAYOUT = station_layout(make_control_plant(DEFAULT_DIRECTIVES))
+ZONE = collaborative_zone(LAYOUT, TaskConfig())
+HANDS = [JointType.HandLeft, JointType.HandTipLeft, JointType.HandRight,
+         JointType.HandTipRight]
+
+
+def run_operator(config, duration, collaboration="responsive",
+                 occupied=lambda t: False, seed=0, step=1 / 60):
+    """Samples (t, phase vector, skeleton) of an operator alone."""
+    operator = OperatorModel(config, LAYOUT, collaboration, seed)
+    simulator = Simulator(operator)
+    context = simulator.get_mutable_context()
+    rows = []
+    for t in np.arange(0.0, duration, step):
+        operator.get_input_port().FixValue(context, [float(occupied(t))])
+        simulator.AdvanceTo(t)
+        rows.append((t, operator.GetOutputPort("phase").Eval(context).copy(),
+                     operator.GetOutputPort("skeleton").Eval(context)
+                     .positions))
+    return rows
+
+
+class TestOperator(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.config = OperatorConfig()
+        cls.rows = run_operator(cls.config, 115.0)
+
+    def test_phase_timeline_follows_the_scenario(self):
+        starts = {}
+        for t, phase, _ in self.rows:
+            key = (int(phase[0]), int(phase[1]))
+            starts.setdefault(key, phase[2])
+        expected = self.config.start_delay + np.concatenate(
+            [[0], np.cumsum(self.config.durations.as_array())])
+        for i, name in enumerate(HUMAN_PHASES):
+            # Phase starts are the nominal ends (no drift), to one 16 ms
+            # tick at the very first start.
+            self.assertAlmostEqual(starts[(0, i)], expected[i], delta=0.017,
+                                   msg=name)
+        self.assertAlmostEqual(starts[(1, 0)] - starts[(0, 0)],
+                               sum(self.config.durations.as_array()),
+                               places=6)
+
+    def test_reaches_are_minimum_jerk_at_the_configured_peak_speed(self):
+        t = np.array([r[0] for r in self.rows])
+        hand = np.array([r[2][JointType.HandRight] for r in self.rows])
+        speed = np.linalg.norm(np.diff(hand, axis=0), axis=1) / np.diff(t)
+        # Take A: the reach out from the work position.
+        reach = (t[1:] > 0.5) & (t[1:] < 1.2)
+        peak = np.max(speed[reach])
+        self.assertAlmostEqual(peak, self.config.peak_hand_speed, delta=0.06)
+        self.assertTrue(1.0 <= peak <= 1.6)
+        # The bell shape: the peak is at the middle of the reach.
+        moving = reach & (speed > 0.05)
+        times = t[1:][moving]
+        middle = (times[0] + times[-1]) / 2
+        self.assertAlmostEqual(t[1:][reach][np.argmax(speed[reach])], middle,
+                               delta=0.04)
+        self.assertAlmostEqual(minimum_jerk(0.0, 1.0, 0.5), 0.5)
+
+    def test_the_body_keeps_its_bone_lengths(self):
+        lengths = np.array([[np.linalg.norm(p[UPPER_BODY_INDICES[a]] -
+                                            p[UPPER_BODY_INDICES[b]])
+                             for a, b in UPPER_BODY_BONES]
+                            for _, _, p in self.rows[::20]])
+        np.testing.assert_allclose(lengths.std(axis=0), 0.0, atol=1e-9)
+        upper_arm = UPPER_BODY_BONES.index((10, 11))
+        self.assertAlmostEqual(lengths[0, upper_arm], 0.186 * 1.75)
+
+    def test_takes_reach_into_the_zone_and_lean_the_torso(self):
+        in_zone = {}
+        for t, phase, p in self.rows:
+            if ZONE.contains(p[HANDS]).any():
+                in_zone.setdefault(HUMAN_PHASES[int(phase[1])], 0)
+                in_zone[HUMAN_PHASES[int(phase[1])]] += 1
+        self.assertEqual(set(in_zone), {"take_A", "take_B", "take_C"})
+        leans = [p[JointType.SpineShoulder][0] for _, phase, p in self.rows
+                 if int(phase[1]) == 2]
+        rest = self.rows[0][2][JointType.SpineShoulder][0]
+        self.assertLess(min(leans), rest - 0.1)   # leans toward the robot
+
+    def test_seeded_randomness(self):
+        config = dataclasses.replace(self.config, duration_jitter=0.05,
+                                     target_jitter=0.01, stature_jitter=0.05)
+        a = run_operator(config, 4.0, seed=3, step=0.25)
+        b = run_operator(config, 4.0, seed=3, step=0.25)
+        c = run_operator(config, 4.0, seed=4, step=0.25)
+        np.testing.assert_array_equal(a[-1][2], b[-1][2])
+        self.assertFalse(np.allclose(a[-1][2], c[-1][2]))
+
+    def test_sequential_operator_waits_while_the_zone_is_occupied(self):
+        occupied = lambda t: t < 20.0 or 30.0 <= t < 60.0  # noqa: E731
+        rows = run_operator(self.config, 70.0, "sequential", occupied)
+        for t, phase, p in rows:
+            if occupied(t):
+                self.assertFalse(ZONE.contains(p[HANDS]).any(),
+                                 f"hand in the occupied zone at {t:.2f} s")
+        takes = [(t, phase) for t, phase, _ in rows
+                 if int(phase[1]) == 0 and phase[3] == 0]
+        self.assertAlmostEqual(takes[0][0], 20.0, delta=0.02)
+        # Take B (due at 34.5 s) waits for the second occupation to end.
+        take_b = next(t for t, phase, _ in rows
+                      if int(phase[1]) == 2 and phase[3] == 0)
+        self.assertGreaterEqual(take_b, 60.0)
+
+
+if __name__ == "__main__":
+    unittest.main()
