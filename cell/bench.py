@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
+from scipy.spatial import cKDTree
 
 from cell.controller import CONTROL_PERIOD, PotentialFieldController
 from cell.diagram import build_cell
@@ -112,6 +113,19 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
                              lambda i: controller.compute(
                                  fused.stamp, fused, configurations[i],
                                  np.zeros(6), reference), repeats)))))
+
+    # The paper's knnsearch for 9 points against 15 joints: a vectorized
+    # search (what the controller uses) against SciPy's k-d tree.
+    points = kinematics.evaluate(q_home).points
+
+    def vectorized(i):
+        d = np.linalg.norm(points[:, None] - fused.positions[None], axis=2)
+        return np.argmin(d, axis=1)
+    rows.append(dict(name="nearest joints, vectorized (9 x 15)", **dict(
+        zip(("median_us", "p99_us"), _time_calls(vectorized, repeats)))))
+    rows.append(dict(name="nearest joints, SciPy k-d tree", **dict(
+        zip(("median_us", "p99_us"), _time_calls(
+            lambda i: cKDTree(fused.positions).query(points), repeats)))))
 
     station = make_ur3_station(scenario.robot, directives, q_home)
 

@@ -18,8 +18,9 @@ PAPER = {"responsive": 112.0, "sequential": 138.0, "saving": 18.0}
 
 
 class Progress:
-    """A one-line progress bar on stderr (a plain line per 10 % when stderr
-    is not a terminal, so logs stay readable)."""
+    """A one-line progress bar on stderr (when stderr is not a terminal, a
+    plain line every 10 simulated seconds and at each finished cycle, so
+    logs stay readable)."""
 
     def __init__(self, label, quiet=False, stream=sys.stderr):
         self._label = label
@@ -27,7 +28,7 @@ class Progress:
         self._stream = stream
         self._tty = stream.isatty()
         self._start = time.perf_counter()
-        self._last_step = -1
+        self._last = None
 
     def __call__(self, sim_time, done, wanted):
         if self._quiet:
@@ -41,8 +42,8 @@ class Progress:
         if self._tty:
             self._stream.write("\r" + line)
             self._stream.flush()
-        elif int(sim_time // 10) != self._last_step:
-            self._last_step = int(sim_time // 10)
+        elif (int(sim_time // 10), done) != self._last:
+            self._last = (int(sim_time // 10), done)
             self._stream.write(line + "\n")
 
     def close(self):

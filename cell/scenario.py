@@ -120,6 +120,52 @@ def validate(scenario, path="<scenario>"):
         fail("task.lag_start", "must be below task.lag_stop")
 
 
+def _explain(path, error):
+    """Drake's loader does not always say which field is wrong; find it by
+    walking the raw YAML against the schema."""
+    try:
+        data = safe_load(Path(path).read_text())
+    except Exception as e:
+        return f"not valid YAML: {e}"
+    problem = _first_problem(Scenario, data, "")
+    return problem or str(error)
+
+
+def _first_problem(schema, data, where):
+    """The first field of `data` that does not fit `schema`, or None."""
+    if dataclasses.is_dataclass(schema):
+        if not isinstance(data, dict):
+            return f"{where or 'the file'}: expected a mapping of fields"
+        fields = {f.name: f.type for f in dataclasses.fields(schema)}
+        for key, value in data.items():
+            name = f"{where}.{key}" if where else str(key)
+            if key not in fields:
+                return f"unknown field {name!r}"
+            problem = _first_problem(fields[key], value, name)
+            if problem:
+                return problem
+        return None
+    origin = getattr(schema, "__origin__", None)
+    if origin is list:
+        if not isinstance(data, list):
+            return f"{where}: expected a list, got {data!r}"
+        (item,) = schema.__args__
+        for i, value in enumerate(data):
+            problem = _first_problem(item, value, f"{where}[{i}]")
+            if problem:
+                return problem
+        return None
+    if schema is float and (isinstance(data, bool) or
+                            not isinstance(data, (int, float))):
+        return f"{where}: expected a number, got {data!r}"
+    if schema is int and (isinstance(data, bool) or
+                          not isinstance(data, int)):
+        return f"{where}: expected an integer, got {data!r}"
+    if schema is str and not isinstance(data, str):
+        return f"{where}: expected text, got {data!r}"
+    return None
+
+
 def load_scenario(path, overrides=()):
     """Loads and validates a scenario file; `overrides` are
     "dotted.field=value" strings (value in YAML). Raises CellInputError
@@ -131,8 +177,8 @@ def load_scenario(path, overrides=()):
         scenario = yaml_load_typed(schema=Scenario, filename=str(path),
                                    defaults=Scenario())
     except Exception as e:  # yaml_load_typed raises several types.
-        raise CellInputError(path, f"cannot load the scenario: {e}") \
-            from None
+        raise CellInputError(path, f"cannot load the scenario: "
+                             f"{_explain(path, e)}") from None
     scenario.source = str(path.resolve())
     for override in overrides:
         scenario = apply_override(scenario, override, path)

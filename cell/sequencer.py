@@ -238,8 +238,11 @@ class TaskSequencer(LeafSystem):
         return self._plan[op][int(x[2])]
 
     def _in_zone(self, x):
+        """The robot occupies the zone: on an in-zone segment, and not
+        still waiting at the gate before it."""
         segment = self._segment(x)
-        return bool(x[6]) and segment is not None and segment.in_zone
+        return (bool(x[6]) and not x[7] and segment is not None and
+                segment.in_zone)
 
     def reference_position(self, x):
         """Where the planned path puts the TCP for state x."""
@@ -324,8 +327,9 @@ class TaskSequencer(LeafSystem):
         remaining = segment.length - x[3]
         target = min(segment.speed * scale,
                      math.sqrt(2 * config.acceleration * max(remaining, 0)))
-        step = config.acceleration * h
-        x[4] = float(np.clip(target, x[4] - step, x[4] + step))
+        # Speed up at the path acceleration; slow down at once, so that the
+        # reference never runs on ahead of a robot that is held back.
+        x[4] = min(target, x[4] + config.acceleration * h)
         x[3] = min(x[3] + x[4] * h, segment.length)
         if remaining <= 1e-6:
             x[3] = segment.length

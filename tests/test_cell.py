@@ -1,0 +1,148 @@
+"""The whole cell against the paper (§4): cycle times, the sequential
+waits, the Figure 9/10 evasion, no contact, determinism, and the committed
+system graphs."""
+
+from pathlib import Path
+import unittest
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from cell.diagram import build_cell
+from cell.graph import system_graph
+from cell.monitor import COLUMNS
+from cell.operator import HUMAN_PHASES
+from cell.scenario import load_scenario
+from cell.sequencer import ROBOT_OPERATIONS
+from cell.simulation import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+C = {name: i for i, name in enumerate(COLUMNS)}
+TAKE_B = HUMAN_PHASES.index("take_B")
+PLACE_A = ROBOT_OPERATIONS.index("place_a_A")
+
+
+class TestPaperCell(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.runs = {}
+        for mode in ("responsive", "sequential"):
+            scenario = load_scenario(ROOT / "diagrams" / f"{mode}.yaml")
+            run = simulate(scenario, cycles=1)
+            cls.runs[mode] = (scenario, run.summary,
+                              run.cell.monitor.log(run.context).array())
+            cls.layout = run.cell.layout
+        r, s = (cls.runs[m][1] for m in ("responsive", "sequential"))
+        print(f"\n  responsive {r.mean_cycle_time:.1f} s, sequential "
+              f"{s.mean_cycle_time:.1f} s, waits "
+              f"{s.cycles[0]['human_waits']}, RTF "
+              f"{r.real_time_factor:.2f} / {s.real_time_factor:.2f}")
+
+    def test_responsive_cycle_time(self):
+        summary = self.runs["responsive"][1]
+        self.assertEqual(len(summary.cycles), 1)
+        self.assertAlmostEqual(summary.mean_cycle_time, 112.0,
+                               delta=0.05 * 112)
+
+    def test_sequential_cycle_time_and_its_waits(self):
+        summary = self.runs["sequential"][1]
+        self.assertAlmostEqual(summary.mean_cycle_time, 138.0,
+                               delta=0.05 * 138)
+        waits = summary.cycles[0]["human_waits"]
+        self.assertEqual(set(waits), {"take_B", "take_C"})
+        self.assertAlmostEqual(waits["take_B"], 23.0, delta=3.0)
+        self.assertAlmostEqual(waits["take_C"], 3.0, delta=2.0)
+        responsive = self.runs["responsive"][1].cycles[0]["human_waits"]
+        self.assertEqual(responsive, {})
+
+    def test_saving(self):
+        r = self.runs["responsive"][1].mean_cycle_time
+        s = self.runs["sequential"][1].mean_cycle_time
+        self.assertAlmostEqual(100 * (s - r) / s, 18.0, delta=3.0)
+
+    def test_figure_9_evasion_near_p_B(self):
+        scenario, summary, data = self.runs["responsive"]
+        t = data[:, C["time"]]
+        take_b = (data[:, C["human_phase"]] == TAKE_B) & \
+            (data[:, C["human_cycle"]] == 0)
+        placing = data[:, C["robot_operation"]] == PLACE_A
+        overlap = take_b & placing
+        self.assertGreater(overlap.sum(), 0, "take B while placing a->A")
+        window = placing & (t > t[take_b][0] - 1) & (t < t[take_b][-1] + 2)
+        deviation = data[:, C["path_deviation"]]
+        peak = np.flatnonzero(window)[np.argmax(deviation[window])]
+        tcp = data[peak, C["tcp_x"]:C["tcp_z"] + 1]
+        repulsive = data[peak, C["rep_tcp_x"]:C["rep_tcp_z"] + 1]
+        print(f"\n  Figure 10: largest deviation {deviation[peak] * 1e3:.1f} "
+              f"mm at t = {t[peak]:.2f} s, TCP {np.round(tcp, 3)}, "
+              f"repulsive {np.round(repulsive, 3)} m/s")
+        self.assertGreater(deviation[peak], 0.005)
+        p_B = self.layout.slots["B"]
+        self.assertLess(abs(tcp[1] - p_B[1]), 0.08)        # near p_B
+        self.assertLess(tcp[0], p_B[0])                    # bent backwards
+        self.assertLess(repulsive[0], 0.0)                 # away from hand
+        self.assertGreater(np.linalg.norm(repulsive), 0.02)
+        # Then back on the planned path: it reaches p_A and descends there
+        # (segment 4 of place a->A starts at p_A).
+        descent = np.flatnonzero(placing & (t > t[peak]) &
+                                 (data[:, C["robot_segment"]] == 4))
+        self.assertGreater(len(descent), 0)
+        first = descent[0]
+        p_A = np.array([*self.layout.slots["A"][:2],
+                        scenario.task.path_height])
+        tcp = data[first, C["tcp_x"]:C["tcp_z"] + 1]
+        self.assertLess(deviation[first], 0.003)
+        self.assertLess(np.linalg.norm(tcp - p_A), 0.02)
+
+    def test_no_contact(self):
+        for mode, (scenario, summary, data) in self.runs.items():
+            self.assertGreater(summary.min_clearance, 0.0, mode)
+            moving = data[:, C["stopped"]] == 0
+            d = data[moving, C["min_distance"]]
+            self.assertGreaterEqual(d[np.isfinite(d)].min(),
+                                    scenario.avoidance.rho_min, mode)
+            self.assertEqual(summary.fail_closed_stops, 0, mode)
+
+
+class TestDeterminism(unittest.TestCase):
+    def run_for(self, seconds, seed):
+        scenario = load_scenario(ROOT / "diagrams" / "responsive.yaml",
+                                 [f"seed={seed}"])
+        cell = build_cell(scenario)
+        simulator = Simulator(cell.diagram)
+        context = simulator.get_mutable_context()
+        cell.initialize(context)
+        simulator.AdvanceTo(seconds)
+        fused = cell.fusion.GetOutputPort("fused").Eval(
+            cell.fusion.GetMyContextFromRoot(context))
+        return cell.monitor.log(context).array(), fused.positions
+
+    def test_same_seed_same_run(self):
+        a_log, a_fused = self.run_for(6.0, 5)
+        b_log, b_fused = self.run_for(6.0, 5)
+        c_log, c_fused = self.run_for(6.0, 6)
+        np.testing.assert_array_equal(a_log, b_log)
+        np.testing.assert_array_equal(a_fused, b_fused)
+        self.assertFalse(np.array_equal(a_fused, c_fused))
+
+
+class TestSystemGraphs(unittest.TestCase):
+    def test_committed_graphs_are_current(self):
+        for mode in ("responsive", "sequential"):
+            scenario = load_scenario(ROOT / "diagrams" / f"{mode}.yaml")
+            committed = (ROOT / "diagrams" / f"{mode}.dot").read_text()
+            self.assertEqual(
+                committed, system_graph(build_cell(scenario).diagram),
+                f"diagrams/{mode}.dot is stale: run `hrc-cell graph "
+                f"diagrams/{mode}.yaml`")
+
+    def test_graph_has_the_paper_components(self):
+        scenario = load_scenario(ROOT / "diagrams" / "responsive.yaml")
+        dot = system_graph(build_cell(scenario).diagram)
+        for name in ("operator", "kinect_master", "kinect_slave", "fusion",
+                     "avoidance", "ur3_station", "task", "monitor"):
+            self.assertIn(f"name={name}", dot)
+
+
+if __name__ == "__main__":
+    unittest.main()

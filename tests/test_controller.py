@@ -1,0 +1,223 @@
+"""The potential-field controller: equation (1) at the paper's values, a
+hand-computed equation (4), straight paths, evasion, the protective stop,
+singularities, and failing closed."""
+
+import math
+import unittest
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from cell.controller import (
+    CONTROL_PERIOD,
+    AvoidanceConfig,
+    PotentialFieldController,
+    StopReason,
+    make_reference,
+    repulsive_speed,
+)
+from cell.kinematics import VELOCITY_LIMITS, ArmKinematics, solve_tcp_ik
+from cell.models import DEFAULT_DIRECTIVES
+from cell.sequencer import tool_down
+from cell.skeleton import FusedSkeleton
+from cell.ur3_station import make_control_plant
+from tests.control_rig import closed_loop, line_distance, skeleton_with_hand
+
+START, END = [0.3, -0.12, 0.3], [0.3, 0.12, 0.3]
+
+
+class TestRepulsiveSpeed(unittest.TestCase):
+    def test_equation_1_at_the_paper_values(self):
+        rho = 0.4
+        np.testing.assert_allclose(
+            repulsive_speed(np.array([0.0, rho / 2, rho])),
+            [0.2980, 0.1500, 0.0020], atol=5e-5)
+        self.assertLess(repulsive_speed(2 * rho), 1e-5)
+        # The closed form, anywhere.
+        d = 0.123
+        self.assertAlmostEqual(
+            repulsive_speed(d, 0.25, 0.5, 7.0),
+            0.25 / (1 + math.exp((2 * d / 0.5 - 1) * 7.0)))
+        self.assertLess(repulsive_speed(1e6), 1e-300)   # no overflow
+
+
+class TestOneUpdate(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.plant = make_control_plant(DEFAULT_DIRECTIVES)
+        cls.kinematics = ArmKinematics(cls.plant)
+        cls.q = solve_tcp_ik(cls.kinematics,
+                             RigidTransform(tool_down(), [0.3, 0.0, 0.3]))
+
+    def controller(self, **changes):
+        return PotentialFieldController(AvoidanceConfig(**changes),
+                                        self.plant)
+
+    def test_equation_4_by_hand(self):
+        """All 15 joints at one point P: each cluster's nearest point and
+        its d_i, then qdot = J^+ (v_rep,5 + v_task + K e) + sum_i
+        J_part,i^+ v_rep,i with Jacobians taken by finite differences."""
+        P = np.array([0.55, 0.05, 0.42])
+        fused = FusedSkeleton(np.tile(P, (15, 1)), np.ones(15), 0.0, True, 2)
+        X = self.kinematics.evaluate(self.q).X_WT
+        v_task = np.array([0.0, 0.05, 0.0, 0.0, 0.0, 0.0])
+        # Exact pseudo-inverses: no damping above a 1e-3 singular value.
+        out = self.controller(singular_threshold=1e-3).compute(
+            0.0, fused, self.q, np.zeros(6), make_reference(X, v_task))
+        # Independent computation.
+        h = 1e-6
+
+        def points(q):
+            return self.kinematics.evaluate(q).points
+
+        def tcp(q):
+            return self.kinematics.evaluate(q).X_WT.translation()
+        J_points = np.stack([(points(self.q + h * e) - points(self.q - h * e))
+                             / (2 * h) for e in np.eye(6)], axis=-1)
+        p = points(self.q)
+        clusters = [[0, 1, 2], [3, 4, 5], [6], [7], [8]]
+        counts = [2, 3, 4, 6, 6]
+        v_rep = []
+        chosen = []
+        for members in clusters:
+            d = np.linalg.norm(p[members] - P, axis=1)
+            i = members[int(np.argmin(d))]
+            chosen.append(i)
+            dist = np.linalg.norm(p[i] - P)
+            V = 0.3 / (1 + math.exp((2 * dist / 0.4 - 1) * 5))
+            v_rep.append(V * (p[i] - P) / dist)
+        # Geometric TCP Jacobian: translation by finite differences; the
+        # angular part of a revolute chain from the analytic kinematics.
+        J = self.kinematics.evaluate(self.q).tcp_jacobian.copy()
+        J[:3] = np.stack([(tcp(self.q + h * e) - tcp(self.q - h * e)) / (2*h)
+                          for e in np.eye(6)], axis=1)
+        v_res = v_task.copy()
+        v_res[:3] += v_rep[4]
+        expected = np.linalg.pinv(J) @ v_res
+        for c in range(4):
+            k = counts[c]
+            expected[:k] += np.linalg.pinv(J_points[chosen[c]][:, :k]) @ \
+                v_rep[c]
+        np.testing.assert_array_equal(out.cluster_points, chosen)
+        np.testing.assert_allclose(out.repulsive, v_rep, atol=1e-12)
+        np.testing.assert_allclose(out.qdot, expected, rtol=1e-5, atol=1e-7)
+        self.assertFalse(out.stopped)
+
+    def test_commands_stay_within_limits_near_a_singularity(self):
+        # Wrist singularity: q5 = 0 aligns the wrist-1 and wrist-3 axes.
+        q = self.q.copy()
+        q[4] = 1e-4
+        result = self.kinematics.evaluate(q)
+        v_task = np.array([0.05, 0.05, 0.0, 0.3, 0.0, 0.0])
+        far = skeleton_with_hand(None, 0.0)
+        out = self.controller().compute(
+            0.0, far, q, np.zeros(6), make_reference(result.X_WT, v_task))
+        # The undamped inverse would ask for far more than the joints have.
+        undamped = np.linalg.pinv(result.tcp_jacobian) @ v_task
+        print(f"\n  near the wrist singularity: undamped "
+              f"{np.max(np.abs(undamped) / VELOCITY_LIMITS):.0f}x the limit, "
+              f"commanded {np.max(np.abs(out.qdot) / VELOCITY_LIMITS):.2f}x")
+        self.assertGreater(np.max(np.abs(undamped) / VELOCITY_LIMITS), 10)
+        self.assertTrue(np.all(np.isfinite(out.qdot)))
+        self.assertTrue(np.all(np.abs(out.qdot) <= VELOCITY_LIMITS + 1e-12))
+
+    def test_fails_closed(self):
+        controller = self.controller()
+        X = self.kinematics.evaluate(self.q).X_WT
+        reference = make_reference(X, np.array([0.05, 0, 0, 0, 0, 0]))
+        fresh = skeleton_with_hand(None, 1.0)
+        cases = [
+            (FusedSkeleton.invalid(), self.q, StopReason.SKELETON_INVALID),
+            (fresh, self.q, StopReason.SKELETON_STALE),
+            (skeleton_with_hand(None, 10.0), np.full(6, np.nan),
+             StopReason.BAD_ROBOT_STATE),
+        ]
+        for fused, q, reason in cases:
+            out = controller.compute(10.0, fused, q, np.zeros(6), reference)
+            self.assertTrue(out.stopped)
+            self.assertEqual(out.reason, reason)
+            np.testing.assert_array_equal(out.qdot, 0.0)
+        moving = controller.compute(10.0, skeleton_with_hand(None, 9.9),
+                                    self.q, np.zeros(6), reference)
+        self.assertFalse(moving.stopped)
+
+    def test_stop_has_hysteresis(self):
+        controller = self.controller(rho_min=0.15, resume_hysteresis=0.03)
+        p_tcp = self.kinematics.evaluate(self.q).X_WT.translation()
+        X = self.kinematics.evaluate(self.q).X_WT
+        reference = make_reference(X)
+
+        def at(distance, stopped):
+            hand = p_tcp + [0.0, 0.0, -distance]
+            return controller.compute(0.0, skeleton_with_hand(hand, 0.0),
+                                      self.q, np.zeros(6), reference,
+                                      stopped=stopped).stopped
+        self.assertTrue(at(0.14, stopped=False))
+        self.assertFalse(at(0.16, stopped=False))
+        self.assertTrue(at(0.17, stopped=True))     # within the hysteresis
+        self.assertFalse(at(0.19, stopped=True))
+
+
+class TestClosedLoop(unittest.TestCase):
+    def test_straight_path_without_a_human(self):
+        run = closed_loop(START, END, 0.05, lambda t: None, 6.0)
+        deviation = line_distance(run["tcp"], START, END)
+        print(f"\n  straight path: max deviation {deviation.max() * 1e3:.2f}"
+              f" mm, final error "
+              f"{np.linalg.norm(run['tcp'][-1] - END) * 1e3:.2f} mm")
+        self.assertLess(deviation.max(), 2e-3)
+        self.assertLess(np.linalg.norm(run["tcp"][-1] - END), 2e-3)
+        # The command changes only at the 62.5 Hz updates.
+        changes = np.flatnonzero(np.any(np.diff(run["command"], axis=0) != 0,
+                                        axis=1)) + 1
+        self.assertGreater(len(changes), 100)
+        np.testing.assert_allclose(
+            np.remainder(run["t"][changes] - 1e-9, CONTROL_PERIOD),
+            CONTROL_PERIOD, atol=2e-3)
+
+    def test_hand_beside_the_path_bends_it_away_then_it_rejoins(self):
+        # The hand 0.2 m in front of the path (+x, the operator's side)
+        # from 1.5 s to 3.0 s, while the TCP passes y = 0 at 2.4 s.
+        hand = np.array([0.5, 0.0, 0.28])
+        run = closed_loop(START, END, 0.05,
+                          lambda t: hand if 1.5 <= t < 3.0 else None, 8.0)
+        deviation = line_distance(run["tcp"], START, END)
+        peak = int(np.argmax(deviation))
+        print(f"\n  hand beside the path: deviation {deviation[peak] * 1e3:.1f}"
+              f" mm at t = {run['t'][peak]:.2f} s, "
+              f"{deviation[-1] * 1e3:.2f} mm at the end")
+        self.assertGreater(deviation[peak], 0.01)
+        self.assertTrue(1.5 <= run["t"][peak] <= 3.3)
+        offset = run["tcp"][peak] - [0.3, run["tcp"][peak][1], 0.3]
+        self.assertLess(offset[0], -0.005)     # away from the hand (-x)
+        while_near = (run["t"] > 1.6) & (run["t"] < 3.0)
+        self.assertTrue(np.all(run["repulsive"][while_near, 0] < 0))
+        self.assertEqual(run["stopped"].max(), 0.0)
+        self.assertLess(deviation[-1], 2e-3)   # back on the path
+        self.assertLess(np.linalg.norm(run["tcp"][-1] - END), 3e-3)
+
+    def test_hand_on_the_path_stops_the_robot_until_it_withdraws(self):
+        config = AvoidanceConfig()
+        hand = np.array([0.3, 0.08, 0.24])   # 0.21 m ahead of the TCP
+        run = closed_loop(START, END, 0.05,
+                          lambda t: hand if t < 6.0 else None, 10.0, config)
+        moving = np.any(run["command"] != 0, axis=1)
+        closest_moving = run["min_distance"][moving].min()
+        stopped_for = run["stopped"].sum() * 0.016
+        print(f"\n  hand on the path: stopped {stopped_for:.1f} s, closest "
+              f"control point while moving "
+              f"{closest_moving:.3f} m (rho_min {config.rho_min} m)")
+        self.assertGreater(run["stopped"].sum(), 10)
+        self.assertGreaterEqual(closest_moving, config.rho_min)
+        # Released only beyond rho_min + hysteresis, once the hand left.
+        releases = np.flatnonzero(np.diff(run["stopped"]) < 0) + 1
+        self.assertTrue(len(releases) >= 1)
+        for i in releases:
+            self.assertGreater(run["min_distance"][i],
+                               config.rho_min + config.resume_hysteresis)
+        self.assertEqual(run["stopped"][-1], 0.0)
+        self.assertLess(np.linalg.norm(run["tcp"][-1] - END), 3e-3)
+
+
+if __name__ == "__main__":
+    unittest.main()

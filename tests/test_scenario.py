@@ -1,0 +1,103 @@
+"""Scenario files: the committed ones load, and a broken file gets one
+clear error that names the file and the field."""
+
+from pathlib import Path
+import tempfile
+import unittest
+
+from cell.errors import CellInputError
+from cell.scenario import apply_override, load_scenario, sensor_extrinsics
+
+ROOT = Path(__file__).resolve().parents[1]
+RESPONSIVE = ROOT / "diagrams" / "responsive.yaml"
+
+
+def write(text):
+    f = tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False)
+    f.write(text)
+    f.close()
+    return f.name
+
+
+class TestScenarioFiles(unittest.TestCase):
+    def test_committed_scenarios_load_with_the_paper_values(self):
+        for name, mode in (("responsive", "responsive"),
+                           ("sequential", "sequential")):
+            scenario = load_scenario(ROOT / "diagrams" / f"{name}.yaml")
+            self.assertEqual(scenario.collaboration, mode)
+            self.assertEqual((scenario.avoidance.v_max, scenario.avoidance.rho,
+                              scenario.avoidance.alpha), (0.3, 0.4, 5.0))
+            self.assertEqual(scenario.task.path_height, 0.3)
+            self.assertEqual(len(scenario.kinects), 2)
+            for kinect in scenario.kinects:
+                chest = [*scenario.operator.position, 0.25]
+                distance = sum((a - b) ** 2 for a, b in
+                               zip(kinect.position, chest)) ** 0.5
+                self.assertAlmostEqual(distance, 1.5, delta=0.01)
+
+    def test_the_two_files_differ_only_in_the_mode(self):
+        a = (ROOT / "diagrams" / "responsive.yaml").read_text().splitlines()
+        b = (ROOT / "diagrams" / "sequential.yaml").read_text().splitlines()
+        changed = [y for x, y in zip(a, b) if x != y]
+        self.assertTrue(all(not line.startswith(
+            ("robot", "operator", "kinects", "fusion", "avoidance", "task",
+             "  ", "- ")) for line in changed), changed)
+
+    def test_unknown_field_names_file_and_field(self):
+        path = write("name: x\navoidance:\n  rhoo: 0.4\n")
+        with self.assertRaises(CellInputError) as caught:
+            load_scenario(path)
+        self.assertIn(path, str(caught.exception))
+        self.assertIn("rhoo", str(caught.exception))
+
+    def test_wrong_type_and_bad_values(self):
+        cases = {
+            "avoidance:\n  rho: far\n": "rho",
+            "collaboration: parallel\n": "collaboration",
+            "kinects:\n- name: only\n": "kinects",
+            "avoidance:\n  rho_min: 0.5\n": "rho_min",
+            "operator:\n  durations:\n    glue_A: -1\n": "glue_A",
+            "task:\n  zone_speed: 0.1\n": "zone_speed",
+            "robot: [1, 2\n": "",
+        }
+        for text, field in cases.items():
+            path = write(text)
+            with self.assertRaises(CellInputError, msg=text) as caught:
+                load_scenario(path)
+            self.assertIn(path, str(caught.exception))
+            self.assertIn(field, str(caught.exception))
+
+    def test_missing_file(self):
+        with self.assertRaises(CellInputError) as caught:
+            load_scenario("/no/such/scenario.yaml")
+        self.assertIn("not found", str(caught.exception))
+
+    def test_overrides(self):
+        scenario = load_scenario(RESPONSIVE, ["avoidance.rho_min=0.12",
+                                              "seed=7",
+                                              "operator.position=[0.9, 0]"])
+        self.assertEqual(scenario.avoidance.rho_min, 0.12)
+        self.assertEqual(scenario.seed, 7)
+        self.assertEqual(scenario.operator.position, [0.9, 0.0])
+        self.assertEqual(scenario.avoidance.rho, 0.4)     # untouched
+        with self.assertRaises(CellInputError):
+            apply_override(scenario, "avoidance.nothing=1")
+        with self.assertRaises(CellInputError):
+            apply_override(scenario, "no equals sign")
+
+    def test_extrinsics_file_errors(self):
+        scenario = load_scenario(RESPONSIVE, [
+            "fusion.extrinsics_file=/no/such/extrinsics.yaml"])
+        with self.assertRaises(CellInputError) as caught:
+            sensor_extrinsics(scenario)
+        self.assertIn("hrc-cell calibrate", str(caught.exception))
+        path = write("sensors:\n- name: master\n  translation: [0, 0, 1]\n")
+        scenario = load_scenario(RESPONSIVE, [
+            f"fusion.extrinsics_file={path}"])
+        with self.assertRaises(CellInputError) as caught:
+            sensor_extrinsics(scenario)
+        self.assertIn("slave", str(caught.exception))
+
+
+if __name__ == "__main__":
+    unittest.main()
