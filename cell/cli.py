@@ -95,19 +95,51 @@ def _load(path, args):
     return load_scenario(path, overrides)
 
 
-def _run(scenario, quiet):
+def _run(scenario, quiet, **options):
     from cell.simulation import simulate
     progress = Progress(scenario.name, quiet)
     try:
-        return simulate(scenario, progress=progress)
+        return simulate(scenario, progress=progress, **options)
     finally:
         progress.close()
 
 
+def _log_path(args, scenario):
+    """Where --log writes: the given file, or runs/NAME-seedS-TIME.mcap."""
+    if args.log is None:
+        return None
+    if args.log != "auto":
+        return Path(args.log)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path = ROOT / "runs" / f"{scenario.name}-seed{scenario.seed}-{stamp}.mcap"
+    path.parent.mkdir(exist_ok=True)
+    return path
+
+
+def _meshcat(args):
+    if not (args.meshcat or args.html):
+        return None
+    from pydrake.geometry import Meshcat, MeshcatParams
+    meshcat = Meshcat(MeshcatParams(port=args.meshcat_port))
+    if args.meshcat:
+        print(f"Meshcat: open {meshcat.web_url()} in a browser",
+              file=sys.stderr)
+    return meshcat
+
+
 def command_simulate(args):
     scenario = _load(args.scenario, args)
-    run = _run(scenario, args.quiet)
+    log = _log_path(args, scenario)
+    if log:
+        print(f"logging to {log}", file=sys.stderr)
+    run = _run(scenario, args.quiet, log_path=log, meshcat=_meshcat(args),
+               html_path=args.html, realtime=args.meshcat,
+               duration=args.duration)
     print(format_summary(run.summary))
+    if log:
+        print(f"\nMCAP log (open it in Foxglove): {log}")
+    if args.html:
+        print(f"HTML replay (opens offline in a browser): {args.html}")
     if args.json:
         Path(args.json).write_text(json.dumps(run.summary.to_dict(),
                                               indent=2) + "\n")
@@ -183,6 +215,58 @@ def command_calibrate(args):
     return 0
 
 
+def command_plot(args):
+    from cell.plots import (
+        plot_distances,
+        plot_repulsive_speed,
+        plot_tcp_path,
+        plot_workflow,
+    )
+    from cell.replay import load_recording, replay_scenario
+    logs, scenario = {}, None
+    for path in args.logs:
+        recording = load_recording(path)
+        scenario = replay_scenario(recording, path)
+        logs[f"{scenario.name} ({Path(path).name})"] = recording.messages
+    first = next(iter(logs.values()))
+    out = Path(args.out)
+    written = plot_repulsive_speed(scenario.avoidance, out)
+    try:
+        written += plot_tcp_path(first, out, args.operation)
+    except ValueError as e:   # a log too short for that operation
+        print(f"hrc-cell: Figure 10 skipped: {e}", file=sys.stderr)
+    written += plot_workflow(logs, out)
+    written += plot_distances(first, scenario.avoidance, out)
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+def command_replay(args):
+    from cell.replay import compare_tcp, load_recording, replay_scenario
+    from cell.scenario import load_scenario
+    recording = load_recording(args.log_file)
+    scenario = (load_scenario(args.scenario) if args.scenario
+                else replay_scenario(recording, args.log_file))
+    run = _run(scenario, args.quiet, recording=recording,
+               duration=recording.duration, log_path=args.log,
+               cycles=scenario.cycles)
+    print(f"replayed {recording.duration:.1f} s of body frames from "
+          f"{args.log_file}")
+    print(format_summary(run.summary))
+    comparison = compare_tcp(recording, run.cell.monitor.log(run.context))
+    if comparison:
+        print(f"TCP path against the recording: largest difference "
+              f"{comparison['max'] * 1000:.3f} mm, RMS "
+              f"{comparison['rms'] * 1000:.3f} mm over "
+              f"{comparison['samples']} control instants")
+    if args.json:
+        Path(args.json).write_text(json.dumps(
+            {"summary": run.summary.to_dict(), "tcp_vs_recording":
+             comparison}, indent=2) + "\n")
+    return 0
+
+
 def command_bench(args):
     from cell.bench import format_table, machine, run_benchmarks
     scenario = _load(args.scenario, args)
@@ -227,6 +311,17 @@ def make_parser():
                    "as JSON")
     p.add_argument("--records", metavar="FILE.csv", help="also write the "
                    "monitor's records (phases, distances, TCP) as CSV")
+    p.add_argument("--log", nargs="?", const="auto", metavar="FILE.mcap",
+                   help="record an MCAP log for Foxglove (default file: "
+                        "runs/NAME-seedS-TIME.mcap)")
+    p.add_argument("--meshcat", action="store_true",
+                   help="show the run live in Meshcat, at real-time speed")
+    p.add_argument("--meshcat-port", type=int, default=0,
+                   help="Meshcat's port (default: any free one)")
+    p.add_argument("--html", metavar="FILE.html",
+                   help="write a self-contained HTML replay of the run")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="stop after S simulated seconds")
     p.set_defaults(run=command_simulate)
 
     p = commands.add_parser(
@@ -264,6 +359,38 @@ def make_parser():
                    help="seconds of calibration motion (default 20)")
     scenario_options(p, cycles=False)
     p.set_defaults(run=command_calibrate)
+
+    p = commands.add_parser(
+        "plot", help="the paper's figures from MCAP logs",
+        description="Draws Figure 7 (repulsive speed), Figure 10 (planned "
+                    "and actual TCP path with repulsive vectors, from the "
+                    "first log), Figure 11 (the workflow Gantt chart of "
+                    "every log given, e.g. a responsive and a sequential "
+                    "run) and distance/clearance over time, as PNG and "
+                    "SVG.")
+    p.add_argument("logs", nargs="+", metavar="LOG.mcap")
+    p.add_argument("--out", default="plots", metavar="DIR",
+                   help="output folder (default: plots)")
+    p.add_argument("--operation", default="place_a_A",
+                   help="the robot operation of Figure 10")
+    p.set_defaults(run=command_plot)
+
+    p = commands.add_parser(
+        "replay", help="drive the robot with the skeletons of a log",
+        description="Runs fusion, controller, task and robot on the "
+                    "body-tracker frames recorded in an MCAP log (the "
+                    "operator is open-loop), and compares the robot's path "
+                    "with the recorded one. A log from a real tracker in "
+                    "the documented schema works too.")
+    p.add_argument("log_file", metavar="LOG.mcap")
+    p.add_argument("--scenario", help="scenario to replay in (default: the "
+                                      "one stored in the log)")
+    p.add_argument("--log", metavar="FILE.mcap",
+                   help="record the replayed run as a new log")
+    p.add_argument("--json", metavar="FILE", help="also write JSON")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress bar")
+    p.set_defaults(run=command_replay)
 
     p = commands.add_parser(
         "bench", help="benchmark this machine against the budgets",

@@ -16,6 +16,8 @@ from cell.kinematics import ArmKinematics, solve_tcp_ik
 from cell.models import station_layout
 from cell.monitor import CycleMonitor
 from cell.operator import OperatorModel
+from cell.recording import McapRecorder
+from cell.replay import RecordedKinect, RecordedOperator
 from cell.scenario import sensor_extrinsics
 from cell.sequencer import TaskSequencer, tool_down
 from cell.ur3_station import (
@@ -23,6 +25,7 @@ from cell.ur3_station import (
     make_ur3_station,
     set_station_configuration,
 )
+from cell.visualization import add_cell_visualization
 
 
 @dataclasses.dataclass
@@ -39,6 +42,7 @@ class Cell:
     monitor: object
     layout: object
     q_home: np.ndarray
+    drawer: object = None      # the Meshcat drawer, when drawing
 
     def initialize(self, context):
         """Puts the robot at home, at rest, in a (root) context."""
@@ -46,20 +50,8 @@ class Cell:
         self.monitor.reset_log(context)
 
 
-def build_cell(scenario):
-    """The cell Diagram of a Scenario (see DESIGN.md §2)."""
-    builder = DiagramBuilder()
-    directives = scenario.resolve(scenario.model_directives)
-    control_plant = make_control_plant(directives)
-    builder.AddNamedSystem("control_plant_keep_alive",
-                           SharedPointerSystem(control_plant))
-    layout = station_layout(control_plant)
-    home = RigidTransform(tool_down(),
-                          [*scenario.task.home, scenario.task.path_height])
-    q_home = solve_tcp_ik(ArmKinematics(control_plant), home)
-
-    station = builder.AddNamedSystem(
-        "ur3_station", make_ur3_station(scenario.robot, directives, q_home))
+def _add_perception(builder, scenario, layout, station):
+    """The simulated operator and the two Kinects."""
     operator = builder.AddNamedSystem("operator", OperatorModel(
         scenario.operator, layout, scenario.collaboration, scenario.seed))
     kinects = []
@@ -76,11 +68,48 @@ def build_cell(scenario):
         kinects.append(kinect)
     builder.Connect(kinects[0].GetOutputPort("trigger"),
                     kinects[1].GetInputPort("trigger"))
+    return operator, kinects
+
+
+def _add_playback(builder, scenario, recording):
+    """The operator and the Kinects played back from a recording."""
+    messages = recording.messages
+    operator = builder.AddNamedSystem("operator", RecordedOperator(
+        messages.get("/operator/skeleton", []), messages.get("/events", [])))
+    kinects = [builder.AddNamedSystem(
+        f"kinect_{config.name}",
+        RecordedKinect(messages[f"/kinect/{role}/body"], config.name))
+        for role, config in zip(("master", "slave"), scenario.kinects)]
+    return operator, kinects
+
+
+def build_cell(scenario, log=None, meshcat=None, recording=None):
+    """The cell Diagram of a Scenario (see README.md, "How the cell is
+    built"). `log`: an McapLog to record into; `meshcat`: a Meshcat to draw
+    the cell in; `recording`: a replay.Recording whose body frames (and
+    operator events) replace the simulated operator and Kinects."""
+    builder = DiagramBuilder()
+    directives = scenario.resolve(scenario.model_directives)
+    control_plant = make_control_plant(directives)
+    builder.AddNamedSystem("control_plant_keep_alive",
+                           SharedPointerSystem(control_plant))
+    layout = station_layout(control_plant)
+    home = RigidTransform(tool_down(),
+                          [*scenario.task.home, scenario.task.path_height])
+    q_home = solve_tcp_ik(ArmKinematics(control_plant), home)
+
+    station = builder.AddNamedSystem(
+        "ur3_station", make_ur3_station(scenario.robot, directives, q_home))
+    if recording is None:
+        operator, kinects = _add_perception(builder, scenario, layout,
+                                            station)
+    else:
+        operator, kinects = _add_playback(builder, scenario, recording)
     # Fusion runs once the slave's frame has reached the master PC.
+    fusion_offset = scenario.kinects[1].trigger_delay + \
+        scenario.fusion.processing_delay
     fusion = builder.AddNamedSystem("fusion", SkeletonFusion(
-        scenario.fusion, sensor_extrinsics(scenario),
-        offset=scenario.kinects[1].trigger_delay +
-        scenario.fusion.processing_delay))
+        scenario.fusion, sensor_extrinsics(scenario), offset=fusion_offset))
     for i, kinect in enumerate(kinects):
         builder.Connect(kinect.GetOutputPort("body_frame"),
                         fusion.get_input_port(i))
@@ -132,7 +161,36 @@ def build_cell(scenario):
     builder.Connect(station.GetOutputPort("robot_geometry"),
                     monitor.GetInputPort("robot_geometry"))
 
+    if log is not None:
+        recorder = builder.AddNamedSystem("recorder", McapRecorder(
+            log, sequencer.plan, fusion_offset,
+            scenario.kinects[1].trigger_delay))
+        sources = {
+            "skeleton": operator.GetOutputPort("skeleton"),
+            "body_frame_master": kinects[0].GetOutputPort("body_frame"),
+            "body_frame_slave": kinects[1].GetOutputPort("body_frame"),
+            "fused": fused,
+            "diagnostics": controller.GetOutputPort("diagnostics"),
+            "tcp_pose": station.GetOutputPort("tcp_pose"),
+            "body": operator.GetOutputPort("body"),
+            "robot_geometry": station.GetOutputPort("robot_geometry"),
+            "q": station.GetOutputPort("q"),
+            "qdot": station.GetOutputPort("qdot"),
+            "qdot_command": controller.GetOutputPort("qdot_command"),
+            "gripper_opening": station.GetOutputPort("gripper_opening"),
+            "reference": sequencer.GetOutputPort("reference"),
+            "human_phase": operator.GetOutputPort("phase"),
+            "robot_status": sequencer.GetOutputPort("status"),
+        }
+        for name, port in sources.items():
+            builder.Connect(port, recorder.GetInputPort(name))
+    drawer = None
+    if meshcat is not None:
+        drawer = add_cell_visualization(builder, meshcat, scenario, station,
+                                        operator, fusion, controller,
+                                        sequencer)
+
     diagram = builder.Build()
     diagram.set_name(f"hrc_cell_{scenario.collaboration}")
     return Cell(diagram, station, operator, kinects, fusion, controller,
-                sequencer, monitor, layout, q_home)
+                sequencer, monitor, layout, q_home, drawer)

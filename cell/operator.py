@@ -344,8 +344,3 @@ class OperatorModel(LeafSystem):
     def _CalcBody(self, context, output):
         skeleton = self._skeleton_port.Eval(context)
         output.set_value(body_capsules(skeleton.positions))
-
-
-def phase_name(index):
-    """The human phase name of a phase index (-1: before the first)."""
-    return "idle" if index < 0 else HUMAN_PHASES[int(index)]

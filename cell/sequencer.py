@@ -361,14 +361,8 @@ class TaskSequencer(LeafSystem):
         cycle, phase = human[0], int(human[1])
         last_cycle, last_phase = x[12], int(x[11])
         if (phase, cycle) != (last_phase, last_cycle):
-            if last_phase in TAKE_STATIONS and last_phase >= 0:
+            if last_phase in TAKE_STATIONS:
                 station = TAKE_STATIONS[last_phase]
                 i = 13 + STATION_ORDER.index(station)
                 x[i] = max(x[i] - 1, 0)
             x[11], x[12] = phase, cycle
-
-
-def robot_operation_name(index):
-    """The robot operation name of an operation index (-1: idle)."""
-    return "idle" if index < 0 else ROBOT_OPERATIONS[int(index)]
-

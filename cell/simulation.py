@@ -2,12 +2,15 @@
 progress, and returns its measured summary."""
 
 import dataclasses
+from pathlib import Path
 import time
 
 from pydrake.systems.analysis import Simulator
 
 from cell.diagram import build_cell
 from cell.monitor import completed_cycles, summarize
+from cell.recording import McapLog
+from cell.scenario import dump_scenario
 
 
 class RunTimeout(RuntimeError):
@@ -23,40 +26,74 @@ class Run:
     context: object
 
 
-def simulate(scenario, cycles=None, progress=None, chunk=1.0):
+def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
+             meshcat=None, html_path=None, realtime=False, duration=None,
+             recording=None):
     """Simulates `cycles` assembly cycles (default: scenario.cycles).
 
     progress(sim_time, cycles_done, cycles_wanted) is called after every
-    `chunk` seconds of simulated time. Raises RunTimeout when the cycles
-    take longer than scenario.max_cycle_time each.
+    `chunk` seconds of simulated time. log_path: write an MCAP log there;
+    meshcat: draw the run in this Meshcat (live); html_path: record the
+    drawing and write it as a self-contained HTML replay (needs meshcat);
+    realtime: pace the simulation at wall-clock speed (for watching);
+    duration: stop after this much simulated time even if the cycles are
+    not done (their summary then lists only the finished ones);
+    recording: replay this replay.Recording instead of simulating the
+    operator and the Kinects.
+    Raises RunTimeout when the cycles take longer than
+    scenario.max_cycle_time each. The log is closed (readable) whatever
+    happens.
     """
     wanted = cycles or scenario.cycles
-    cell = build_cell(scenario)
-    simulator = Simulator(cell.diagram)
-    context = simulator.get_mutable_context()
-    cell.initialize(context)
-    simulator.Initialize()
-    log = cell.monitor.log(context)
-    limit = scenario.operator.start_delay + wanted * scenario.max_cycle_time
-    start = time.perf_counter()
-    done = 0
-    while done < wanted:
-        t = context.get_time() + chunk
-        if t > limit:
-            raise RunTimeout(
-                f"{done} of {wanted} cycles finished after {limit:.0f} s of "
-                f"simulated time (max_cycle_time {scenario.max_cycle_time} "
-                "s): the cell is stuck; see the log for where")
-        simulator.AdvanceTo(t)
-        done = completed_cycles(log)
-        if progress:
-            progress(t, done, wanted)
-    wall = time.perf_counter() - start
-    summary = summarize(log, scenario.name, scenario.collaboration,
+    log = McapLog(log_path, dump_scenario(scenario)) if log_path else None
+    try:
+        cell = build_cell(scenario, log, meshcat, recording)
+        simulator = Simulator(cell.diagram)
+        if realtime:
+            simulator.set_target_realtime_rate(1.0)
+        context = simulator.get_mutable_context()
+        cell.initialize(context)
+        if html_path:
+            meshcat.StartRecording(frames_per_second=30.0,
+                                   set_visualizations_while_recording=bool(
+                                       realtime))
+        simulator.Initialize()
+        monitor_log = cell.monitor.log(context)
+        limit = scenario.operator.start_delay + \
+            wanted * scenario.max_cycle_time
+        start = time.perf_counter()
+        done = 0
+        while done < wanted:
+            if duration is not None and context.get_time() >= duration:
+                break
+            t = context.get_time() + chunk
+            if duration is not None:
+                t = min(t, duration)
+            if t > limit:
+                raise RunTimeout(
+                    f"{done} of {wanted} cycles finished after {limit:.0f} s"
+                    f" of simulated time (max_cycle_time "
+                    f"{scenario.max_cycle_time} s): the cell is stuck; see "
+                    "the log for where")
+            simulator.AdvanceTo(t)
+            done = completed_cycles(monitor_log)
+            if progress:
+                progress(t, done, wanted)
+        wall = time.perf_counter() - start
+    finally:
+        if log is not None:
+            log.close()
+    if html_path:
+        meshcat.StopRecording()
+        cell.drawer.draw_trace()
+        meshcat.PublishRecording()
+        Path(html_path).write_text(meshcat.StaticHtml())
+    summary = summarize(monitor_log, scenario.name, scenario.collaboration,
                         scenario.seed)
     summary.cycles = summary.cycles[:wanted]
     summary.mean_cycle_time = (
-        sum(c["time"] for c in summary.cycles) / len(summary.cycles))
+        sum(c["time"] for c in summary.cycles) / len(summary.cycles)
+        if summary.cycles else float("nan"))
     summary.simulated_time = context.get_time()
     summary.wall_time = wall
     summary.real_time_factor = context.get_time() / wall

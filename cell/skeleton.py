@@ -147,9 +147,9 @@ class BodyFrame(_Immutable):
         return {"sensor": self.sensor,
                 "positions": self.positions.tolist(),
                 "tracking": self.tracking.tolist(),
-                "sample_time": self.sample_time,
-                "trigger_time": self.trigger_time,
-                "body_tracked": self.body_tracked}
+                "sample_time": float(self.sample_time),
+                "trigger_time": float(self.trigger_time),
+                "body_tracked": bool(self.body_tracked)}
 
     @staticmethod
     def from_dict(data):
@@ -196,9 +196,9 @@ class FusedSkeleton(_Immutable):
     def to_dict(self):
         return {"positions": self.positions.tolist(),
                 "confidence": self.confidence.tolist(),
-                "stamp": self.stamp, "valid": self.valid,
-                "sources": self.sources,
-                "rejected_nonfinite": self.rejected_nonfinite}
+                "stamp": float(self.stamp), "valid": bool(self.valid),
+                "sources": int(self.sources),
+                "rejected_nonfinite": int(self.rejected_nonfinite)}
 
     @staticmethod
     def from_dict(data):

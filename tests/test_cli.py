@@ -89,6 +89,28 @@ class TestCommandLine(unittest.TestCase):
                 error = pose.translation() - kinect.pose().translation()
                 self.assertLess(abs(error).max(), 0.02)
 
+    def test_log_then_replay_and_plot(self):
+        with tempfile.TemporaryDirectory() as out:
+            log = Path(out) / "short.mcap"
+            result = hrc_cell("simulate", RESPONSIVE, "--duration", "6",
+                              "--log", str(log), "-q")
+            self.assertEqual(result.returncode, 0, result.stderr)
+            self.assertIn(str(log), result.stdout)
+            result = hrc_cell("replay", str(log), "-q")
+            self.assertEqual(result.returncode, 0, result.stderr)
+            self.assertIn("TCP path against the recording: largest "
+                          "difference 0.000 mm", result.stdout)
+            result = hrc_cell("plot", str(log), "--out", out)
+            # Six seconds hold no place a->A: Figure 10 is skipped, said so.
+            self.assertEqual(result.returncode, 0, result.stderr)
+            self.assertIn("Figure 10 skipped", result.stderr)
+            for name in ("fig7_repulsive_speed", "fig11_workflow",
+                         "distance_clearance"):
+                self.assertTrue((Path(out) / f"{name}.png").is_file())
+            result = hrc_cell("replay", str(Path(out) / "missing.mcap"))
+            self.assertEqual(result.returncode, 2)
+            self.assertIn("missing.mcap: log file not found", result.stderr)
+
     def test_bench_prints_its_table(self):
         result = hrc_cell("bench", "--repeats", "20")
         self.assertEqual(result.returncode, 0, result.stderr)

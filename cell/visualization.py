@@ -1,0 +1,196 @@
+"""Meshcat view of the cell: the robot, table, stations and cubes (Drake's
+MeshcatVisualizer), plus the operator's skeleton and body, the fused
+skeleton, both Kinects' view frusta, the zones, the planned path, the TCP
+trace and the repulsive velocity. Everything that moves is set with
+time_in_recording, so a recorded run becomes an offline HTML replay."""
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (
+    Box,
+    Cylinder,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Rgba,
+    Role,
+    Sphere,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from cell.controller import ControllerDiagnostics
+from cell.kinect import KINECT_PERIOD
+from cell.skeleton import (
+    BODY_CAPSULES,
+    BONES,
+    NUM_KINECT_JOINTS,
+    UPPER_BODY,
+    FusedSkeleton,
+    Skeleton,
+)
+
+HUMAN = Rgba(0.9, 0.35, 0.2, 1.0)
+BODY = Rgba(0.9, 0.55, 0.4, 0.35)
+FUSED = Rgba(0.2, 0.4, 0.95, 0.8)
+REPULSIVE = Rgba(1.0, 0.8, 0.0, 1.0)
+
+
+def _along(start, end):
+    """The pose that puts a z-axis cylinder of |end - start| between the
+    two points."""
+    axis = np.asarray(end) - np.asarray(start)
+    length = float(np.linalg.norm(axis))
+    if length < 1e-9:
+        return RigidTransform(np.asarray(start)), length
+    z = axis / length
+    helper = np.array([1.0, 0, 0]) if abs(z[0]) < 0.9 else np.array([0, 1.0,
+                                                                      0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    R = RotationMatrix(np.column_stack([x, np.cross(z, x), z]))
+    return RigidTransform(R, (np.asarray(start) + np.asarray(end)) / 2), \
+        length
+
+
+class CellDrawer(LeafSystem):
+    """Draws the operator, the fused skeleton, the repulsive velocity and
+    the TCP trace (publish at 30 Hz)."""
+
+    def __init__(self, meshcat, bone_lengths, prefix="cell"):
+        super().__init__()
+        self._meshcat = meshcat
+        self._prefix = prefix
+        self._trace = []
+        self._skeleton = self.DeclareAbstractInputPort(
+            "skeleton", AbstractValue.Make(
+                Skeleton(np.zeros((NUM_KINECT_JOINTS, 3)))))
+        self._fused = self.DeclareAbstractInputPort(
+            "fused", AbstractValue.Make(FusedSkeleton.invalid()))
+        self._diagnostics = self.DeclareAbstractInputPort(
+            "diagnostics", AbstractValue.Make(ControllerDiagnostics.empty(9)))
+        self._tcp = self.DeclareAbstractInputPort(
+            "tcp_pose", AbstractValue.Make(RigidTransform()))
+        radii = {(int(a), int(b)): r for _, a, b, r in BODY_CAPSULES}
+        for j in range(NUM_KINECT_JOINTS):
+            meshcat.SetObject(f"{prefix}/operator/joint_{j}", Sphere(0.02),
+                              HUMAN)
+        for k, (a, b) in enumerate(BONES):
+            key = (int(a), int(b))
+            length = bone_lengths[k]
+            meshcat.SetObject(f"{prefix}/operator/bone_{k}",
+                              Cylinder(0.008, length), HUMAN)
+            if key in radii:
+                meshcat.SetObject(f"{prefix}/operator/body_{k}",
+                                  Cylinder(radii[key], length), BODY)
+        for j in range(len(UPPER_BODY)):
+            meshcat.SetObject(f"{prefix}/fused/joint_{j}", Sphere(0.025),
+                              FUSED)
+        meshcat.SetObject(f"{prefix}/repulsive/arrow", Cylinder(0.006, 1.0),
+                          REPULSIVE)
+        self._body_bones = [k for k, (a, b) in enumerate(BONES)
+                            if (int(a), int(b)) in radii]
+        self.DeclarePeriodicPublishEvent(
+            period_sec=KINECT_PERIOD, offset_sec=0.0, publish=self._Draw)
+
+    def _Draw(self, context):
+        meshcat, prefix = self._meshcat, self._prefix
+        t = context.get_time()
+        p = self._skeleton.Eval(context).positions
+        for j in range(NUM_KINECT_JOINTS):
+            meshcat.SetTransform(f"{prefix}/operator/joint_{j}",
+                                 RigidTransform(p[j]), time_in_recording=t)
+        for k, (a, b) in enumerate(BONES):
+            X, _ = _along(p[a], p[b])
+            meshcat.SetTransform(f"{prefix}/operator/bone_{k}", X,
+                                 time_in_recording=t)
+            if k in self._body_bones:
+                meshcat.SetTransform(f"{prefix}/operator/body_{k}", X,
+                                     time_in_recording=t)
+        fused = self._fused.Eval(context)
+        meshcat.SetProperty(f"{prefix}/fused", "visible", bool(fused.valid),
+                            time_in_recording=t)
+        for j in range(len(UPPER_BODY)):
+            meshcat.SetTransform(f"{prefix}/fused/joint_{j}",
+                                 RigidTransform(fused.positions[j]),
+                                 time_in_recording=t)
+        tcp = self._tcp.Eval(context).translation()
+        self._trace.append(tcp.copy())
+        repulsive = self._diagnostics.Eval(context).repulsive[4]
+        # 1 m/s of repulsive velocity is drawn 1 m long.
+        X, length = _along(tcp, tcp + repulsive)
+        visible = length > 1e-3
+        meshcat.SetProperty(f"{prefix}/repulsive", "visible", visible,
+                            time_in_recording=t)
+        if visible:
+            meshcat.SetTransform(f"{prefix}/repulsive", X,
+                                 time_in_recording=t)
+            meshcat.SetProperty(f"{prefix}/repulsive/arrow", "scale",
+                                [1.0, 1.0, length], time_in_recording=t)
+        if len(self._trace) % 30 == 0:
+            self.draw_trace()
+
+    def draw_trace(self):
+        """The TCP's trace so far, as a line (drawn again once a second
+        and at the end of a run)."""
+        if len(self._trace) > 1:
+            self._meshcat.SetLine(f"{self._prefix}/tcp_trace",
+                                  np.array(self._trace).T, 2.0,
+                                  Rgba(0.1, 0.6, 0.1, 1.0))
+
+
+def frustum_segments(X_WC, horizontal_deg, vertical_deg, depth=1.5):
+    """Start and end points (3, n) of the edges of a camera's view
+    pyramid."""
+    tx = math.tan(math.radians(horizontal_deg) / 2) * depth
+    ty = math.tan(math.radians(vertical_deg) / 2) * depth
+    corners = [X_WC.multiply([sx * tx, sy * ty, depth])
+               for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
+    eye = X_WC.translation()
+    starts = [eye] * 4 + corners
+    ends = corners + corners[1:] + corners[:1]
+    return np.array(starts).T, np.array(ends).T
+
+
+def add_cell_visualization(builder, meshcat, scenario, station, operator,
+                           fusion, controller, sequencer):
+    """Adds Meshcat drawing of the whole cell to a cell's builder."""
+    MeshcatVisualizer.AddToBuilder(
+        builder, station.GetOutputPort("query_object"), meshcat,
+        MeshcatVisualizerParams(role=Role.kIllustration, prefix="robot"))
+    prefix = "cell"
+    # Meshcat's grid on the floor, not the table top; the camera on the
+    # robot's side, looking at the collaborative zone.
+    meshcat.SetTransform("/Grid", RigidTransform(
+        [0.0, 0.0, scenario.operator.floor_z]))
+    meshcat.SetCameraPose([-0.6, -1.6, 1.1], [0.35, 0.0, 0.1])
+    for kinect in scenario.kinects:
+        starts, ends = frustum_segments(kinect.pose(),
+                                        kinect.horizontal_fov_deg,
+                                        kinect.vertical_fov_deg)
+        meshcat.SetLineSegments(f"{prefix}/kinects/{kinect.name}", starts,
+                                ends, 1.5, Rgba(0.3, 0.3, 0.3, 1.0))
+    zone = sequencer.zone
+    size = zone.high - zone.low
+    meshcat.SetObject(f"{prefix}/zones/collaborative", Box(*size),
+                      Rgba(0.95, 0.6, 0.1, 0.12))
+    meshcat.SetTransform(f"{prefix}/zones/collaborative",
+                         RigidTransform((zone.low + zone.high) / 2))
+    path = [segment.start for operation in sequencer.plan
+            for segment in operation] + [sequencer.plan[-1][-1].end]
+    meshcat.SetLine(f"{prefix}/planned_path", np.array(path).T, 1.5,
+                    Rgba(0.2, 0.2, 0.8, 1.0))
+    truth = operator.skeleton_at([0, -1, 0.0, 0], 0.0)
+    lengths = [float(np.linalg.norm(truth[a] - truth[b])) for a, b in BONES]
+    drawer = builder.AddNamedSystem("meshcat_drawer",
+                                    CellDrawer(meshcat, lengths, prefix))
+    builder.Connect(operator.GetOutputPort("skeleton"),
+                    drawer.GetInputPort("skeleton"))
+    builder.Connect(fusion.GetOutputPort("fused"),
+                    drawer.GetInputPort("fused"))
+    builder.Connect(controller.GetOutputPort("diagnostics"),
+                    drawer.GetInputPort("diagnostics"))
+    builder.Connect(station.GetOutputPort("tcp_pose"),
+                    drawer.GetInputPort("tcp_pose"))
+    return drawer

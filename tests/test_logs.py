@@ -1,0 +1,176 @@
+"""Logs and views of a run: the MCAP channels and their rates, a log cut
+off by a crash, the Meshcat HTML replay in a browser, the figures against
+the log, and replaying a log."""
+
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+
+from mcap.reader import make_reader
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatParams
+
+from cell.monitor import COLUMNS
+from cell.operator import HUMAN_PHASES
+from cell.plots import (
+    distance_data,
+    plot_distances,
+    plot_repulsive_speed,
+    plot_tcp_path,
+    plot_workflow,
+    tcp_path_data,
+    workflow_data,
+)
+from cell.recording import SCHEMAS, TOPICS, read_log
+from cell.replay import compare_tcp, load_recording
+from cell.scenario import load_scenario
+from cell.simulation import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+C = {name: i for i, name in enumerate(COLUMNS)}
+SECONDS = 24.0     # past the take-B evasion of the first cycle
+
+
+class TestRunArtifacts(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.out = Path(tempfile.mkdtemp(prefix="hrc-cell-logs-"))
+        cls.scenario = load_scenario(ROOT / "diagrams" / "responsive.yaml")
+        cls.log_path = cls.out / "run.mcap"
+        cls.html_path = cls.out / "run.html"
+        cls.sim = simulate(cls.scenario, log_path=cls.log_path,
+                           meshcat=Meshcat(MeshcatParams(port=0)),
+                           html_path=cls.html_path, duration=SECONDS)
+        cls.records = cls.sim.cell.monitor.log(cls.sim.context).array()
+        cls.messages, cls.metadata = read_log(cls.log_path)
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.out, ignore_errors=True)
+
+    def test_every_channel_with_its_schema_at_its_rate(self):
+        with open(self.log_path, "rb") as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            channels = {c.topic: c for c in summary.channels.values()}
+            self.assertEqual(set(channels), set(TOPICS))
+            for topic, (schema_name, rate) in TOPICS.items():
+                schema = summary.schemas[channels[topic].schema_id]
+                self.assertEqual(schema.name, schema_name)
+                self.assertEqual(schema.encoding, "jsonschema")
+                self.assertEqual(channels[topic].message_encoding, "json")
+                self.assertIn(schema.name, SCHEMAS)
+            counts = summary.statistics.channel_message_counts
+            for topic, (_, rate) in TOPICS.items():
+                count = counts[channels[topic].id]
+                if rate is None:
+                    self.assertGreater(count, 5, topic)
+                else:
+                    self.assertAlmostEqual(count, rate * SECONDS, delta=1.5,
+                                           msg=topic)
+            # The official reader decodes every message.
+            n = sum(1 for _ in reader.iter_messages())
+            self.assertEqual(n, sum(counts.values()))
+        self.assertIn("yaml", self.metadata["scenario"])
+        frame = self.messages["/kinect/slave/body"][-1][1]
+        self.assertEqual(len(frame["positions"]), 25)
+        self.assertTrue(set(frame["tracking"]) <= {0, 1, 2})
+
+    def test_html_replay_renders_in_headless_chromium(self):
+        browser = shutil.which("chromium") or shutil.which("chromium-browser")
+        if not browser:
+            self.skipTest("Debian's chromium is not installed (tools/test "
+                          "installs it where it can)")
+        shot = self.out / "shot.png"
+        subprocess.run(
+            [browser, "--headless=new", "--no-sandbox", "--disable-gpu",
+             "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+             "--window-size=1280,800", "--virtual-time-budget=4000",
+             f"--screenshot={shot}", self.html_path.as_uri()],
+            capture_output=True, timeout=180)
+        import matplotlib.image
+        image = matplotlib.image.imread(shot)[:, :, :3] * 255
+        self.assertGreater(image.std(), 10, "the page is blank")
+        r, g, b = image[..., 0], image[..., 1], image[..., 2]
+        # The UR3's light-blue links (0.55, 0.7, 0.85 in the model).
+        robot = (abs(r - 140) < 35) & (abs(g - 178) < 35) & \
+            (abs(b - 217) < 35) & (b - r > 45)
+        print(f"\n  screenshot: {robot.sum()} robot-blue pixels, "
+              f"std {image.std():.0f}")
+        self.assertGreater(robot.sum(), 300, "no robot in the page")
+
+    def test_figures_show_what_the_log_holds(self):
+        figures = self.out / "figures"
+        written = plot_repulsive_speed(self.scenario.avoidance, figures)
+        written += plot_tcp_path(self.messages, figures)
+        written += plot_workflow({"responsive": self.messages}, figures)
+        written += plot_distances(self.messages, self.scenario.avoidance,
+                                  figures)
+        for path in written:
+            self.assertGreater(path.stat().st_size, 1000, path)
+        # Figure 10: its path deviates where the monitor measured it.
+        t, actual, planned, deviation, repulsive = tcp_path_data(
+            self.messages)
+        rows = {round(r[C["time"]], 4): r for r in self.records}
+        monitor = np.array([rows[round(x, 4)][C["path_deviation"]]
+                            for x in t])
+        np.testing.assert_allclose(deviation, monitor, atol=1e-9)
+        peak = int(np.argmax(deviation))
+        self.assertGreater(deviation[peak], 0.01)
+        self.assertGreater(np.linalg.norm(repulsive[peak]), 0.02)
+        # Figure 11: the operator's phases last what the operator planned.
+        durations = self.sim.cell.operator.cycle_plan(0)[0]
+        human = workflow_data(self.messages)["human"]
+        for name, start, end, waiting, _ in human[:-1]:
+            self.assertFalse(waiting)
+            self.assertAlmostEqual(end - start,
+                                   durations[HUMAN_PHASES.index(name)],
+                                   delta=1e-6, msg=name)
+        # Distances: the monitor's numbers.
+        t, distance, clearance, _ = distance_data(self.messages)
+        monitor = np.array([rows[round(x, 4)][C["clearance"]] for x in t])
+        np.testing.assert_allclose(clearance, monitor, atol=1e-9)
+
+    def test_replay_reproduces_the_robot_path(self):
+        recording = load_recording(self.log_path)
+        replayed = simulate(self.scenario, recording=recording,
+                            duration=recording.duration)
+        comparison = compare_tcp(recording,
+                                 replayed.cell.monitor.log(replayed.context))
+        print(f"\n  replay: TCP within {comparison['max'] * 1e3:.6f} mm of "
+              f"the recording over {comparison['samples']} instants")
+        self.assertGreater(comparison["samples"], 62.5 * (SECONDS - 1))
+        self.assertLess(comparison["max"], 1e-6)
+
+
+class TestCrashedLog(unittest.TestCase):
+    def test_a_log_cut_by_a_crash_reads_up_to_the_cut(self):
+        with tempfile.TemporaryDirectory() as out:
+            log = Path(out) / "crash.mcap"
+            process = subprocess.Popen(
+                [sys.executable, "-m", "cell.cli", "simulate",
+                 str(ROOT / "diagrams" / "responsive.yaml"), "-q", "--log",
+                 str(log)], cwd=ROOT, stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL)
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline and (
+                    not log.exists() or log.stat().st_size < 1_500_000):
+                time.sleep(0.2)
+            process.send_signal(signal.SIGKILL)
+            process.wait()
+            messages, metadata = read_log(log)
+            self.assertIn("scenario", metadata)
+            times = [t for t, _ in messages["/robot/joints"]]
+            print(f"\n  killed run: {log.stat().st_size} bytes, "
+                  f"{len(times)} joint messages up to t = {times[-1]:.2f} s")
+            self.assertGreater(len(times), 100)
+            np.testing.assert_allclose(np.diff(times), 0.016, atol=1e-9)
+
+
+if __name__ == "__main__":
+    unittest.main()
