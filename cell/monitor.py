@@ -45,9 +45,6 @@ class CycleLog:
             return np.zeros((0, len(COLUMNS)))
         return np.array(self._rows)
 
-    def column(self, name):
-        return self.array()[:, _C[name]]
-
 
 class CycleMonitor(LeafSystem):
     """Records the cell (LeafSystem, periodic publish at the control rate).
