@@ -140,6 +140,8 @@ def command_simulate(args):
         print(f"\nMCAP log (open it in Foxglove): {log}")
     if args.html:
         print(f"HTML replay (opens offline in a browser): {args.html}")
+    if args.meshcat and sys.stdin.isatty():
+        input("Meshcat stays open until you press Enter... ")
     if args.json:
         Path(args.json).write_text(json.dumps(run.summary.to_dict(),
                                               indent=2) + "\n")

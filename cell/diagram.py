@@ -186,9 +186,9 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
             builder.Connect(port, recorder.GetInputPort(name))
     drawer = None
     if meshcat is not None:
-        drawer = add_cell_visualization(builder, meshcat, scenario, station,
-                                        operator, fusion, controller,
-                                        sequencer)
+        drawer = add_cell_visualization(builder, meshcat, scenario, layout,
+                                        station, operator, fusion,
+                                        controller, sequencer)
 
     diagram = builder.Build()
     diagram.set_name(f"hrc_cell_{scenario.collaboration}")

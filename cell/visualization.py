@@ -22,6 +22,7 @@ from pydrake.systems.framework import LeafSystem
 
 from cell.controller import ControllerDiagnostics
 from cell.kinect import KINECT_PERIOD
+from cell.sequencer import Zone
 from cell.skeleton import (
     BODY_CAPSULES,
     BONES,
@@ -153,8 +154,17 @@ def frustum_segments(X_WC, horizontal_deg, vertical_deg, depth=1.5):
     return np.array(starts).T, np.array(ends).T
 
 
-def add_cell_visualization(builder, meshcat, scenario, station, operator,
-                           fusion, controller, sequencer):
+def pick_zone(layout, task):
+    """The box around stations a, b, c (drawn only: no rule uses it)."""
+    slots = np.array([layout.slots[s] for s in "abc"])
+    margin = np.array([task.zone_margin, task.zone_margin, 0.0])
+    low, high = slots.min(axis=0) - margin, slots.max(axis=0) + margin
+    low[2], high[2] = 0.0, task.zone_height
+    return Zone(low, high)
+
+
+def add_cell_visualization(builder, meshcat, scenario, layout, station,
+                           operator, fusion, controller, sequencer):
     """Adds Meshcat drawing of the whole cell to a cell's builder."""
     MeshcatVisualizer.AddToBuilder(
         builder, station.GetOutputPort("query_object"), meshcat,
@@ -171,12 +181,17 @@ def add_cell_visualization(builder, meshcat, scenario, station, operator,
                                         kinect.vertical_fov_deg)
         meshcat.SetLineSegments(f"{prefix}/kinects/{kinect.name}", starts,
                                 ends, 1.5, Rgba(0.3, 0.3, 0.3, 1.0))
-    zone = sequencer.zone
-    size = zone.high - zone.low
-    meshcat.SetObject(f"{prefix}/zones/collaborative", Box(*size),
-                      Rgba(0.95, 0.6, 0.1, 0.12))
-    meshcat.SetTransform(f"{prefix}/zones/collaborative",
-                         RigidTransform((zone.low + zone.high) / 2))
+    # The zones as footprints on the table (a box would tint the robot).
+    for name, zone, color in (
+            ("collaborative", sequencer.zone, Rgba(0.95, 0.6, 0.1, 0.45)),
+            ("pick", pick_zone(layout, scenario.task),
+             Rgba(0.3, 0.7, 0.3, 0.45))):
+        size = zone.high - zone.low
+        centre = (zone.low + zone.high) / 2
+        meshcat.SetObject(f"{prefix}/zones/{name}",
+                          Box(size[0], size[1], 0.002), color)
+        meshcat.SetTransform(f"{prefix}/zones/{name}",
+                             RigidTransform([centre[0], centre[1], 0.001]))
     path = [segment.start for operation in sequencer.plan
             for segment in operation] + [sequencer.plan[-1][-1].end]
     meshcat.SetLine(f"{prefix}/planned_path", np.array(path).T, 1.5,
