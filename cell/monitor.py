@@ -212,12 +212,14 @@ def summarize(log, scenario_name="", collaboration="", seed=0):
         for (c, p, w), s, e in human_runs:
             if c == k and w == 1 and int(p) in TAKE_STATIONS:
                 name = HUMAN_PHASES[int(p)]
-                human_waits[name] = human_waits.get(name, 0.0) + e - s
+                human_waits[name] = human_waits.get(name, 0.0) + \
+                    float(e - s)
         robot_waits = {}
         for (c, op, w), s, e in robot_runs:
             if c == k + 1 and w == 1:
                 name = ROBOT_OPERATIONS[int(op)]
-                robot_waits[name] = robot_waits.get(name, 0.0) + e - s
+                robot_waits[name] = robot_waits.get(name, 0.0) + \
+                    float(e - s)
         cycles.append(CycleSummary(k, float(start), float(end),
                                    float(end - start), float(human_end),
                                    float(robot_end), human_waits,

@@ -7,6 +7,7 @@ import dataclasses
 import math
 
 import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
@@ -18,6 +19,16 @@ from cell.skeleton import HAND_JOINTS_UPPER, FusedSkeleton
 ROBOT_OPERATIONS = ("pick_a", "place_a_A", "pick_b", "place_b_B", "pick_c",
                     "place_c_C", "home")
 STATION_ORDER = ("a", "b", "c", "A", "B", "C")
+# The sequencer's discrete state. operation -1: idle at home; progress and
+# speed: along the current segment [m, m/s]; dwell: time spent in a dwell
+# segment [s]; pending: a hand entry seen, start when idle; the last human
+# phase and cycle: to notice a take ending; then the cubes at each station.
+TaskState = namedview("TaskState", [
+    "cycle", "operation", "segment", "progress", "speed", "dwell",
+    "running", "waiting", "pending", "hand_was_in", "gripper",
+    "last_human_phase", "last_human_cycle",
+    *(f"cubes_{s}" for s in STATION_ORDER)])
+_INVENTORY = slice(TaskState.get_fields().index("cubes_a"), None)
 
 
 @dataclasses.dataclass
@@ -194,16 +205,13 @@ class TaskSequencer(LeafSystem):
             "fused", AbstractValue.Make(FusedSkeleton.invalid()))
         self._controller = self.DeclareVectorInputPort("controller_status", 3)
         self._human = self.DeclareVectorInputPort("human_phase", 4)
-        # [cycle, op, segment, s, sdot, dwell elapsed, running, waiting,
-        #  pending start, hand was in zone, gripper, last human phase,
-        #  last human cycle, inventory (6)]
-        initial = np.zeros(19)
-        initial[1] = -1
-        initial[10] = open_width
-        initial[11] = -1
-        initial[13:16] = config.stock
-        initial[16:19] = 1
-        self._state = self.DeclareDiscreteState(initial)
+        initial = TaskState(np.zeros(len(TaskState.get_fields())))
+        initial.operation = -1
+        initial.gripper = open_width
+        initial.last_human_phase = -1
+        initial.cubes_a = initial.cubes_b = initial.cubes_c = config.stock
+        initial.cubes_A = initial.cubes_B = initial.cubes_C = 1
+        self._state = self.DeclareDiscreteState(initial[:])
         ticket = {self.discrete_state_ticket(self._state)}
 
         def output(name, size, calc):
@@ -212,11 +220,12 @@ class TaskSequencer(LeafSystem):
 
         output("reference", REFERENCE_SIZE, self._CalcReference)
         output("gripper_command", 1, lambda c, o: o.SetAtIndex(
-            0, self._x(c)[10]))
+            0, self._x(c).gripper))
         output("robot_in_zone", 1, lambda c, o: o.SetAtIndex(
             0, float(self._in_zone(self._x(c)))))
         output("status", 7, self._CalcStatus)
-        output("inventory", 6, lambda c, o: o.SetFromVector(self._x(c)[13:]))
+        output("inventory", 6, lambda c, o: o.SetFromVector(
+            self._x(c)[_INVENTORY]))
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=CONTROL_PERIOD, offset_sec=0.0, update=self._Update)
 
@@ -229,20 +238,21 @@ class TaskSequencer(LeafSystem):
         return self._zone
 
     def _x(self, context):
-        return context.get_discrete_state(self._state).value()
+        """The state as a TaskState view of a copy (never the live state)."""
+        return TaskState(context.get_discrete_state(self._state).value()
+                         .copy())
 
     def _segment(self, x):
-        op = int(x[1])
-        if op < 0:
+        if x.operation < 0:
             return None
-        return self._plan[op][int(x[2])]
+        return self._plan[int(x.operation)][int(x.segment)]
 
     def _in_zone(self, x):
         """The robot occupies the zone: on an in-zone segment, and not
         still waiting at the gate before it."""
         segment = self._segment(x)
-        return (bool(x[6]) and not x[7] and segment is not None and
-                segment.in_zone)
+        return (bool(x.running) and not x.waiting and segment is not None
+                and segment.in_zone)
 
     def reference_position(self, x):
         """Where the planned path puts the TCP for state x."""
@@ -252,7 +262,7 @@ class TaskSequencer(LeafSystem):
         if segment.length == 0:
             return segment.start
         return segment.start + (segment.end - segment.start) * (
-            x[3] / segment.length)
+            x.progress / segment.length)
 
     def hand_in_zone(self, fused):
         """Whether the fused skeleton puts a hand in the zone."""
@@ -266,8 +276,8 @@ class TaskSequencer(LeafSystem):
         x = self._x(context)
         segment = self._segment(x)
         velocity = np.zeros(6)
-        if segment is not None and segment.length > 0 and x[6]:
-            velocity[:3] = x[4] * (segment.end - segment.start) / \
+        if segment is not None and segment.length > 0 and x.running:
+            velocity[:3] = x.speed * (segment.end - segment.start) / \
                 segment.length
         output.SetFromVector(make_reference(
             RigidTransform(self._rotation, self.reference_position(x)),
@@ -275,44 +285,47 @@ class TaskSequencer(LeafSystem):
 
     def _CalcStatus(self, context, output):
         x = self._x(context)
-        output.SetFromVector([x[0], x[1], x[2], x[7], x[6],
-                              float(self._in_zone(x)), x[8]])
+        output.SetFromVector([x.cycle, x.operation, x.segment, x.waiting,
+                              x.running, float(self._in_zone(x)), x.pending])
 
     def _Update(self, context, discrete_state):
-        x = self._x(context).copy()
+        x = self._x(context)
         fused = self._fused.Eval(context)
         hand = self.hand_in_zone(fused)
         self._book_human_takes(x, self._human.Eval(context))
         # A new hand entry while idle or homing starts the next cycle.
-        idle_or_homing = not x[6] or int(x[1]) == len(self._plan) - 1
-        if hand and not x[9] and idle_or_homing:
-            x[8] = 1
-        x[9] = hand
-        if not x[6]:
-            if x[8]:
-                x[0] += 1
-                x[1:9] = [0, 0, 0, 0, 0, 1, 0, 0]
+        idle_or_homing = (not x.running or
+                          x.operation == len(self._plan) - 1)
+        if hand and not x.hand_was_in and idle_or_homing:
+            x.pending = 1
+        x.hand_was_in = hand
+        if not x.running:
+            if x.pending:
+                x.cycle += 1
+                x.operation = x.segment = x.progress = x.speed = 0
+                x.dwell = x.waiting = x.pending = 0
+                x.running = 1
                 self._begin_segment(x)
-            discrete_state.set_value(self._state, x)
+            discrete_state.set_value(self._state, x[:])
             return
         segment = self._segment(x)
-        if segment.gate and x[3] == 0 and self._sequential and (
+        if segment.gate and x.progress == 0 and self._sequential and (
                 hand or not fused.valid):
-            x[7] = 1
-            x[4] = 0
-            discrete_state.set_value(self._state, x)
+            x.waiting = 1
+            x.speed = 0
+            discrete_state.set_value(self._state, x[:])
             return
-        x[7] = 0
+        x.waiting = 0
         h = CONTROL_PERIOD
         if segment.length == 0:
-            x[5] += h
-            done = x[5] >= segment.dwell - 1e-9
+            x.dwell += h
+            done = x.dwell >= segment.dwell - 1e-9
         else:
             self._advance(x, segment, context, h)
-            done = x[3] >= segment.length - 1e-9
+            done = x.progress >= segment.length - 1e-9
         if done:
             self._next_segment(x)
-        discrete_state.set_value(self._state, x)
+        discrete_state.set_value(self._state, x[:])
 
     def _advance(self, x, segment, context, h):
         """The timing law: trapezoidal speed along the segment, slowed to a
@@ -324,45 +337,48 @@ class TaskSequencer(LeafSystem):
                         (config.lag_stop - config.lag_start), 0.0, 1.0)
         if self._controller.Eval(context)[0] > 0.5:
             scale = 0.0
-        remaining = segment.length - x[3]
+        remaining = segment.length - x.progress
         target = min(segment.speed * scale,
                      math.sqrt(2 * config.acceleration * max(remaining, 0)))
         # Speed up at the path acceleration; slow down at once, so that the
         # reference never runs on ahead of a robot that is held back.
-        x[4] = min(target, x[4] + config.acceleration * h)
-        x[3] = min(x[3] + x[4] * h, segment.length)
+        x.speed = min(target, x.speed + config.acceleration * h)
+        x.progress = min(x.progress + x.speed * h, segment.length)
         if remaining <= 1e-6:
-            x[3] = segment.length
+            x.progress = segment.length
 
     def _next_segment(self, x):
-        op, seg = int(x[1]), int(x[2]) + 1
+        op, seg = int(x.operation), int(x.segment) + 1
         if seg == len(self._plan[op]):
             op, seg = op + 1, 0
         if op == len(self._plan):
             # Idle at home; a start already pending (an entry seen while
             # homing) is kept.
-            x[1:8] = [-1, 0, 0, 0, 0, 0, 0]
+            x.operation = -1
+            x.segment = x.progress = x.speed = x.dwell = 0
+            x.running = x.waiting = 0
             return
-        x[1], x[2], x[3], x[4], x[5] = op, seg, 0, 0, 0
+        x.operation, x.segment = op, seg
+        x.progress = x.speed = x.dwell = 0
         self._begin_segment(x)
 
     def _begin_segment(self, x):
         segment = self._segment(x)
         if segment.gripper is not None:
-            x[10] = segment.gripper
+            x.gripper = segment.gripper
         if segment.event:
             kind, station = segment.event.split(":")
-            i = 13 + STATION_ORDER.index(station)
-            x[i] += -1 if kind == "grasp" else 1
+            name = f"cubes_{station}"
+            setattr(x, name, getattr(x, name) + (-1 if kind == "grasp"
+                                                 else 1))
 
     @staticmethod
     def _book_human_takes(x, human):
         """A take phase that just ended took the cube off its station."""
         cycle, phase = human[0], int(human[1])
-        last_cycle, last_phase = x[12], int(x[11])
-        if (phase, cycle) != (last_phase, last_cycle):
+        last_phase = int(x.last_human_phase)
+        if (phase, cycle) != (last_phase, x.last_human_cycle):
             if last_phase in TAKE_STATIONS:
-                station = TAKE_STATIONS[last_phase]
-                i = 13 + STATION_ORDER.index(station)
-                x[i] = max(x[i] - 1, 0)
-            x[11], x[12] = phase, cycle
+                name = f"cubes_{TAKE_STATIONS[last_phase]}"
+                setattr(x, name, max(getattr(x, name) - 1, 0))
+            x.last_human_phase, x.last_human_cycle = phase, cycle
