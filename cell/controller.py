@@ -19,7 +19,7 @@ from cell.kinematics import (
     ControlPoint,
     pose_error,
 )
-from cell.skeleton import FusedSkeleton
+from cell.skeleton import FusedSkeleton, ImmutableValue
 
 CONTROL_PERIOD = 0.016        # 62.5 Hz = two CB3 controller cycles of 8 ms
 NUM_CLUSTERS = 5
@@ -108,7 +108,7 @@ class StopReason(enum.IntEnum):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class ControllerDiagnostics:
+class ControllerDiagnostics(ImmutableValue):
     """What the controller computed in its last update (all in W).
 
     points (9, 3): control points; nearest_joint (9,): index into the
@@ -130,9 +130,6 @@ class ControllerDiagnostics:
     stopped: bool
     reason: int
     min_distance: float
-
-    def __deepcopy__(self, memo):
-        return self
 
     @staticmethod
     def empty(num_points):

@@ -14,7 +14,7 @@ from cell.fusion import SkeletonFusion
 from cell.kinect import KinectSensor
 from cell.kinematics import ArmKinematics, solve_tcp_ik
 from cell.models import station_layout
-from cell.monitor import CycleMonitor
+from cell.monitor import CycleMonitor, HumanRobotClearance
 from cell.operator import OperatorModel
 from cell.recording import McapRecorder
 from cell.replay import RecordedKinect, RecordedOperator
@@ -122,6 +122,11 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
         scenario.robot.gripper_open_width))
     monitor = builder.AddNamedSystem(
         "monitor", CycleMonitor(sequencer.plan, scenario.monitor.period))
+    clearance = builder.AddNamedSystem("clearance", HumanRobotClearance())
+    builder.Connect(operator.GetOutputPort("body"),
+                    clearance.GetInputPort("body"))
+    builder.Connect(station.GetOutputPort("robot_geometry"),
+                    clearance.GetInputPort("robot_geometry"))
 
     fused = fusion.GetOutputPort("fused")
     builder.Connect(fused, controller.GetInputPort("fused"))
@@ -156,10 +161,8 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
                     monitor.GetInputPort("tcp_pose"))
     builder.Connect(sequencer.GetOutputPort("reference"),
                     monitor.GetInputPort("reference"))
-    builder.Connect(operator.GetOutputPort("body"),
-                    monitor.GetInputPort("body"))
-    builder.Connect(station.GetOutputPort("robot_geometry"),
-                    monitor.GetInputPort("robot_geometry"))
+    builder.Connect(clearance.get_output_port(),
+                    monitor.GetInputPort("clearance"))
 
     if log is not None:
         recorder = builder.AddNamedSystem("recorder", McapRecorder(
@@ -172,7 +175,7 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
             "fused": fused,
             "diagnostics": controller.GetOutputPort("diagnostics"),
             "tcp_pose": station.GetOutputPort("tcp_pose"),
-            "body": operator.GetOutputPort("body"),
+            "clearance": clearance.get_output_port(),
             "robot_geometry": station.GetOutputPort("robot_geometry"),
             "q": station.GetOutputPort("q"),
             "qdot": station.GetOutputPort("qdot"),

@@ -21,6 +21,7 @@ from cell.skeleton import (
     UPPER_BODY_INDICES,
     BodyFrame,
     FusedSkeleton,
+    ImmutableValue,
     JointType,
     TrackingState,
 )
@@ -59,16 +60,13 @@ class FusionConfig:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class FusionState:
+class FusionState(ImmutableValue):
     """What the fusion remembers between frames."""
 
     fused: FusedSkeleton
     bone_sums: np.ndarray
     bone_counts: np.ndarray
     last_samples: tuple     # sample time of each sensor's last frame used
-
-    def __deepcopy__(self, memo):
-        return self
 
 
 class SkeletonFusion(LeafSystem):

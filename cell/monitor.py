@@ -46,13 +46,31 @@ class CycleLog:
         return np.array(self._rows)
 
 
+class HumanRobotClearance(LeafSystem):
+    """The true clearance [m] between the operator's body capsules and the
+    robot's capsules (negative where they overlap), computed once per
+    instant for every system that reads it."""
+
+    def __init__(self):
+        super().__init__()
+        self._body = self.DeclareAbstractInputPort(
+            "body", AbstractValue.Make(Capsules.none()))
+        self._robot = self.DeclareAbstractInputPort(
+            "robot_geometry", AbstractValue.Make(Capsules.none()))
+        self.DeclareVectorOutputPort("clearance", 1, self._Calc)
+
+    def _Calc(self, context, output):
+        clearance, _ = capsule_clearance(self._body.Eval(context),
+                                         self._robot.Eval(context))
+        output.SetAtIndex(0, clearance)
+
+
 class CycleMonitor(LeafSystem):
     """Records the cell (LeafSystem, periodic publish at the control rate).
 
     Inputs: human_phase (4), robot_status (7), controller_status (3),
     diagnostics (ControllerDiagnostics), tcp_pose (RigidTransform),
-    reference (13), body (the operator's Capsules), robot_geometry (the
-    robot's Capsules).
+    reference (13), clearance (1, from HumanRobotClearance).
     """
 
     def __init__(self, plan, period=0.016):
@@ -66,10 +84,7 @@ class CycleMonitor(LeafSystem):
         self._tcp = self.DeclareAbstractInputPort(
             "tcp_pose", AbstractValue.Make(RigidTransform()))
         self._reference = self.DeclareVectorInputPort("reference", 13)
-        self._body = self.DeclareAbstractInputPort(
-            "body", AbstractValue.Make(Capsules.none()))
-        self._robot_geometry = self.DeclareAbstractInputPort(
-            "robot_geometry", AbstractValue.Make(Capsules.none()))
+        self._clearance = self.DeclareVectorInputPort("clearance", 1)
         self._log = self.DeclareAbstractState(AbstractValue.Make(CycleLog()))
         self.DeclarePeriodicPublishEvent(period_sec=period, offset_sec=0.0,
                                          publish=self._Record)
@@ -90,8 +105,7 @@ class CycleMonitor(LeafSystem):
         controller = self._controller.Eval(context)
         tcp = self._tcp.Eval(context).translation()
         reference = self._reference.Eval(context)[:3]
-        clearance, _ = capsule_clearance(self._body.Eval(context),
-                                         self._robot_geometry.Eval(context))
+        clearance = self._clearance.Eval(context)[0]
         repulsive = self._diagnostics.Eval(context).repulsive[4]
         deviation = self._path_deviation(robot, tcp)
         row = [context.get_time(), human[0], human[1], human[3], human[2],

@@ -18,7 +18,6 @@ from pydrake.systems.framework import LeafSystem
 
 from cell.controller import ControllerDiagnostics
 from cell.errors import CellInputError
-from cell.geometry import capsule_clearance
 from cell.kinect import KINECT_PERIOD
 from cell.kinematics import JOINT_NAMES
 from cell.operator import HUMAN_PHASES
@@ -292,8 +291,8 @@ class McapRecorder(LeafSystem):
         self._diagnostics = abstract("diagnostics",
                                      ControllerDiagnostics.empty(9))
         self._tcp = abstract("tcp_pose", RigidTransform())
-        self._body = abstract("body", Capsules.none())
         self._robot_geometry = abstract("robot_geometry", Capsules.none())
+        self._clearance = self.DeclareVectorInputPort("clearance", 1)
         self._q = self.DeclareVectorInputPort("q", 6)
         self._qdot = self.DeclareVectorInputPort("qdot", 6)
         self._command = self.DeclareVectorInputPort("qdot_command", 6)
@@ -378,8 +377,7 @@ class McapRecorder(LeafSystem):
             "segment": segment, "in_zone": bool(robot[5]),
             "path_start": path.start.tolist(),
             "path_end": path.end.tolist()})
-        clearance, _ = capsule_clearance(self._body.Eval(context),
-                                         self._robot_geometry.Eval(context))
+        clearance = self._clearance.Eval(context)[0]
         log.write("/avoidance", t, {
             "points": diagnostics.points.tolist(),
             "point_distances": diagnostics.point_distances.tolist(),

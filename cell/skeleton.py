@@ -86,9 +86,11 @@ def _frozen_array(values, dtype=float, shape=None):
     return array
 
 
-class _Immutable:
-    """Values on abstract ports are never changed after construction, so
-    Drake's copies of them can share the object."""
+class ImmutableValue:
+    """Base of the values on abstract ports and in abstract states: they
+    are never changed after construction, so Drake's copies of them (every
+    unrestricted update copies its system's abstract state twice) can share
+    the object."""
 
     def __deepcopy__(self, memo):
         return self
@@ -98,7 +100,7 @@ class _Immutable:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class Skeleton(_Immutable):
+class Skeleton(ImmutableValue):
     """A ground-truth body: 25 Kinect joints in the world frame [m]."""
 
     positions: np.ndarray
@@ -113,7 +115,7 @@ class Skeleton(_Immutable):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class BodyFrame(_Immutable):
+class BodyFrame(ImmutableValue):
     """One Kinect body-tracking frame, in that sensor's camera frame.
 
     positions: (25, 3) [m], +z out of the lens, +y up, +x to the sensor's
@@ -159,7 +161,7 @@ class BodyFrame(_Immutable):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class FusedSkeleton(_Immutable):
+class FusedSkeleton(ImmutableValue):
     """The optimized skeleton: 15 upper-body joints (UPPER_BODY order) in
     the world frame, with a per-joint confidence in [0, 1].
 
@@ -208,7 +210,7 @@ class FusedSkeleton(_Immutable):
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class Capsules(_Immutable):
+class Capsules(ImmutableValue):
     """Capsules (segment start, end and radius) in the world frame: the
     operator's body or the robot's links."""
 
