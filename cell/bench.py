@@ -2,6 +2,7 @@
 microseconds (median and p99) and real-time factors, measured in the same
 run so their ratios can be compared on a noisy machine."""
 
+import dataclasses
 import importlib.metadata
 import os
 import platform
@@ -14,6 +15,7 @@ from scipy.spatial import cKDTree
 from cell.controller import CONTROL_PERIOD, PotentialFieldController
 from cell.diagram import build_cell
 from cell.fusion import SkeletonFusion
+from cell.human_motion import FilterState, HumanState, kalman_step
 from cell.kinect import KINECT_PERIOD, KinectSensor
 from cell.kinematics import ArmKinematics
 from cell.models import station_layout
@@ -113,6 +115,23 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
                              lambda i: controller.compute(
                                  fused.stamp, fused, configurations[i],
                                  np.zeros(6), reference), repeats)))))
+    # The same update with speed and separation monitoring against the
+    # robot's capsules (ssm mode: S, S_p per pair and the speed scale).
+    capsules = cell.station.GetSubsystemByName("robot_geometry").capsules
+    ssm_controller = PotentialFieldController(
+        scenario.avoidance, control_plant,
+        dataclasses.replace(scenario.safety, mode="ssm"), capsules,
+        scenario.robot.speedj_acceleration)
+    human = kalman_step(
+        FilterState(HumanState.invalid(), np.zeros((15, 2, 2)),
+                    np.full(15, -np.inf)), fused, 10.0, 1.0, 0.5)
+    rows.append(dict(name="controller update with SSM",
+                     budget_us=CONTROL_PERIOD * 1e6, **dict(zip(
+                         ("median_us", "p99_us"), _time_calls(
+                             lambda i: ssm_controller.compute(
+                                 fused.stamp, fused, configurations[i],
+                                 np.zeros(6), reference,
+                                 human=human.human), repeats)))))
 
     # The paper's knnsearch for 9 points against 15 joints: a vectorized
     # search (what the controller uses) against SciPy's k-d tree.

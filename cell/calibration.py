@@ -63,7 +63,7 @@ def calibrate(scenario, duration=20.0):
                              scenario.seed)
     simulator = Simulator(operator)
     context = simulator.get_mutable_context()
-    operator.get_input_port().FixValue(context, [0.0])
+    operator.GetInputPort("robot_in_zone").FixValue(context, [0.0])
     sensors = [KinectSensor(config, i, scenario.seed, master=(i == 0))
                for i, config in enumerate(scenario.kinects)]
     pairs = [([], []) for _ in sensors]

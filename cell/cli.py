@@ -75,6 +75,16 @@ def format_summary(summary):
         f"({summary.protective_stop_time:.2f} s in total)",
         f"fail-closed stops (blind)     {summary.fail_closed_stops:8d}   "
         f"({summary.fail_closed_time:.2f} s in total)",
+        f"min separation S (controller) {summary.min_separation:8.3f} m",
+        f"S_p violations while moving   "
+        f"{summary.ssm_violations['count']:8d}   "
+        f"({summary.ssm_violations['seconds']:.2f} s in total)",
+        f"contacts while moving         "
+        f"{summary.contacts_while_moving['count']:8d}   "
+        f"({summary.contacts_while_moving['seconds']:.2f} s in total, "
+        f"fastest {summary.max_contact_speed:.2f} m/s)",
+        f"SSM stops                     {summary.ssm_stops:8d}   "
+        f"({summary.ssm_stop_time:.2f} s in total)",
         f"largest path deviation        "
         f"{summary.max_path_deviation * 1000:8.1f} mm "
         f"(during {summary.max_path_deviation_operation})",
@@ -82,6 +92,16 @@ def format_summary(summary):
         f"{summary.wall_time:.1f} s = {summary.real_time_factor:.2f}x "
         "real time",
     ]
+    for c in summary.contacts:
+        pfl = ""
+        if "permissible_speed" in c:
+            verdict = "within" if c["within_pfl"] else "ABOVE"
+            pfl = (f", {verdict} the {c['permissible_speed']:.2f} m/s of "
+                   f"ISO/TS 15066 Annex A for the {c['region']} (robot "
+                   f"effective mass {c['robot_effective_mass']:.2f} kg)")
+        lines.append(f"  contact at t = {c['time']:.2f} s, "
+                     f"{c['body_capsule']}, {c['relative_speed']:.2f} m/s"
+                     f"{pfl}")
     return "\n".join(lines)
 
 
@@ -143,8 +163,8 @@ def command_simulate(args):
     if args.meshcat and sys.stdin.isatty():
         input("Meshcat stays open until you press Enter... ")
     if args.json:
-        Path(args.json).write_text(json.dumps(run.summary.to_dict(),
-                                              indent=2) + "\n")
+        Path(args.json).write_text(dumps_strict(run.summary.to_dict()) +
+                                   "\n")
         print(f"\nsummary written to {args.json}")
     if args.records:
         from cell.monitor import COLUMNS
@@ -159,31 +179,76 @@ def command_simulate(args):
 
 
 def command_compare(args):
-    results = {}
+    runs = []
     for path in (args.responsive, args.sequential):
         scenario = _load(path, args)
-        results[scenario.collaboration] = _run(scenario, args.quiet).summary
-    if set(results) != {"responsive", "sequential"}:
+        runs.append((scenario, _run(scenario, args.quiet).summary))
+    modes = [scenario.collaboration for scenario, _ in runs]
+    if modes != ["responsive", "sequential"]:
         raise CellInputError(args.sequential, "compare needs one responsive "
                              "and one sequential scenario")
-    responsive = results["responsive"].mean_cycle_time
-    sequential = results["sequential"].mean_cycle_time
-    saving = 100.0 * (sequential - responsive) / sequential
-    print(f"{'':24s} {'simulated':>10s} {'paper':>8s}")
-    print(f"{'responsive cycle [s]':24s} {responsive:10.1f} "
-          f"{PAPER['responsive']:8.1f}")
-    print(f"{'sequential cycle [s]':24s} {sequential:10.1f} "
-          f"{PAPER['sequential']:8.1f}")
-    print(f"{'saving [%]':24s} {saving:10.1f} {PAPER['saving']:8.1f}")
-    waits = results["sequential"].cycles[0]["human_waits"] \
-        if results["sequential"].cycles else {}
+    # The responsive cell again under the other safety mode.
+    responsive = runs[0][0]
+    other = "ssm" if responsive.safety.mode == "paper" else "paper"
+    scenario = _load(args.responsive, args)
+    scenario.safety.mode = other
+    runs.insert(1, (scenario, _run(scenario, args.quiet).summary))
+    runs.sort(key=lambda run: (run[0].collaboration,
+                               run[0].safety.mode != "paper"))
+    sequential = runs[-1][1].mean_cycle_time
+    columns = [f"{s.collaboration} ({s.safety.mode})" for s, _ in runs]
+    rows = [("mean cycle [s]", [r.mean_cycle_time for _, r in runs],
+             "{:.1f}", [PAPER["responsive"], None, PAPER["sequential"]]),
+            ("saving vs sequential [%]",
+             [100.0 * (sequential - r.mean_cycle_time) / sequential
+              for _, r in runs], "{:.1f}", [PAPER["saving"], None, None]),
+            ("S_p violations", [r.ssm_violations["count"] for _, r in runs],
+             "{:d}", [None] * 3),
+            ("  seconds", [r.ssm_violations["seconds"] for _, r in runs],
+             "{:.2f}", [None] * 3),
+            ("contacts while moving",
+             [r.contacts_while_moving["count"] for _, r in runs], "{:d}",
+             [None] * 3),
+            ("min true clearance [m]", [r.min_clearance for _, r in runs],
+             "{:.3f}", [None] * 3),
+            ("stops (rho_min + SSM)",
+             [r.protective_stops + r.ssm_stops for _, r in runs], "{:d}",
+             [None] * 3)]
+    print(f"{'':26s}" + "".join(f"{c:>22s}" for c in columns) +
+          f"{'paper':>16s}")
+    for label, values, fmt, paper in rows:
+        cells = "".join(f"{fmt.format(v):>22s}" for v in values)
+        known = [p for p in paper if p is not None]
+        print(f"{label:26s}{cells}"
+              f"{('/'.join(f'{p:g}' for p in known) if known else '-'):>16s}")
+    waits = runs[-1][1].cycles[0]["human_waits"] if runs[-1][1].cycles \
+        else {}
     for phase, seconds in waits.items():
-        print(f"{'sequential wait, ' + phase:24s} {seconds:10.1f}")
+        print(f"{'sequential wait, ' + phase:26s}{seconds:>66.1f}")
     if args.json:
-        Path(args.json).write_text(json.dumps({
-            "responsive": results["responsive"].to_dict(),
-            "sequential": results["sequential"].to_dict(),
-            "saving_percent": saving, "paper": PAPER}, indent=2) + "\n")
+        Path(args.json).write_text(dumps_strict({
+            "runs": {c: r.to_dict() for c, (_, r) in zip(columns, runs)},
+            "paper": PAPER}) + "\n")
+    return 0
+
+
+def dumps_strict(data):
+    """JSON with non-finite numbers as null (JSON has no NaN)."""
+    from cell.recording import finite_json
+    return json.dumps(finite_json(data), indent=2, allow_nan=False)
+
+
+def command_stopping(args):
+    from cell.diagram import build_cell
+    from cell.stopping import format_stopping_table, stopping_table
+    scenario = _load(args.scenario, args)
+    rows = stopping_table(scenario, build_cell(scenario).q_home)
+    print(f"speedj stops of the simulated UR3 (acceleration "
+          f"{scenario.robot.speedj_acceleration} rad/s^2, stop_delay "
+          f"{scenario.safety.stop_delay * 1e3:.0f} ms), from home:")
+    print(format_stopping_table(rows))
+    if args.json:
+        Path(args.json).write_text(dumps_strict({"rows": rows}) + "\n")
     return 0
 
 
@@ -263,9 +328,9 @@ def command_replay(args):
               f"{comparison['rms'] * 1000:.3f} mm over "
               f"{comparison['samples']} control instants")
     if args.json:
-        Path(args.json).write_text(json.dumps(
+        Path(args.json).write_text(dumps_strict(
             {"summary": run.summary.to_dict(), "tcp_vs_recording":
-             comparison}, indent=2) + "\n")
+             comparison}) + "\n")
     return 0
 
 
@@ -327,9 +392,11 @@ def make_parser():
     p.set_defaults(run=command_simulate)
 
     p = commands.add_parser(
-        "compare", help="responsive vs sequential, beside the paper",
-        description="Runs a responsive and a sequential scenario and prints "
-                    "their mean cycle times and the saving beside the "
+        "compare", help="responsive (paper, ssm) vs sequential",
+        description="Runs a responsive scenario under both safety modes "
+                    "(paper and ssm) and a sequential scenario, and prints "
+                    "their mean cycle times, the saving, the S_p "
+                    "violations and the contacts while moving beside the "
                     "paper's 112 s, 138 s and 18 %%.")
     p.add_argument("responsive", nargs="?",
                    default=str(DIAGRAMS / "responsive.yaml"))
@@ -338,6 +405,18 @@ def make_parser():
     scenario_options(p)
     p.add_argument("--json", metavar="FILE", help="also write JSON")
     p.set_defaults(run=command_compare)
+
+    p = commands.add_parser(
+        "stopping", help="the robot's measured stops beside the SSM model",
+        description="Measures the simulated UR3's stop (a speedj command "
+                    "held, then zero) for several joint directions and "
+                    "speeds, and prints stopping time and TCP distance "
+                    "beside the model the SSM layer uses for T_s and S_s.")
+    p.add_argument("scenario", nargs="?",
+                   default=str(DIAGRAMS / "responsive.yaml"))
+    p.add_argument("--json", metavar="FILE", help="also write JSON")
+    scenario_options(p, cycles=False)
+    p.set_defaults(run=command_stopping)
 
     p = commands.add_parser(
         "graph", help="export the system graph (dot, SVG)",

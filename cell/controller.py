@@ -11,6 +11,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from cell.human_motion import HumanState
 from cell.kinematics import (
     DEFAULT_CONTROL_POINTS,
     NUM_JOINTS,
@@ -19,6 +20,7 @@ from cell.kinematics import (
     ControlPoint,
     pose_error,
 )
+from cell.safety import SafetyConfig, SeparationMonitor, SsmResult
 from cell.skeleton import FusedSkeleton, ImmutableValue
 
 CONTROL_PERIOD = 0.016        # 62.5 Hz = two CB3 controller cycles of 8 ms
@@ -105,6 +107,7 @@ class StopReason(enum.IntEnum):
     SKELETON_INVALID = 2     # no sensor sees the operator
     SKELETON_STALE = 3       # the newest data is too old
     BAD_ROBOT_STATE = 4      # non-finite joint positions or velocities
+    SEPARATION = 5           # ssm mode: S below S_p even at the lowest speed
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -115,7 +118,8 @@ class ControllerDiagnostics(ImmutableValue):
     optimized skeleton; point_distances (9,); cluster_distances (5,);
     cluster_points (5,): the point each cluster used; repulsive (5, 3):
     v_rep of each cluster; tcp_resultant (6,): v_res,TCP; qdot (6,);
-    stopped, reason (StopReason), min_distance.
+    stopped, reason (StopReason), min_distance; ssm (SsmResult): the
+    speed and separation monitoring of this update (in both modes).
     """
 
     time: float
@@ -130,6 +134,7 @@ class ControllerDiagnostics(ImmutableValue):
     stopped: bool
     reason: int
     min_distance: float
+    ssm: SsmResult = SsmResult.unknown()
 
     @staticmethod
     def empty(num_points):
@@ -142,18 +147,36 @@ class ControllerDiagnostics(ImmutableValue):
 
 
 class PotentialFieldController(LeafSystem):
-    """Equations (1)-(4) at 62.5 Hz (LeafSystem).
+    """Equations (1)-(4) at 62.5 Hz (LeafSystem), with speed and separation
+    monitoring (cell/safety.py) against the robot's capsules.
 
-    Inputs: fused (FusedSkeleton), q (6), qdot (6), reference (13, see
-    make_reference). Outputs: qdot_command (6, held between updates),
-    status (3): [stopped, reason, min distance], diagnostics
-    (ControllerDiagnostics).
+    Inputs: fused (FusedSkeleton), human (HumanState, for the SSM), q (6),
+    qdot (6), reference (13, see make_reference). Outputs: qdot_command
+    (6, held between updates), status (3): [stopped, reason, min
+    distance], diagnostics (ControllerDiagnostics).
+
+    safety (SafetyConfig): in "paper" mode the command is the paper's; in
+    "ssm" mode it is scaled by the SSM speed scale, and zero (reason
+    SEPARATION) while the scale is below safety.min_speed_scale.
+    robot_capsules: the robot's RobotCapsules (from the station);
+    speedj_acceleration [rad/s^2] and sensor_latency [s] enter T_s and T_r.
     """
 
-    def __init__(self, config, control_plant):
+    def __init__(self, config, control_plant, safety=None,
+                 robot_capsules=(), speedj_acceleration=3.0,
+                 sensor_latency=0.0):
         super().__init__()
         self._config = config
-        self._kinematics = ArmKinematics(control_plant, config.control_points)
+        self._safety = safety or SafetyConfig()
+        self._ssm_mode = self._safety.mode == "ssm"
+        if self._ssm_mode and not robot_capsules:
+            raise ValueError("ssm mode needs the robot's capsules")
+        self._kinematics = ArmKinematics(control_plant, config.control_points,
+                                         capsules=robot_capsules)
+        self._separation = SeparationMonitor(
+            self._safety, self._kinematics.capsule_radii,
+            speedj_acceleration, CONTROL_PERIOD, sensor_latency) \
+            if robot_capsules else None
         clusters = self._kinematics.clusters
         self._members = [np.flatnonzero(clusters == c)
                          for c in range(1, NUM_CLUSTERS + 1)]
@@ -162,14 +185,16 @@ class PotentialFieldController(LeafSystem):
                            [config.gain_orientation] * 3)
         self._fused = self.DeclareAbstractInputPort(
             "fused", AbstractValue.Make(FusedSkeleton.invalid()))
+        self._human = self.DeclareAbstractInputPort(
+            "human", AbstractValue.Make(HumanState.invalid()))
         self._q = self.DeclareVectorInputPort("q", NUM_JOINTS)
         self._qdot = self.DeclareVectorInputPort("qdot", NUM_JOINTS)
         self._reference = self.DeclareVectorInputPort("reference",
                                                       REFERENCE_SIZE)
-        # [qdot command (6), stopped, reason, min distance]
+        # [qdot command (6), stopped, reason, min distance, SSM stop latch]
         self._state = self.DeclareDiscreteState(
             np.concatenate([np.zeros(NUM_JOINTS),
-                            [1.0, StopReason.SKELETON_INVALID, np.inf]]))
+                            [1.0, StopReason.SKELETON_INVALID, np.inf, 0.0]]))
         self._diagnostics = self.DeclareAbstractState(AbstractValue.Make(
             ControllerDiagnostics.empty(len(clusters))))
         ticket = {self.discrete_state_ticket(self._state)}
@@ -181,29 +206,42 @@ class PotentialFieldController(LeafSystem):
         self.DeclareVectorOutputPort(
             "status", 3,
             lambda context, output: output.SetFromVector(
-                context.get_discrete_state(self._state).value()[6:]),
+                context.get_discrete_state(self._state).value()[6:9]),
             prerequisites_of_calc=ticket)
         self.DeclareStateOutputPort("diagnostics", self._diagnostics)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             period_sec=CONTROL_PERIOD, offset_sec=0.0, update=self._Update)
 
+    @property
+    def kinematics(self):
+        """The controller's ArmKinematics (with the robot's capsules)."""
+        return self._kinematics
+
     def _Update(self, context, state):
         x = context.get_discrete_state(self._state).value()
+        human = self._human.Eval(context) if self._separation else None
         diagnostics = self.compute(
             context.get_time(), self._fused.Eval(context),
             self._q.Eval(context), self._qdot.Eval(context),
-            self._reference.Eval(context), stopped=bool(x[6]))
+            self._reference.Eval(context),
+            stopped=bool(x[6]) and x[7] != StopReason.SEPARATION,
+            human=human, ssm_stopped=bool(x[9]))
         state.get_mutable_discrete_state(self._state).set_value(
             np.concatenate([diagnostics.qdot,
                             [diagnostics.stopped, diagnostics.reason,
-                             diagnostics.min_distance]]))
+                             diagnostics.min_distance,
+                             self._ssm_mode and diagnostics.ssm.speed_scale <
+                             self._safety.min_speed_scale]]))
         state.get_mutable_abstract_state(self._diagnostics).set_value(
             diagnostics)
 
-    def compute(self, time, fused, q, qdot, reference, stopped=False):
+    def compute(self, time, fused, q, qdot, reference, stopped=False,
+                human=None, ssm_stopped=False):
         """One controller update; returns ControllerDiagnostics with the
-        joint velocity command in .qdot. `stopped` is the latch from the
-        previous update (hysteresis)."""
+        joint velocity command in .qdot. `stopped` and `ssm_stopped` are
+        the latches of the rho_min stop and the SSM stop from the previous
+        update (hysteresis); `human` (HumanState) feeds the SSM (None: no
+        SSM)."""
         config = self._config
         n = len(self._counts)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
@@ -252,13 +290,27 @@ class PotentialFieldController(LeafSystem):
             stopped = min_distance <= config.rho_min + config.resume_hysteresis
         else:
             stopped = min_distance < config.rho_min
+        reason = StopReason.TOO_CLOSE if stopped else StopReason.NONE
+        ssm = SsmResult.unknown()
+        if human is not None:
+            if self._ssm_mode and not human.valid:
+                return self._stop(time, n, StopReason.SKELETON_INVALID)
+            safety = self._safety
+            ssm = self._separation.evaluate(
+                time, human, kinematics.capsule_ends,
+                kinematics.capsule_jacobians, qdot, command,
+                margin=safety.resume_hysteresis if ssm_stopped else 0.0)
+            if self._ssm_mode:
+                command = command * ssm.speed_scale
+                if ssm.speed_scale < safety.min_speed_scale and not stopped:
+                    reason = StopReason.SEPARATION
+        stopped = reason != StopReason.NONE
         if stopped:
             command = np.zeros(NUM_JOINTS)
         return ControllerDiagnostics(
             time, points, nearest, point_distances, d, cluster_points,
-            repulsive, tcp_resultant, command, stopped,
-            int(StopReason.TOO_CLOSE if stopped else StopReason.NONE),
-            min_distance)
+            repulsive, tcp_resultant, command, stopped, int(reason),
+            min_distance, ssm)
 
     @staticmethod
     def _stop(time, num_points, reason):

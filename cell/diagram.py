@@ -11,7 +11,8 @@ from pydrake.systems.primitives import SharedPointerSystem
 
 from cell.controller import PotentialFieldController
 from cell.fusion import SkeletonFusion
-from cell.kinect import KinectSensor
+from cell.human_motion import HumanMotionEstimator
+from cell.kinect import KINECT_PERIOD, KinectSensor
 from cell.kinematics import ArmKinematics, solve_tcp_ik
 from cell.models import station_layout
 from cell.monitor import CycleMonitor, HumanRobotClearance
@@ -68,6 +69,8 @@ def _add_perception(builder, scenario, layout, station):
         kinects.append(kinect)
     builder.Connect(kinects[0].GetOutputPort("trigger"),
                     kinects[1].GetInputPort("trigger"))
+    builder.Connect(station.GetOutputPort("tcp_pose"),
+                    operator.GetInputPort("tcp_pose"))
     return operator, kinects
 
 
@@ -114,9 +117,21 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
         builder.Connect(kinect.GetOutputPort("body_frame"),
                         fusion.get_input_port(i))
 
+    # The human-motion filter runs just after each fusion step.
+    human = builder.AddNamedSystem("human_motion", HumanMotionEstimator(
+        scenario.safety.kalman_acceleration_noise,
+        offset=fusion_offset + 0.0005))
+    builder.Connect(fusion.GetOutputPort("fused"),
+                    human.GetInputPort("fused"))
+    sensor_latency = min(k.latency_frames for k in scenario.kinects) * \
+        KINECT_PERIOD + scenario.fusion.processing_delay
     controller = builder.AddNamedSystem(
-        "avoidance", PotentialFieldController(scenario.avoidance,
-                                              control_plant))
+        "avoidance", PotentialFieldController(
+            scenario.avoidance, control_plant, scenario.safety,
+            station.GetSubsystemByName("robot_geometry").capsules,
+            scenario.robot.speedj_acceleration, sensor_latency))
+    builder.Connect(human.GetOutputPort("human"),
+                    controller.GetInputPort("human"))
     sequencer = builder.AddNamedSystem("task", TaskSequencer(
         scenario.task, layout, scenario.collaboration,
         scenario.robot.gripper_open_width))
@@ -163,11 +178,15 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
                     monitor.GetInputPort("reference"))
     builder.Connect(clearance.get_output_port(),
                     monitor.GetInputPort("clearance"))
+    builder.Connect(station.GetOutputPort("q"), monitor.GetInputPort("q"))
+    builder.Connect(station.GetOutputPort("qdot"),
+                    monitor.GetInputPort("qdot"))
 
     if log is not None:
         recorder = builder.AddNamedSystem("recorder", McapRecorder(
             log, sequencer.plan, fusion_offset,
-            scenario.kinects[1].trigger_delay))
+            scenario.kinects[1].trigger_delay, scenario.safety.mode,
+            [c.name for c in controller.kinematics.capsules]))
         sources = {
             "skeleton": operator.GetOutputPort("skeleton"),
             "body_frame_master": kinects[0].GetOutputPort("body_frame"),

@@ -32,6 +32,11 @@ _SHOULDER_LEFT = UPPER_BODY.index(JointType.ShoulderLeft)
 _SHOULDER_RIGHT = UPPER_BODY.index(JointType.ShoulderRight)
 _SPINE_BASE = UPPER_BODY.index(JointType.SpineBase)
 _SPINE_SHOULDER = UPPER_BODY.index(JointType.SpineShoulder)
+_ELBOWS = [UPPER_BODY.index(j) for j in (JointType.ElbowLeft,
+                                         JointType.ElbowRight)]
+_HANDS = [UPPER_BODY.index(j) for j in (
+    JointType.WristLeft, JointType.HandLeft, JointType.HandTipLeft,
+    JointType.WristRight, JointType.HandRight, JointType.HandTipRight)]
 
 
 @dataclasses.dataclass
@@ -51,6 +56,18 @@ class FusionConfig:
     bone_weight: float = 4.0
     # Gauss-Newton steps per frame.
     iterations: int = 3
+    # What the fusion believes of each sensor's error, one standard
+    # deviation per axis [m]: Tracked joints by group (torso, elbows,
+    # wrists and hands) and Inferred joints (the defaults of the Kinect
+    # model, after Wang et al. 2015 and Otte et al. 2016). The reported
+    # uncertainty is the larger of what these predict and what the two
+    # sensors' disagreement measures.
+    sigma_torso: float = 0.008
+    sigma_limbs: float = 0.015
+    sigma_hands: float = 0.03
+    sigma_inferred: float = 0.08
+    # Weight of a new frame in the running mean of the disagreement.
+    disagreement_smoothing: float = 0.1
     # Fusion runs this long after the master's trigger [s], once the
     # slave's frame has reached the master PC.
     processing_delay: float = 0.004
@@ -67,6 +84,10 @@ class FusionState(ImmutableValue):
     bone_sums: np.ndarray
     bone_counts: np.ndarray
     last_samples: tuple     # sample time of each sensor's last frame used
+    # Running mean of |p_master - p_slave|^2 / 12 per joint [m^2]: the
+    # per-axis variance of a two-sensor mean that the sensors' measured
+    # disagreement implies.
+    disagreement: np.ndarray = None
 
 
 class SkeletonFusion(LeafSystem):
@@ -91,7 +112,11 @@ class SkeletonFusion(LeafSystem):
             for i in range(len(self._extrinsics))]
         initial = FusionState(FusedSkeleton.invalid(),
                               np.zeros(len(_BONES)), np.zeros(len(_BONES)),
-                              (-np.inf,) * len(self._extrinsics))
+                              (-np.inf,) * len(self._extrinsics),
+                              np.zeros(_N))
+        self._sigma_tracked = np.full(_N, config.sigma_torso)
+        self._sigma_tracked[_ELBOWS] = config.sigma_limbs
+        self._sigma_tracked[_HANDS] = config.sigma_hands
         self._state = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.DeclareAbstractOutputPort(
             "fused", lambda: AbstractValue.Make(FusedSkeleton.invalid()),
@@ -116,7 +141,7 @@ class SkeletonFusion(LeafSystem):
         """One fusion step: the new FusionState from the sensors' frames."""
         config = self._config
         rejected = previous.fused.rejected_nonfinite
-        positions, weights, stamps, used = [], [], [], []
+        positions, weights, stamps, used, sigmas = [], [], [], [], []
         last_samples = list(previous.last_samples)
         for s, frame in enumerate(frames):
             if not frame.body_tracked or \
@@ -135,13 +160,17 @@ class SkeletonFusion(LeafSystem):
                 [tracking == TrackingState.Tracked,
                  tracking == TrackingState.Inferred],
                 [config.weight_tracked, config.weight_inferred], 0.0))
+            sigmas.append(np.select(
+                [tracking == TrackingState.Tracked,
+                 tracking == TrackingState.Inferred],
+                [self._sigma_tracked, config.sigma_inferred], np.inf))
             stamps.append(frame.sample_time)
             used.append(s)
         if not positions or not np.any(np.sum(weights, axis=0) > 0):
             return FusionState(
                 FusedSkeleton.invalid(previous.fused.stamp, rejected),
                 previous.bone_sums, previous.bone_counts,
-                tuple(last_samples))
+                tuple(last_samples), previous.disagreement)
         positions = np.array(positions)
         weights = np.array(weights)
         weights = weights * self._view_weights(positions, weights,
@@ -160,10 +189,32 @@ class SkeletonFusion(LeafSystem):
         bone_sums, bone_counts = self._learn_bones(previous, mean, total)
         x = self._optimize(mean, total, bone_sums, bone_counts)
         confidence = total / (total + 0.5)
+        disagreement, uncertainty = self._uncertainty(
+            previous.disagreement, positions, np.array(sigmas), seen)
         fused = FusedSkeleton(x, confidence, max(stamps), True, len(used),
-                              rejected)
+                              rejected, uncertainty)
         return FusionState(fused, bone_sums, bone_counts,
-                           tuple(last_samples))
+                           tuple(last_samples), disagreement)
+
+    def _uncertainty(self, disagreement, positions, sigmas, seen):
+        """Each joint's per-axis standard deviation: the larger of the
+        sensors' believed noise combined (1 / sigma^2 = sum 1 / sigma_s^2)
+        and the variance the sensors' running disagreement implies; 0 for
+        joints no sensor sees. Returns (new disagreement, uncertainty)."""
+        observed = np.isfinite(sigmas)
+        count = observed.sum(axis=0)
+        both = count >= 2
+        disagreement = disagreement.copy()
+        if len(positions) >= 2 and np.any(both):
+            gap = positions[0] - positions[1]
+            beta = self._config.disagreement_smoothing
+            disagreement[both] = (1 - beta) * disagreement[both] + \
+                beta * np.einsum("jk,jk->j", gap, gap)[both] / 12.0
+        precision = np.sum(1.0 / np.square(sigmas), axis=0)
+        prior = 1.0 / np.maximum(precision, 1e-30)
+        variance = np.maximum(prior, disagreement * 2.0 /
+                              np.maximum(count, 1))
+        return disagreement, np.where(seen, np.sqrt(variance), 0.0)
 
     def _view_weights(self, positions, weights, used):
         """cos of the angle between the operator's chest normal and the

@@ -14,6 +14,13 @@ def segment_distances(p1, q1, p2, q2):
     """Distances between segments [p1, q1] and [p2, q2] (arrays (..., 3),
     broadcast against each other), after Ericson, Real-Time Collision
     Detection §5.1.9, with the degenerate (point) cases handled."""
+    return closest_points(p1, q1, p2, q2)[0]
+
+
+def closest_points(p1, q1, p2, q2):
+    """segment_distances with the closest points' parameters: (distance,
+    s, t), the closest points being p1 + s (q1 - p1) and p2 + t (q2 - p2),
+    s and t in [0, 1]."""
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
     a = np.einsum("...k,...k->...", d1, d1)
     e = np.einsum("...k,...k->...", d2, d2)
@@ -38,19 +45,31 @@ def segment_distances(p1, q1, p2, q2):
     t = np.where(second_point, 0.0,
                  np.where(first_point, _unit_clip(f / e_safe), t))
     gap = (p1 + d1 * s[..., None]) - (p2 + d2 * t[..., None])
-    return np.sqrt(np.einsum("...k,...k->...", gap, gap))
+    return np.sqrt(np.einsum("...k,...k->...", gap, gap)), s, t
 
 
 def capsule_clearance(capsules_a, capsules_b):
     """The smallest surface distance between two sets of capsules (negative
     when they overlap), and the index pair (i, j) where it occurs."""
+    clearance, pair, _, _ = capsule_witness(capsules_a, capsules_b)
+    return clearance, pair
+
+
+def capsule_witness(capsules_a, capsules_b):
+    """capsule_clearance with where it occurs: (clearance, (i, j), t, n):
+    t in [0, 1] along capsule j of b, n the unit direction from a to b
+    between the closest points of the two segments."""
     if len(capsules_a.radii) == 0 or len(capsules_b.radii) == 0:
-        return np.inf, (-1, -1)
-    d = segment_distances(capsules_a.starts[:, None], capsules_a.ends[:, None],
-                          capsules_b.starts[None], capsules_b.ends[None])
-    d = d - capsules_a.radii[:, None] - capsules_b.radii[None]
+        return np.inf, (-1, -1), 0.0, np.zeros(3)
+    a0, a1 = capsules_a.starts[:, None], capsules_a.ends[:, None]
+    b0, b1 = capsules_b.starts[None], capsules_b.ends[None]
+    distance, s, t = closest_points(a0, a1, b0, b1)
+    d = distance - capsules_a.radii[:, None] - capsules_b.radii[None]
     i, j = np.unravel_index(np.argmin(d), d.shape)
-    return float(d[i, j]), (int(i), int(j))
+    gap = (b0[0, j] + t[i, j] * (b1[0, j] - b0[0, j])) - \
+        (a0[i, 0] + s[i, j] * (a1[i, 0] - a0[i, 0]))
+    normal = gap / max(float(np.linalg.norm(gap)), 1e-12)
+    return float(d[i, j]), (int(i), int(j)), float(t[i, j]), normal
 
 
 def sight_blocked(eye, targets, capsules, skip=None):

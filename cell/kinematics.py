@@ -89,6 +89,19 @@ DEFAULT_CONTROL_POINTS = (
 
 
 @dataclasses.dataclass(frozen=True)
+class RobotCapsule:
+    """One capsule of the robot's collision geometry, fixed to a body:
+    its segment's end points in the body frame [m] and its radius."""
+
+    model: str
+    body: str
+    start: tuple
+    end: tuple
+    radius: float
+    name: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
 class ArmKinematicsResult:
     """Kinematics of one configuration, all in the world frame W.
 
@@ -98,23 +111,30 @@ class ArmKinematicsResult:
     point_jacobians: (n, 3, 6) translational Jacobians; the columns of the
         joints that do not move a point's link are zero, so the partial
         Jacobian of the paper is point_jacobians[i][:, :joint_counts[i]].
+    capsule_ends: (m, 2, 3) start and end of each robot capsule (when the
+        kinematics were given capsules), capsule_jacobians (m, 2, 3, 6)
+        their translational Jacobians: the velocity of any point on a
+        capsule's segment is the same blend of its ends' velocities.
     """
 
     X_WT: object
     tcp_jacobian: np.ndarray
     points: np.ndarray
     point_jacobians: np.ndarray
+    capsule_ends: np.ndarray = None
+    capsule_jacobians: np.ndarray = None
 
 
 class ArmKinematics:
-    """Evaluates the TCP and the control points of the UR3 in a plant.
+    """Evaluates the TCP and the control points of the UR3 in a plant, and
+    the end points of the robot's capsules when given them.
 
     It keeps a private plant context (scratch, as in Drake's and
     manipulation's controllers), so it must not be shared between threads.
     """
 
     def __init__(self, plant, control_points=DEFAULT_CONTROL_POINTS,
-                 robot_instance=None):
+                 robot_instance=None, capsules=()):
         self._plant = plant
         self._context = plant.CreateDefaultContext()
         self._world = plant.world_frame()
@@ -128,20 +148,30 @@ class ArmKinematics:
         self._tcp = plant.GetFrameByName(TCP_FRAME)
         self._flange = plant.GetFrameByName("tool0", robot_instance)
         self.control_points = tuple(control_points)
+        self.capsules = tuple(capsules)
+        self.capsule_radii = np.array([c.radius for c in self.capsules])
         self.clusters = np.array([p.cluster for p in self.control_points])
         if set(self.clusters) != {1, 2, 3, 4, 5} or \
                 np.count_nonzero(self.clusters == 5) != 1:
             raise ValueError("control points must cover clusters 1-5 with "
                              "exactly one TCP point (cluster 5)")
-        # Group points by frame so that each frame costs one Drake call.
+        # Every point (control points, then each capsule's two ends),
+        # grouped by frame so that each frame costs one Drake call.
+        located = [(plant.GetFrameByName(p.body), p.offset)
+                   for p in self.control_points]
+        for capsule in self.capsules:
+            frame = plant.GetBodyByName(
+                capsule.body, plant.GetModelInstanceByName(capsule.model)
+            ).body_frame()
+            located += [(frame, capsule.start), (frame, capsule.end)]
+        self._num_points = len(located)
         self._groups = []
         frames = {}
-        for i, point in enumerate(self.control_points):
-            frames.setdefault(point.body, []).append(i)
-        for name, indices in frames.items():
-            frame = plant.GetFrameByName(name)
-            offsets = np.array([self.control_points[i].offset
-                                for i in indices], dtype=float).T
+        for i, (frame, _) in enumerate(located):
+            frames.setdefault(int(frame.index()), (frame, []))[1].append(i)
+        for frame, indices in frames.values():
+            offsets = np.array([located[i][1] for i in indices],
+                               dtype=float).T
             self._groups.append((frame, np.array(indices), offsets))
         self.joint_counts = np.array([
             self._joints_moving(plant, robot_instance,
@@ -167,9 +197,8 @@ class ArmKinematics:
             raise ValueError(f"joint positions must be 6 finite numbers: {q}")
         plant, context, world = self._plant, self._context, self._world
         plant.SetPositions(context, q)
-        n = len(self.control_points)
-        points = np.empty((n, 3))
-        jacobians = np.empty((n, 3, NUM_JOINTS))
+        points = np.empty((self._num_points, 3))
+        jacobians = np.empty((self._num_points, 3, NUM_JOINTS))
         for frame, indices, offsets in self._groups:
             points[indices] = plant.CalcPointsPositions(
                 context, frame, offsets, world).T
@@ -179,12 +208,35 @@ class ArmKinematics:
         spatial = plant.CalcJacobianSpatialVelocity(
             context, JacobianWrtVariable.kV, self._tcp, np.zeros(3), world,
             world)
+        n, m = len(self.control_points), len(self.capsules)
         return ArmKinematicsResult(
             X_WT=self._tcp.CalcPoseInWorld(context),
             tcp_jacobian=np.vstack([spatial[3:], spatial[:3]]),
-            points=points,
-            point_jacobians=jacobians,
+            points=points[:n],
+            point_jacobians=jacobians[:n],
+            capsule_ends=points[n:].reshape(m, 2, 3),
+            capsule_jacobians=jacobians[n:].reshape(m, 2, 3, NUM_JOINTS),
         )
+
+    def effective_mass(self, q, capsule, parameter, direction):
+        """The robot's effective mass [kg] at a point of one of its capsules
+        (the blend `parameter` in [0, 1] of its ends) along a unit direction
+        in W: 1 / (u^T J M^-1 J^T u), the mass the point presents to a
+        contact along u (ISO/TS 15066 Annex A, m_R)."""
+        plant, context = self._plant, self._context
+        plant.SetPositions(context, np.asarray(q, dtype=float))
+        spec = self.capsules[capsule]
+        frame = plant.GetBodyByName(
+            spec.body, plant.GetModelInstanceByName(spec.model)).body_frame()
+        offset = (1 - parameter) * np.array(spec.start) + \
+            parameter * np.array(spec.end)
+        J = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, frame, offset, self._world,
+            self._world)
+        M = plant.CalcMassMatrix(context)
+        u = np.asarray(direction, dtype=float)
+        Ju = J.T @ u
+        return float(1.0 / (Ju @ np.linalg.solve(M, Ju)))
 
     def flange_pose(self, q):
         """The pose of UR's `tool0` in W computed by the plant."""

@@ -10,8 +10,9 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from cell.controller import ControllerDiagnostics, StopReason
-from cell.geometry import capsule_clearance, segment_distances
+from cell.geometry import capsule_witness, segment_distances
 from cell.operator import HUMAN_PHASES, TAKE_STATIONS
+from cell.safety import BODY_REGIONS, permissible_contact_speed
 from cell.sequencer import ROBOT_OPERATIONS
 from cell.skeleton import Capsules
 
@@ -21,7 +22,16 @@ COLUMNS = ("time", "human_cycle", "human_phase", "human_waiting",
            "robot_segment", "robot_waiting", "robot_in_zone", "stopped",
            "stop_reason", "min_distance", "clearance", "path_deviation",
            "tcp_x", "tcp_y", "tcp_z", "ref_x", "ref_y", "ref_z",
-           "rep_tcp_x", "rep_tcp_y", "rep_tcp_z")
+           "rep_tcp_x", "rep_tcp_y", "rep_tcp_z",
+           # Speed and separation monitoring (as the controller saw it).
+           "separation", "protective_distance", "speed_scale",
+           "ssm_violation",
+           # The measured arm: fastest joint [rad/s], joint positions.
+           "max_joint_speed", "q0", "q1", "q2", "q3", "q4", "q5",
+           # Where the true clearance occurs: body capsule, robot capsule,
+           # the blend along the robot capsule, direction body -> robot.
+           "clearance_body", "clearance_robot", "clearance_param",
+           "clearance_nx", "clearance_ny", "clearance_nz")
 _C = {name: i for i, name in enumerate(COLUMNS)}
 
 
@@ -46,10 +56,18 @@ class CycleLog:
         return np.array(self._rows)
 
 
+CLEARANCE_SIZE = 7
+
+
 class HumanRobotClearance(LeafSystem):
     """The true clearance [m] between the operator's body capsules and the
     robot's capsules (negative where they overlap), computed once per
-    instant for every system that reads it."""
+    instant for every system that reads it.
+
+    Output clearance (7): [clearance, body capsule index, robot capsule
+    index, blend along the robot capsule, unit direction body -> robot
+    (3)] (indices -1 when either side has no capsules).
+    """
 
     def __init__(self):
         super().__init__()
@@ -57,12 +75,12 @@ class HumanRobotClearance(LeafSystem):
             "body", AbstractValue.Make(Capsules.none()))
         self._robot = self.DeclareAbstractInputPort(
             "robot_geometry", AbstractValue.Make(Capsules.none()))
-        self.DeclareVectorOutputPort("clearance", 1, self._Calc)
+        self.DeclareVectorOutputPort("clearance", CLEARANCE_SIZE, self._Calc)
 
     def _Calc(self, context, output):
-        clearance, _ = capsule_clearance(self._body.Eval(context),
-                                         self._robot.Eval(context))
-        output.SetAtIndex(0, clearance)
+        clearance, (i, j), t, normal = capsule_witness(
+            self._body.Eval(context), self._robot.Eval(context))
+        output.SetFromVector([clearance, i, j, t, *normal])
 
 
 class CycleMonitor(LeafSystem):
@@ -70,7 +88,8 @@ class CycleMonitor(LeafSystem):
 
     Inputs: human_phase (4), robot_status (7), controller_status (3),
     diagnostics (ControllerDiagnostics), tcp_pose (RigidTransform),
-    reference (13), clearance (1, from HumanRobotClearance).
+    reference (13), clearance (7, from HumanRobotClearance), q and qdot
+    (6 each, the measured arm).
     """
 
     def __init__(self, plan, period=0.016):
@@ -84,7 +103,10 @@ class CycleMonitor(LeafSystem):
         self._tcp = self.DeclareAbstractInputPort(
             "tcp_pose", AbstractValue.Make(RigidTransform()))
         self._reference = self.DeclareVectorInputPort("reference", 13)
-        self._clearance = self.DeclareVectorInputPort("clearance", 1)
+        self._clearance = self.DeclareVectorInputPort("clearance",
+                                                      CLEARANCE_SIZE)
+        self._q = self.DeclareVectorInputPort("q", 6)
+        self._qdot = self.DeclareVectorInputPort("qdot", 6)
         self._log = self.DeclareAbstractState(AbstractValue.Make(CycleLog()))
         self.DeclarePeriodicPublishEvent(period_sec=period, offset_sec=0.0,
                                          publish=self._Record)
@@ -105,13 +127,18 @@ class CycleMonitor(LeafSystem):
         controller = self._controller.Eval(context)
         tcp = self._tcp.Eval(context).translation()
         reference = self._reference.Eval(context)[:3]
-        clearance = self._clearance.Eval(context)[0]
-        repulsive = self._diagnostics.Eval(context).repulsive[4]
+        clearance = self._clearance.Eval(context)
+        diagnostics = self._diagnostics.Eval(context)
+        repulsive = diagnostics.repulsive[4]
+        ssm = diagnostics.ssm
         deviation = self._path_deviation(robot, tcp)
         row = [context.get_time(), human[0], human[1], human[3], human[2],
                robot[0], robot[1], robot[2], robot[3], robot[5],
-               controller[0], controller[1], controller[2], clearance,
-               deviation, *tcp, *reference, *repulsive]
+               controller[0], controller[1], controller[2], clearance[0],
+               deviation, *tcp, *reference, *repulsive,
+               ssm.separation, ssm.protective_distance, ssm.speed_scale,
+               ssm.violation, np.max(np.abs(self._qdot.Eval(context))),
+               *self._q.Eval(context), *clearance[1:]]
         context.get_abstract_state(self._log).get_value().append(row)
 
     def _path_deviation(self, robot, tcp):
@@ -155,6 +182,20 @@ class RunSummary:
     fail_closed_time: float
     max_path_deviation: float
     max_path_deviation_operation: str
+    # Speed and separation monitoring: S as the controller saw it, the
+    # control samples with S < S_p while the arm moved, and the true
+    # contacts (clearance <= 0) while it moved, each contact assessed
+    # against ISO/TS 15066 Annex A.
+    min_separation: float = float("inf")
+    ssm_violations: dict = dataclasses.field(
+        default_factory=lambda: {"count": 0, "seconds": 0.0})
+    contacts_while_moving: dict = dataclasses.field(
+        default_factory=lambda: {"count": 0, "seconds": 0.0})
+    max_contact_speed: float = 0.0
+    contacts: list = dataclasses.field(default_factory=list)
+    # ssm mode: stops because S < S_p even at the lowest speed.
+    ssm_stops: int = 0
+    ssm_stop_time: float = 0.0
     simulated_time: float = 0.0
     wall_time: float = 0.0
     real_time_factor: float = 0.0
@@ -185,12 +226,73 @@ def _flag_runs(times, flag):
     return count, total
 
 
-def summarize(log, scenario_name="", collaboration="", seed=0):
+def _count_and_seconds(times, flag):
+    count, seconds = _flag_runs(times, flag)
+    return {"count": int(count), "seconds": float(seconds)}
+
+
+def _run_starts(flag):
+    """Indices where runs of a boolean series begin."""
+    flag = np.asarray(flag, dtype=bool)
+    return np.flatnonzero(flag & ~np.concatenate([[False], flag[:-1]]))
+
+
+def safety_figures(data, standstill_speed, effective_mass=None):
+    """The SSM and contact figures of RunSummary from record rows.
+
+    "Moving" is the measured joint velocity above standstill_speed. Each
+    contact while moving is reported with its body region, the relative
+    approach speed (the rate at which the true clearance fell into it),
+    and, given effective_mass(q, robot_capsule, blend, direction) [kg],
+    ISO/TS 15066 Annex A's permissible transient-contact speed.
+    """
+    t = data[:, _C["time"]]
+    moving = data[:, _C["max_joint_speed"]] > standstill_speed
+    separation = data[:, _C["separation"]]
+    finite = np.isfinite(separation)
+    violation = (data[:, _C["ssm_violation"]] > 0.5) & moving
+    clearance = data[:, _C["clearance"]]
+    contact = (clearance <= 0.0) & moving
+    figures = {
+        "min_separation": float(np.min(separation[finite]))
+        if np.any(finite) else float("inf"),
+        "ssm_violations": _count_and_seconds(t, violation),
+        "contacts_while_moving": _count_and_seconds(t, contact),
+    }
+    contacts = []
+    for k in _run_starts(contact):
+        before = max(k - 1, 0)
+        dt = t[k] - t[before]
+        speed = max(0.0, (clearance[before] - clearance[k]) / dt) \
+            if dt > 0 else 0.0
+        region = BODY_REGIONS[int(data[k, _C["clearance_body"]])]
+        entry = {"time": float(t[k]), "body_capsule": region,
+                 "relative_speed": float(speed)}
+        if effective_mass is not None:
+            mass = effective_mass(
+                data[k, _C["q0"]:_C["q5"] + 1],
+                int(data[k, _C["clearance_robot"]]),
+                float(data[k, _C["clearance_param"]]),
+                data[k, _C["clearance_nx"]:_C["clearance_nz"] + 1])
+            name, limit = permissible_contact_speed(region, mass)
+            entry.update(region=name, robot_effective_mass=mass,
+                         permissible_speed=float(limit),
+                         within_pfl=bool(speed <= limit))
+        contacts.append(entry)
+    figures["contacts"] = contacts
+    figures["max_contact_speed"] = max(
+        [c["relative_speed"] for c in contacts], default=0.0)
+    return figures
+
+
+def summarize(log, scenario_name="", collaboration="", seed=0,
+              standstill_speed=0.01, effective_mass=None):
     """Cycle times, waits and safety figures from a CycleLog's records.
 
     A cycle starts when the operator begins "take A" and ends when both
     agents have finished it: the operator "check and deliver", the robot
-    "home". Only cycles that both finished are reported.
+    "home". Only cycles that both finished are reported. standstill_speed
+    and effective_mass: see safety_figures.
     """
     data = log.array()
     t = data[:, _C["time"]]
@@ -247,6 +349,7 @@ def summarize(log, scenario_name="", collaboration="", seed=0):
     first_seen = t[seen[0]] if len(seen) else np.inf
     blind_stops, blind_time = _flag_runs(t, blind & (t > first_seen))
     distance = data[:, _C["min_distance"]]
+    ssm_stops, ssm_time = _flag_runs(t, reason == StopReason.SEPARATION)
     deviation = data[:, _C["path_deviation"]]
     worst = int(np.argmax(deviation)) if len(t) else 0
     worst_op = int(data[worst, _C["robot_operation"]]) if len(t) else -1
@@ -268,6 +371,9 @@ def summarize(log, scenario_name="", collaboration="", seed=0):
         max_path_deviation=float(deviation[worst]) if len(t) else 0.0,
         max_path_deviation_operation=ROBOT_OPERATIONS[worst_op]
         if worst_op >= 0 else "idle",
+        ssm_stops=ssm_stops,
+        ssm_stop_time=float(ssm_time),
+        **safety_figures(data, standstill_speed, effective_mass),
     )
 
 

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from cell.skeleton import (
@@ -24,6 +25,40 @@ HUMAN_PHASES = ("take_A", "glue_A", "take_B", "prepare_AB", "take_C",
 # The phases that reach into the collaborative zone, and their station.
 TAKE_STATIONS = {0: "A", 2: "B", 4: "C"}
 COLLABORATION_MODES = ("responsive", "sequential")
+# Unplanned motions an operator makes (operator.intrusions).
+INTRUSION_KINDS = ("reach_across", "reach_gripper", "lean_in", "hand_rest")
+
+
+@dataclasses.dataclass
+class Intrusion:
+    """One unplanned motion (an entry of operator.intrusions): out to a
+    target at a minimum-jerk peak hand speed, a hold there, and back.
+
+    reach_across: the hand sweeps over the robot's path row (stations A-C)
+    at the path height, to the row's far side. reach_gripper: the hand
+    goes to where the gripper is when the motion starts. lean_in: the
+    operator leans over the table with both hands forward. hand_rest: a
+    hand rests on the table in the collaborative zone for `hold`.
+    """
+
+    kind: str = "reach_across"
+    time: float = 0.0              # start [s]
+    peak_hand_speed: float = 2.0   # [m/s]
+    hold: float = 0.3              # at the target [s]
+    hand: str = "right"            # "right" or "left"
+
+
+@dataclasses.dataclass
+class RandomIntrusions:
+    """Intrusions at a seeded random rate (operator.random_intrusions)."""
+
+    rate_per_minute: float = 0.0
+    kinds: list[str] = dataclasses.field(
+        default_factory=lambda: list(INTRUSION_KINDS))
+    # Peak hand speed and hold drawn uniformly from these ranges.
+    peak_hand_speed: list[float] = dataclasses.field(
+        default_factory=lambda: [1.0, 2.0])
+    hold: list[float] = dataclasses.field(default_factory=lambda: [0.2, 1.5])
 
 
 @dataclasses.dataclass
@@ -73,6 +108,10 @@ class OperatorConfig:
     duration_jitter: float = 0.0
     hand_speed_jitter: float = 0.0
     target_jitter: float = 0.0       # [m], per axis
+    # Unplanned motions: at given times, and at a seeded random rate.
+    intrusions: list[Intrusion] = dataclasses.field(default_factory=list)
+    random_intrusions: RandomIntrusions = dataclasses.field(
+        default_factory=RandomIntrusions)
 
 
 def minimum_jerk(start, end, s):
@@ -108,11 +147,15 @@ class _Body:
 class OperatorModel(LeafSystem):
     """The operator (LeafSystem, phase logic at 62.5 Hz).
 
-    Input: robot_in_zone (1): the robot occupies the collaborative zone
-    (used in sequential mode only: the operator then waits before a take).
+    Inputs: robot_in_zone (1): the robot occupies the collaborative zone
+    (used in sequential mode only: the operator then waits before a take);
+    tcp_pose (RigidTransform, optional): where the gripper is, for the
+    reach_gripper intrusion.
     Outputs: skeleton (Skeleton, 25 joints in W), body (Capsules),
     phase (4): [cycle, phase index into HUMAN_PHASES (-1 before the first
-    cycle), start time of the phase or of the wait, waiting (0/1)].
+    cycle), start time of the phase or of the wait, waiting (0/1)],
+    intrusion (9): [active (0/1), kind index, start, reach duration, hold,
+    target (3), hand (+1 right, -1 left)].
     """
 
     PERIOD = 0.016
@@ -139,10 +182,16 @@ class OperatorModel(LeafSystem):
         self._durations = config.durations.as_array()
         if np.any(self._durations <= 0):
             raise ValueError("every human phase needs a positive duration")
+        self._row = np.array([layout.slots[s] for s in "ABC"])
+        self._path_height = 0.3
         self._zone = self.DeclareVectorInputPort("robot_in_zone", 1)
+        self._tcp = self.DeclareAbstractInputPort(
+            "tcp_pose", AbstractValue.Make(RigidTransform()))
         self._state = self.DeclareDiscreteState(
             [0.0, -1.0, 0.0, 0.0])
+        self._intrusion = self.DeclareDiscreteState(np.zeros(9))
         self.DeclareStateOutputPort("phase", self._state)
+        self.DeclareStateOutputPort("intrusion", self._intrusion)
         self._skeleton_port = self.DeclareAbstractOutputPort(
             "skeleton", lambda: AbstractValue.Make(
                 Skeleton(np.zeros((NUM_KINECT_JOINTS, 3)))),
@@ -167,12 +216,104 @@ class OperatorModel(LeafSystem):
                    for s in "ABC"}
         return durations, speed, offsets
 
+    # Intrusions.
+
+    @functools.lru_cache(maxsize=64)
+    def random_intrusions(self, window):
+        """The random intrusions starting in the 10 s window [10 k,
+        10 (k + 1)), drawn from the scenario seed and k alone."""
+        config = self._config.random_intrusions
+        if config.rate_per_minute <= 0:
+            return ()
+        rng = np.random.default_rng([self._seed, 500, int(window)])
+        count = rng.poisson(config.rate_per_minute * 10.0 / 60.0)
+        return tuple(sorted(
+            (Intrusion(str(rng.choice(config.kinds)),
+                       10.0 * window + 10.0 * rng.uniform(),
+                       float(rng.uniform(*config.peak_hand_speed)),
+                       float(rng.uniform(*config.hold)),
+                       str(rng.choice(["right", "left"])))
+             for _ in range(count)), key=lambda i: i.time))
+
+    def _starting(self, t):
+        """The intrusion that starts in (t - PERIOD, t], if any."""
+        window = int(math.floor(t / 10.0))
+        for intrusion in (*self._config.intrusions,
+                          *self.random_intrusions(window)):
+            if t - self.PERIOD < intrusion.time <= t + 1e-9:
+                return intrusion
+        return None
+
+    def _intrusion_target(self, intrusion, context):
+        """Where the moving hand goes (W) and which hand (+1 right)."""
+        side = 1.0 if intrusion.hand == "right" else -1.0
+        row_x = float(np.mean(self._row[:, 0]))
+        if intrusion.kind == "reach_across":
+            return np.array([row_x, -side * 0.15, self._path_height]), side
+        if intrusion.kind == "reach_gripper":
+            tcp = self._tcp.Eval(context).translation() \
+                if self._tcp.HasValue(context) else self._row[1]
+            return np.array(tcp), (1.0 if tcp[1] >= 0 else -1.0)
+        if intrusion.kind == "lean_in":
+            return np.array([row_x + 0.05, side * 0.1, 0.2]), side
+        return np.array([row_x - 0.02, side * 0.06, 0.05]), side
+
+    def _update_intrusion(self, context, discrete_state, phase_state, t):
+        active, _, start, reach, hold, *_ = context.get_discrete_state(
+            self._intrusion).value()
+        if active and t >= start + 2 * reach + hold:
+            discrete_state.set_value(self._intrusion, np.zeros(9))
+            active = 0
+        intrusion = None if active else self._starting(t)
+        if intrusion is None:
+            return
+        target, side = self._intrusion_target(intrusion, context)
+        right, left = self._hand_targets(*self._plan_args(phase_state, t))
+        origin = right if side > 0 else left
+        distance = float(np.linalg.norm(target - origin))
+        reach = max(1.875 * distance / intrusion.peak_hand_speed, 0.05)
+        discrete_state.set_value(self._intrusion, [
+            1.0, INTRUSION_KINDS.index(intrusion.kind), t, reach,
+            intrusion.hold, *target, side])
+
+    @staticmethod
+    def _plan_args(phase_state, time):
+        cycle, phase, start, waiting = phase_state
+        return int(cycle), int(phase), bool(waiting), time - start
+
+    def _intrude(self, intrusion, time, right, left):
+        """The hands (and, through the lean, the torso) during an
+        intrusion: minimum-jerk from the planned hand to the target, a
+        hold, and back to where the plan has the hand by then."""
+        active, kind, start, reach, hold, tx, ty, tz, side = intrusion
+        if not active or time < start:
+            return right, left
+        target = np.array([tx, ty, tz])
+        tau = time - start
+        hands = {1.0: right, -1.0: left}
+        movers = (1.0, -1.0) if int(kind) == INTRUSION_KINDS.index(
+            "lean_in") else (side,)
+        for hand in movers:
+            goal = target * [1.0, hand * side, 1.0] if len(movers) == 2 \
+                else target
+            planned = hands[hand]
+            if tau < reach:
+                hands[hand] = minimum_jerk(planned, goal, tau / reach)
+            elif tau < reach + hold:
+                hands[hand] = goal
+            else:
+                hands[hand] = minimum_jerk(goal, planned,
+                                           (tau - reach - hold) / reach)
+        return hands[1.0], hands[-1.0]
+
     # Phase logic.
 
     def _Update(self, context, discrete_state):
         cycle, phase, start, waiting = context.get_discrete_state(
             self._state).value()
         t = context.get_time()
+        self._update_intrusion(context, discrete_state,
+                               (cycle, phase, start, waiting), t)
         occupied = self._sequential and self._zone.Eval(context)[0] > 0.5
         if phase < 0:
             if t < self._config.start_delay:
@@ -293,11 +434,12 @@ class OperatorModel(LeafSystem):
         hand = wrist + body.wrist_to_hand * hand_dir
         return elbow, wrist, hand, hand_dir
 
-    def skeleton_at(self, phase_state, time):
-        """The 25 joints (25, 3) in W for a phase state and a time."""
-        cycle, phase, start, waiting = phase_state
-        right_hand, left_hand = self._hand_targets(
-            int(cycle), int(phase), bool(waiting), time - start)
+    def skeleton_at(self, phase_state, time, intrusion=np.zeros(9)):
+        """The 25 joints (25, 3) in W for a phase state, a time and an
+        intrusion state (the `intrusion` output's layout)."""
+        right_hand, left_hand = self._intrude(
+            intrusion, time,
+            *self._hand_targets(*self._plan_args(phase_state, time)))
         lean = self._lean_for(right_hand, left_hand)
         up, spine_top, right_shoulder, left_shoulder = self._shoulders(lean)
         body = self.body
@@ -339,7 +481,8 @@ class OperatorModel(LeafSystem):
     def _CalcSkeleton(self, context, output):
         t = context.get_time()
         output.set_value(Skeleton(self.skeleton_at(
-            self._phase_state(context), t), t))
+            self._phase_state(context), t,
+            context.get_discrete_state(self._intrusion).value()), t))
 
     def _CalcBody(self, context, output):
         skeleton = self._skeleton_port.Eval(context)

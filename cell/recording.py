@@ -21,6 +21,7 @@ from cell.errors import CellInputError
 from cell.kinect import KINECT_PERIOD
 from cell.kinematics import JOINT_NAMES
 from cell.operator import HUMAN_PHASES
+from cell.safety import BODY_REGIONS, TERMS
 from cell.sequencer import ROBOT_OPERATIONS
 from cell.skeleton import (
     BONES,
@@ -68,8 +69,10 @@ SCHEMAS = {
         "positions": _JOINTS, "confidence": _NUMBERS,
         "stamp": {"type": "number"}, "valid": {"type": "boolean"},
         "sources": {"type": "integer"},
-        "rejected_nonfinite": {"type": "integer"}},
-        "The optimized 15-joint skeleton in W."),
+        "rejected_nonfinite": {"type": "integer"},
+        "uncertainty": _NUMBERS},
+        "The optimized 15-joint skeleton in W, with each joint's "
+        "uncertainty (one standard deviation per axis, m)."),
     "hrc_cell.RobotJoints": _object("hrc_cell.RobotJoints", {
         "names": {"type": "array", "items": {"type": "string"}},
         "position": _NUMBERS, "velocity": _NUMBERS, "command": _NUMBERS,
@@ -91,6 +94,19 @@ SCHEMAS = {
         "clearance": {"type": "number"}},
         "The controller's update: control points, distances, repulsive "
         "velocities per cluster, and the true body-robot clearance."),
+    "hrc_cell.Safety": _object("hrc_cell.Safety", {
+        "mode": {"type": "string"}, "separation": {"type": "number"},
+        "protective_distance": {"type": "number"},
+        "terms": _object("terms", {k: {"type": "number"} for k in TERMS}),
+        "body_part": {"type": "string"}, "robot_part": {"type": "string"},
+        "reaction_time": {"type": "number"},
+        "stopping_time": {"type": "number"},
+        "human_speed": {"type": "number"}, "robot_speed": {"type": "number"},
+        "speed_scale": {"type": "number"}, "violation": {"type": "boolean"}},
+        "Speed and separation monitoring at a control instant: S, S_p of "
+        "the critical body/robot capsule pair with its terms "
+        "(S_h + S_r + S_s + C + Z_d + Z_r), T_r, T_s, v_h, v_r and the "
+        "speed scale (ISO/TS 15066 5.5.4)."),
     "hrc_cell.Event": _object("hrc_cell.Event", {
         "time": {"type": "number"}, "agent": {"type": "string"},
         "kind": {"type": "string"}, "name": {"type": "string"},
@@ -148,6 +164,7 @@ TOPICS = {
     "/robot/joints": ("hrc_cell.RobotJoints", 62.5),
     "/robot/tcp": ("hrc_cell.Tcp", 62.5),
     "/avoidance": ("hrc_cell.Avoidance", 62.5),
+    "/safety": ("hrc_cell.Safety", 62.5),
     "/events": ("hrc_cell.Event", None),
     "/scene": ("foxglove.SceneUpdate", 30.0),
 }
@@ -210,13 +227,20 @@ def _arrow(start, vector, color):
             "color": color}
 
 
-def _finite(value):
-    if isinstance(value, float):
+def finite_json(value):
+    """A JSON-ready copy of value: NumPy scalars as Python numbers and
+    non-finite numbers as None."""
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
         return value if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
     if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite(v) for v in value]
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [finite_json(v) for v in value]
     return value
 
 
@@ -252,7 +276,7 @@ class McapLog:
         try:
             data = json.dumps(message, allow_nan=False)
         except ValueError:
-            data = json.dumps(_finite(message), allow_nan=False)
+            data = json.dumps(finite_json(message), allow_nan=False)
         self._writer.add_message(
             channel_id=self._channels[topic], log_time=nanoseconds,
             publish_time=nanoseconds, sequence=self._sequence,
@@ -273,9 +297,12 @@ class McapRecorder(LeafSystem):
     the fusion, 62.5 Hz at the control instants, where the cycle monitor
     samples too)."""
 
-    def __init__(self, log, plan, fusion_offset, slave_delay):
+    def __init__(self, log, plan, fusion_offset, slave_delay, safety_mode,
+                 robot_parts):
         super().__init__()
         self._log = log
+        self._safety_mode = safety_mode
+        self._robot_parts = tuple(robot_parts)
         self._plan = plan
         self._fusion_offset = fusion_offset
         self._slave_delay = slave_delay
@@ -292,7 +319,7 @@ class McapRecorder(LeafSystem):
                                      ControllerDiagnostics.empty(9))
         self._tcp = abstract("tcp_pose", RigidTransform())
         self._robot_geometry = abstract("robot_geometry", Capsules.none())
-        self._clearance = self.DeclareVectorInputPort("clearance", 1)
+        self._clearance = self.DeclareVectorInputPort("clearance", 7)
         self._q = self.DeclareVectorInputPort("q", 6)
         self._qdot = self.DeclareVectorInputPort("qdot", 6)
         self._command = self.DeclareVectorInputPort("qdot_command", 6)
@@ -389,6 +416,13 @@ class McapRecorder(LeafSystem):
             "reason": int(diagnostics.reason),
             "min_distance": float(diagnostics.min_distance),
             "clearance": float(clearance)})
+        ssm = diagnostics.ssm.to_dict()
+        body, robot_part = ssm.pop("body_part"), ssm.pop("robot_part")
+        log.write("/safety", t, {
+            "mode": self._safety_mode, **ssm,
+            "body_part": BODY_REGIONS[body] if body >= 0 else "",
+            "robot_part": self._robot_parts[robot_part]
+            if robot_part >= 0 else ""})
         self._events(t, context, robot, diagnostics)
 
     def _events(self, t, context, robot, diagnostics):

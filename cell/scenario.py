@@ -16,7 +16,12 @@ from cell.errors import CellInputError
 from cell.fusion import FusionConfig
 from cell.kinect import KinectConfig
 from cell.models import DEFAULT_DIRECTIVES
-from cell.operator import COLLABORATION_MODES, OperatorConfig
+from cell.operator import (
+    COLLABORATION_MODES,
+    INTRUSION_KINDS,
+    OperatorConfig,
+)
+from cell.safety import SafetyConfig, validate_safety
 from cell.sequencer import TaskConfig
 from cell.ur3_station import RobotConfig
 
@@ -61,6 +66,7 @@ class Scenario:
     avoidance: AvoidanceConfig = dataclasses.field(
         default_factory=AvoidanceConfig)
     task: TaskConfig = dataclasses.field(default_factory=TaskConfig)
+    safety: SafetyConfig = dataclasses.field(default_factory=SafetyConfig)
     monitor: MonitorConfig = dataclasses.field(default_factory=MonitorConfig)
     # Where the file came from (set by load_scenario, not read from YAML).
     source: str = ""
@@ -100,6 +106,30 @@ def validate(scenario, path="<scenario>"):
     for name, value in durations.items():
         if not value > 0:
             fail(f"operator.durations.{name}", "must be positive")
+    for i, intrusion in enumerate(scenario.operator.intrusions):
+        field = f"operator.intrusions[{i}]"
+        if intrusion.kind not in INTRUSION_KINDS:
+            fail(f"{field}.kind", f"must be one of {INTRUSION_KINDS}, not "
+                 f"{intrusion.kind!r}")
+        if intrusion.hand not in ("right", "left"):
+            fail(f"{field}.hand", "must be right or left")
+        if not intrusion.peak_hand_speed > 0 or not intrusion.hold >= 0 \
+                or not np.isfinite(intrusion.time):
+            fail(field, "needs a finite time, a positive peak_hand_speed "
+                 "and a hold >= 0")
+    randoms = scenario.operator.random_intrusions
+    if not randoms.rate_per_minute >= 0:
+        fail("operator.random_intrusions.rate_per_minute", "must be >= 0")
+    if not set(randoms.kinds) <= set(INTRUSION_KINDS) or not randoms.kinds:
+        fail("operator.random_intrusions.kinds", f"must be some of "
+             f"{INTRUSION_KINDS}")
+    for field in ("peak_hand_speed", "hold"):
+        low_high = getattr(randoms, field)
+        if len(low_high) != 2 or not 0 <= low_high[0] <= low_high[1]:
+            fail(f"operator.random_intrusions.{field}", "needs [low, high] "
+                 "with 0 <= low <= high")
+    if not randoms.peak_hand_speed[0] > 0:
+        fail("operator.random_intrusions.peak_hand_speed", "must be > 0")
     robot = scenario.robot
     if len(robot.kp) != 6 or len(robot.kd) != 6:
         fail("robot.kp/kd", "need 6 gains each")
@@ -118,6 +148,7 @@ def validate(scenario, path="<scenario>"):
             fail(f"task.{field}", "must be positive")
     if not task.lag_start < task.lag_stop:
         fail("task.lag_start", "must be below task.lag_stop")
+    validate_safety(scenario.safety, fail)
 
 
 def _explain(path, error):

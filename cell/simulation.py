@@ -89,7 +89,8 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
         meshcat.PublishRecording()
         Path(html_path).write_text(meshcat.StaticHtml())
     summary = summarize(monitor_log, scenario.name, scenario.collaboration,
-                        scenario.seed)
+                        scenario.seed, scenario.safety.standstill_speed,
+                        cell.controller.kinematics.effective_mass)
     summary.cycles = summary.cycles[:wanted]
     summary.mean_cycle_time = (
         sum(c["time"] for c in summary.cycles) / len(summary.cycles)

@@ -168,7 +168,10 @@ class FusedSkeleton(ImmutableValue):
     stamp: sample time of the newest sensor data used [s];
     valid: False when no sensor has fresh data (the controller stops);
     sources: how many sensors contributed; rejected_nonfinite: how many
-    non-finite joints the fusion has thrown away so far.
+    non-finite joints the fusion has thrown away so far; uncertainty:
+    each joint's position error, one standard deviation per axis [m] (0
+    for a joint no sensor sees: its confidence is 0 and its position the
+    last estimate).
     """
 
     positions: np.ndarray
@@ -177,6 +180,7 @@ class FusedSkeleton(ImmutableValue):
     valid: bool
     sources: int = 0
     rejected_nonfinite: int = 0
+    uncertainty: np.ndarray = None
 
     def __post_init__(self):
         n = len(UPPER_BODY)
@@ -184,6 +188,9 @@ class FusedSkeleton(ImmutableValue):
             self.positions, shape=(n, 3)))
         object.__setattr__(self, "confidence", _frozen_array(
             self.confidence, shape=(n,)))
+        object.__setattr__(self, "uncertainty", _frozen_array(
+            np.zeros(n) if self.uncertainty is None else self.uncertainty,
+            shape=(n,)))
 
     @staticmethod
     def invalid(stamp=-np.inf, rejected_nonfinite=0):
@@ -200,13 +207,15 @@ class FusedSkeleton(ImmutableValue):
                 "confidence": self.confidence.tolist(),
                 "stamp": float(self.stamp), "valid": bool(self.valid),
                 "sources": int(self.sources),
-                "rejected_nonfinite": int(self.rejected_nonfinite)}
+                "rejected_nonfinite": int(self.rejected_nonfinite),
+                "uncertainty": self.uncertainty.tolist()}
 
     @staticmethod
     def from_dict(data):
         return FusedSkeleton(data["positions"], data["confidence"],
                              data["stamp"], data["valid"], data["sources"],
-                             data["rejected_nonfinite"])
+                             data["rejected_nonfinite"],
+                             data.get("uncertainty"))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

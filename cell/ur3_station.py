@@ -21,6 +21,7 @@ from cell.kinematics import (
     NUM_JOINTS,
     VELOCITY_LIMITS,
     ArmKinematics,
+    RobotCapsule,
 )
 from cell.models import add_cell_models
 from cell.skeleton import Capsules
@@ -170,6 +171,7 @@ class RobotGeometry(LeafSystem):
         inspector = scene_graph.model_inspector()
         self._geometries = []
         names = []
+        capsules = []
         for instance in (plant.GetModelInstanceByName("ur3"),
                          plant.GetModelInstanceByName("gripper")):
             for body_index in plant.GetBodyIndices(instance):
@@ -181,7 +183,18 @@ class RobotGeometry(LeafSystem):
                         self._geometries.append(
                             (geometry, half, shape.radius()))
                         names.append(inspector.GetName(geometry))
+                        X_BG = inspector.GetPoseInFrame(geometry)
+                        capsules.append(RobotCapsule(
+                            plant.GetModelInstanceName(instance),
+                            body.name(),
+                            tuple(float(v) for v in X_BG.multiply(-half)),
+                            tuple(float(v) for v in X_BG.multiply(half)),
+                            shape.radius(),
+                            names[-1]))
         self._names = tuple(names)
+        # The same capsules fixed to their bodies, for kinematics that
+        # compute them (and their velocities) from joint positions.
+        self.capsules = tuple(capsules)
         self._radii = np.array([g[2] for g in self._geometries])
         self._query = self.DeclareAbstractInputPort(
             "query_object", scene_graph.get_query_output_port().Allocate())

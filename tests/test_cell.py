@@ -95,13 +95,24 @@ class TestPaperCell(unittest.TestCase):
         self.assertLess(np.linalg.norm(tcp - p_A), 0.02)
 
     def test_no_contact(self):
+        # Measured, not the stop rule restated: the true clearance of the
+        # body and robot capsules, and the arm's measured joint speeds.
         for mode, (scenario, summary, data) in self.runs.items():
             self.assertGreater(summary.min_clearance, 0.0, mode)
-            moving = data[:, C["stopped"]] == 0
-            d = data[moving, C["min_distance"]]
-            self.assertGreaterEqual(d[np.isfinite(d)].min(),
-                                    scenario.avoidance.rho_min, mode)
+            self.assertGreater(data[:, C["clearance"]].min(), 0.0, mode)
+            self.assertEqual(summary.contacts_while_moving["count"], 0, mode)
+            self.assertGreater(np.max(data[:, C["max_joint_speed"]]), 0.1)
             self.assertEqual(summary.fail_closed_stops, 0, mode)
+
+    def test_paper_mode_shows_its_ssm_violations(self):
+        # The paper's fixed rho does not respect SSM (paper §4): S_p is
+        # computed and the violations counted, but the robot is not
+        # slowed; the cycle time stays the paper's (test above).
+        summary = self.runs["responsive"][1]
+        print(f"\n  paper mode: {summary.ssm_violations} S_p violations, "
+              f"min S {summary.min_separation:.3f} m")
+        self.assertGreater(summary.ssm_violations["count"], 0)
+        self.assertEqual(summary.ssm_stops, 0)
 
 
 class TestDeterminism(unittest.TestCase):

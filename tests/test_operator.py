@@ -8,10 +8,14 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from cell.models import DEFAULT_DIRECTIVES, station_layout
+from pydrake.math import RigidTransform
+
 from cell.operator import (
     HUMAN_PHASES,
+    Intrusion,
     OperatorConfig,
     OperatorModel,
+    RandomIntrusions,
     minimum_jerk,
 )
 from cell.scenario import TaskConfig
@@ -33,12 +37,56 @@ def run_operator(config, duration, collaboration="responsive",
     context = simulator.get_mutable_context()
     rows = []
     for t in np.arange(0.0, duration, step):
-        operator.get_input_port().FixValue(context, [float(occupied(t))])
+        operator.GetInputPort("robot_in_zone").FixValue(
+            context, [float(occupied(t))])
         simulator.AdvanceTo(t)
         rows.append((t, operator.GetOutputPort("phase").Eval(context).copy(),
                      operator.GetOutputPort("skeleton").Eval(context)
                      .positions))
     return rows
+
+
+class TestIntrusions(unittest.TestCase):
+    def test_reach_for_the_gripper_at_the_configured_peak_speed(self):
+        config = OperatorConfig(intrusions=[Intrusion(
+            "reach_gripper", time=3.0, peak_hand_speed=2.0, hold=0.3)])
+        operator = OperatorModel(config, LAYOUT, "responsive", 0)
+        simulator = Simulator(operator)
+        context = simulator.get_mutable_context()
+        operator.GetInputPort("robot_in_zone").FixValue(context, [0.0])
+        gripper = np.array([0.3, 0.05, 0.3])
+        operator.GetInputPort("tcp_pose").FixValue(
+            context, RigidTransform(gripper))
+        hand = []
+        times = np.arange(2.9, 4.2, 0.004)
+        for t in times:
+            simulator.AdvanceTo(t)
+            hand.append(operator.GetOutputPort("skeleton").Eval(context)
+                        .positions[JointType.HandRight].copy())
+        hand = np.array(hand)
+        speed = np.linalg.norm(np.diff(hand, axis=0), axis=1) / 0.004
+        closest = np.min(np.linalg.norm(hand - gripper, axis=1))
+        print(f"\n  reach_gripper: peak hand speed {speed.max():.2f} m/s, "
+              f"closest to the gripper {closest:.3f} m")
+        self.assertLess(closest, 0.01)
+        self.assertAlmostEqual(speed.max(), 2.0, delta=0.1)
+
+    def test_random_intrusions_are_seeded(self):
+        config = OperatorConfig(random_intrusions=RandomIntrusions(
+            rate_per_minute=30.0))
+        a = OperatorModel(config, LAYOUT, "responsive", 4)
+        b = OperatorModel(config, LAYOUT, "responsive", 4)
+        c = OperatorModel(config, LAYOUT, "responsive", 5)
+        drawn = [i for k in range(6) for i in a.random_intrusions(k)]
+        self.assertGreater(len(drawn), 15)       # about 30 in 60 s
+        self.assertEqual(drawn, [i for k in range(6)
+                                 for i in b.random_intrusions(k)])
+        self.assertNotEqual(drawn, [i for k in range(6)
+                                    for i in c.random_intrusions(k)])
+        for k in range(6):
+            for i in a.random_intrusions(k):
+                self.assertTrue(10 * k <= i.time < 10 * (k + 1))
+                self.assertTrue(1.0 <= i.peak_hand_speed <= 2.0)
 
 
 class TestOperator(unittest.TestCase):

@@ -43,6 +43,28 @@ class TestScenarioFiles(unittest.TestCase):
             ("robot", "operator", "kinects", "fusion", "avoidance", "task",
              "  ", "- ")) for line in changed), changed)
 
+    def test_the_safety_scenarios_are_the_paper_cell(self):
+        # ssm.yaml is responsive.yaml with the safety block; intrusions.yaml
+        # adds the intruding operator to it and keeps the paper mode.
+        paper = load_scenario(RESPONSIVE)
+        ssm = load_scenario(ROOT / "diagrams" / "ssm.yaml")
+        intrusions = load_scenario(ROOT / "diagrams" / "intrusions.yaml")
+        self.assertEqual((ssm.safety.mode, ssm.safety.speed_policy),
+                         ("ssm", "iso"))
+        self.assertEqual(intrusions.safety.mode, "paper")
+        self.assertGreaterEqual(len(intrusions.operator.intrusions), 4)
+        self.assertEqual(max(i.peak_hand_speed for i in
+                             intrusions.operator.intrusions), 2.0)
+        for other in (ssm, intrusions):
+            for block in ("robot", "kinects", "fusion", "avoidance", "task"):
+                self.assertEqual(getattr(paper, block),
+                                 getattr(other, block), block)
+        ssm.safety = paper.safety
+        ssm.name, ssm.description, ssm.source = (paper.name,
+                                                 paper.description,
+                                                 paper.source)
+        self.assertEqual(ssm, paper)
+
     def test_unknown_field_names_file_and_field(self):
         path = write("name: x\navoidance:\n  rhoo: 0.4\n")
         with self.assertRaises(CellInputError) as caught:
@@ -59,6 +81,14 @@ class TestScenarioFiles(unittest.TestCase):
             "operator:\n  durations:\n    glue_A: -1\n": "glue_A",
             "task:\n  zone_speed: 0.1\n": "zone_speed",
             "robot: [1, 2\n": "",
+            "safety:\n  mode: fast\n": "safety.mode",
+            "safety:\n  speed_policy: guess\n": "safety.speed_policy",
+            "safety:\n  hand_speed: -2\n": "safety.hand_speed",
+            "safety:\n  min_speed_scale: 0\n": "safety.min_speed_scale",
+            "operator:\n  intrusions:\n  - {kind: punch}\n":
+                "intrusions[0].kind",
+            "operator:\n  random_intrusions:\n    hold: [2, 1]\n":
+                "random_intrusions.hold",
         }
         for text, field in cases.items():
             path = write(text)

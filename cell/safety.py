@@ -1,0 +1,345 @@
+"""Speed and separation monitoring (ISO/TS 15066 §5.5.4) beside the paper's
+potential field: the separation S between the operator's body capsules and
+the robot's capsules, the protective separation distance
+
+    S_p = S_h + S_r + S_s + C + Z_d + Z_r,
+
+and the largest speed scale at which S >= S_p still holds one control
+period ahead. Evaluated for every (body capsule, robot capsule) pair at
+once, each pair with its own distance, directions and speeds."""
+
+import dataclasses
+
+import numpy as np
+
+from cell.geometry import closest_points
+from cell.skeleton import BODY_CAPSULES, UPPER_BODY, ImmutableValue
+
+SAFETY_MODES = ("paper", "ssm")
+SPEED_POLICIES = ("iso", "measured")
+TERMS = ("S_h", "S_r", "S_s", "C", "Z_d", "Z_r")
+
+_UPPER = {joint: i for i, joint in enumerate(UPPER_BODY)}
+_CAPSULE_A = np.array([_UPPER[c[1]] for c in BODY_CAPSULES])
+_CAPSULE_B = np.array([_UPPER[c[2]] for c in BODY_CAPSULES])
+_CAPSULE_RADII = np.array([c[3] for c in BODY_CAPSULES])
+BODY_REGIONS = tuple(c[0] for c in BODY_CAPSULES)
+# ISO 13855 gives the hand/arm approach speed to arms and hands, the
+# walking speed to the torso and head.
+_LIMB = np.array([("arm" in name or "hand" in name) for name in
+                  BODY_REGIONS])
+
+
+@dataclasses.dataclass
+class SafetyConfig:
+    """Speed and separation monitoring (the `safety:` block of a
+    scenario)."""
+
+    # "paper": the paper's controller alone (its rho_min stop); S, S_p and
+    # the violations are still computed and reported. "ssm": the paper's
+    # potential field, scaled down so that S >= S_p, with a protective
+    # stop when even the lowest speed would not keep it.
+    mode: str = "paper"
+    # The human speed v_h of S_h. "iso": ISO 13855's constants (below).
+    # "measured": each body point's measured speed toward the robot, plus
+    # velocity_sigmas of its uncertainty, plus max_acceleration times the
+    # reaction time (ISO/TS 15066 allows a monitored speed; the paper's
+    # future work).
+    speed_policy: str = "iso"
+    # ISO 13855: 2.0 m/s for hand and arm approach, 1.6 m/s for the body.
+    hand_speed: float = 2.0
+    body_speed: float = 1.6
+    # "measured" only: the bound on the human's acceleration [m/s^2] over
+    # the reaction time, and how many standard deviations of the velocity
+    # estimate are added to the measured speed.
+    max_acceleration: float = 10.0
+    velocity_sigmas: float = 2.0
+    # C [m]: how far the body reaches beyond its capsule model (fingers
+    # spread past the hand tip joint, clothing).
+    intrusion_distance: float = 0.02
+    # Z_d = uncertainty_sigmas x the fusion's per-axis standard deviation
+    # of a joint (99 % of an isotropic 3-D Gaussian lies within 3.37 sigma),
+    # plus hand_speed x the time since a sensor last saw that joint.
+    uncertainty_sigmas: float = 3.4
+    # Z_r [m]: the robot's position uncertainty: measured joint angles
+    # (encoders, 0.1 mm repeatability) and the capsule model of the links.
+    robot_uncertainty: float = 0.005
+    # T_s = stop_delay + (leading joint speed) / speedj acceleration: the
+    # speedj ramp to zero, after the servo and PD lag of stop_delay [s]
+    # (measured in the simulated station: `hrc-cell stopping`).
+    stop_delay: float = 0.012
+    # After an SSM stop the robot moves again once S exceeds S_p at
+    # min_speed_scale by this much [m].
+    resume_hysteresis: float = 0.02
+    # Below this speed scale the robot stops instead of creeping.
+    min_speed_scale: float = 0.05
+    # The controller keeps S >= S_p this many control periods ahead (of
+    # human and robot motion): a new skeleton arrives every 33 ms, so up
+    # to three control updates see the same data while S_p grows, and the
+    # arm's measured deceleration lags the speedj ramp by a few ms.
+    lookahead_periods: float = 2.0
+    # The arm "moves" while a joint turns faster than this [rad/s]
+    # (measured joint velocity, for the metrics).
+    standstill_speed: float = 0.01
+    # White acceleration noise of the human-motion Kalman filter [m/s^2].
+    kalman_acceleration_noise: float = 10.0
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SsmResult(ImmutableValue):
+    """What the separation monitor found at one control instant.
+
+    separation: S, the smallest body-robot surface distance [m] (inf
+    without a skeleton); protective_distance: S_p of the critical pair
+    (the one with the least S - S_p), with its terms (dict, TERMS) and
+    body_part / robot_part (indices into BODY_REGIONS and the robot's
+    capsules); reaction_time T_r and stopping_time T_s [s]; human_speed
+    v_h and robot_speed v_r [m/s] of that pair; violation: S < S_p for
+    some pair at the measured robot velocity; speed_scale: the largest
+    scale of the commanded velocity that keeps S >= S_p one control
+    period ahead (0: stop).
+    """
+
+    separation: float
+    protective_distance: float
+    terms: dict
+    body_part: int
+    robot_part: int
+    reaction_time: float
+    stopping_time: float
+    human_speed: float
+    robot_speed: float
+    violation: bool
+    speed_scale: float
+
+    @staticmethod
+    def unknown():
+        """No skeleton to measure against."""
+        nan = float("nan")
+        return SsmResult(float("inf"), nan, {k: nan for k in TERMS}, -1, -1,
+                         nan, nan, nan, nan, False, 0.0)
+
+    def to_dict(self):
+        return {"separation": self.separation,
+                "protective_distance": self.protective_distance,
+                "terms": dict(self.terms), "body_part": self.body_part,
+                "robot_part": self.robot_part,
+                "reaction_time": self.reaction_time,
+                "stopping_time": self.stopping_time,
+                "human_speed": self.human_speed,
+                "robot_speed": self.robot_speed,
+                "violation": self.violation,
+                "speed_scale": self.speed_scale}
+
+
+def human_travel(start, growth, cap, horizon):
+    """How far [m] a body point can move toward the robot in `horizon` [s]
+    when its speed starts at `start` and grows at `growth` [m/s^2] up to
+    `cap` [m/s] (a start above the cap is kept): the integral of
+    min(max(cap, start), start + growth tau)."""
+    start, growth, cap = np.broadcast_arrays(start, growth, cap)
+    top = np.maximum(cap, start)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        reach = np.where(growth > 0, (top - start) / growth, np.inf)
+    accelerating = np.minimum(reach, horizon)
+    return start * accelerating + 0.5 * growth * accelerating ** 2 + \
+        top * (horizon - accelerating)
+
+
+def largest_scale(a, b, c):
+    """The largest s in [0, 1] with a s^2 + b s <= c (a, b >= 0), per
+    element; 0 where even s = 0 fails (c < 0)."""
+    a, b, c = np.broadcast_arrays(a, b, c)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        quadratic = (-b + np.sqrt(b * b + 4 * a * np.maximum(c, 0))) / (2 * a)
+        linear = np.where(b > 0, c / b, np.inf)
+    s = np.where(a > 1e-12, quadratic, linear)
+    return np.where(c < 0, 0.0, np.clip(s, 0.0, 1.0))
+
+
+class SeparationMonitor:
+    """Computes S, S_p and the speed scale (pure numpy, no Drake state).
+
+    robot_radii: the radii of the robot's capsules (in the order of the
+    capsule ends given to evaluate); acceleration: the speedj acceleration
+    of the leading joint [rad/s^2]; control_period [s]; sensor_latency:
+    the scenario's sampling-to-delivery time of a skeleton [s] (the least
+    data age T_r assumes).
+    """
+
+    def __init__(self, config, robot_radii, acceleration, control_period,
+                 sensor_latency):
+        self._config = config
+        self._robot_radii = np.asarray(robot_radii, dtype=float)
+        self._acceleration = float(acceleration)
+        self._period = float(control_period)
+        self._latency = float(sensor_latency)
+        self._constant = config.intrusion_distance + config.robot_uncertainty
+        self._iso_speed = np.where(_LIMB, config.hand_speed,
+                                   config.body_speed)[:, None]
+
+    def reaction_time(self, age):
+        """T_r: the data's age (at least the sensors' latency) plus the
+        control period in which the next decision takes effect."""
+        return max(age, self._latency) + self._period
+
+    def stopping_time(self, qdot):
+        """T_s of the speedj ramp from joint velocities qdot."""
+        return self._config.stop_delay + \
+            float(np.max(np.abs(qdot))) / self._acceleration
+
+    def _human_speed(self, human, s, normal):
+        """(speed, growth) of each pair's body point toward the robot: the
+        ISO constant and no growth, or the measured directed speed plus
+        velocity_sigmas of its uncertainty, growing at max_acceleration."""
+        config = self._config
+        if config.speed_policy == "iso":
+            return self._iso_speed, 0.0
+        velocity = human.velocities
+        point_velocity = velocity[_CAPSULE_A][:, None] + s[..., None] * (
+            velocity[_CAPSULE_B] - velocity[_CAPSULE_A])[:, None]
+        toward = np.maximum(0.0, np.einsum("hmk,hmk->hm", point_velocity,
+                                           normal))
+        sigma = np.maximum(human.velocity_sigma[_CAPSULE_A],
+                           human.velocity_sigma[_CAPSULE_B])
+        return (toward + (config.velocity_sigmas * sigma)[:, None],
+                config.max_acceleration)
+
+    def evaluate(self, time, human, capsule_ends, capsule_jacobians,
+                 qdot, command, margin=0.0):
+        """One control instant: human (HumanState), the robot's capsule
+        ends (m, 2, 3) and their Jacobians (m, 2, 3, 6) from the
+        kinematics, the measured joint velocities qdot and the unscaled
+        command (6,). `margin` [m] is demanded on top of S_p (the resume
+        hysteresis). Returns SsmResult."""
+        config = self._config
+        if not human.valid:
+            return SsmResult.unknown()
+        positions = human.positions
+        a, b = positions[_CAPSULE_A], positions[_CAPSULE_B]
+        starts, ends = capsule_ends[:, 0], capsule_ends[:, 1]
+        distance, s, t = closest_points(a[:, None], b[:, None],
+                                        starts[None], ends[None])
+        separation = distance - _CAPSULE_RADII[:, None] - \
+            self._robot_radii[None]
+        human_point = a[:, None] + s[..., None] * (b - a)[:, None]
+        robot_point = starts[None] + t[..., None] * (ends - starts)[None]
+        gap = robot_point - human_point
+        normal = gap / np.maximum(distance, 1e-9)[..., None]  # human->robot
+
+        def robot_speed_toward_human(velocity):
+            ends_velocity = np.einsum("mekj,j->mek", capsule_jacobians,
+                                      velocity)
+            point_velocity = ends_velocity[None, :, 0] + t[..., None] * (
+                ends_velocity[None, :, 1] - ends_velocity[None, :, 0])
+            return np.maximum(0.0, -np.einsum("hmk,hmk->hm", point_velocity,
+                                              normal))
+
+        v_measured = robot_speed_toward_human(qdot)
+        v_command = robot_speed_toward_human(command)
+        T_r = self.reaction_time(human.age(time))
+        delay = config.stop_delay
+        lead = float(np.max(np.abs(qdot))) / self._acceleration
+        lead_command = float(np.max(np.abs(command))) / self._acceleration
+        T_s = delay + lead
+        start, growth = self._human_speed(human, s, normal)
+        cap = np.broadcast_to(self._iso_speed, separation.shape)
+        # Z_d: the joints' uncertainty, grown at the hand speed while unseen.
+        joint_z = config.uncertainty_sigmas * human.position_sigma + \
+            config.hand_speed * np.minimum(human.unseen, 10.0)
+        z_d = np.maximum(joint_z[_CAPSULE_A], joint_z[_CAPSULE_B])[:, None]
+        terms = {
+            "S_h": human_travel(start, growth, cap, T_r + T_s),
+            "S_r": v_measured * T_r,
+            "S_s": v_measured * (delay + lead / 2),
+            "C": np.full(separation.shape, config.intrusion_distance),
+            "Z_d": np.broadcast_to(z_d, separation.shape),
+            "Z_r": np.full(separation.shape, config.robot_uncertainty),
+        }
+        protective = sum(terms.values())
+        critical = np.unravel_index(np.argmin(separation - protective),
+                                    separation.shape)
+        # The human's speed at the end of the longest horizon considered
+        # (it only grows): what S_h gains per second of stopping time.
+        horizon = T_r + delay + max(lead, lead_command) + \
+            self._period * config.lookahead_periods
+        v_h = np.minimum(cap, start + growth * horizon)
+        # One control period ahead, at the faster of the measured and the
+        # commanded motion: the current motion must still be stoppable...
+        ahead = (v_h + np.maximum(v_measured, v_command)) * self._period * \
+            config.lookahead_periods
+        room = separation - ahead - margin
+        stoppable = np.all(room >= protective)
+        # ... and the commanded one, scaled by s, must keep
+        # S_p(s) <= A s^2 + B s + C0 within the room left.
+        fixed = human_travel(start, growth, cap, T_r + delay) + z_d + \
+            self._constant
+        scale = largest_scale(
+            v_command * lead_command / 2,
+            v_h * lead_command + v_command * (T_r + delay),
+            room - fixed)
+        speed_scale = float(np.min(scale)) if stoppable else 0.0
+        i, j = critical
+        return SsmResult(
+            separation=float(np.min(separation)),
+            protective_distance=float(protective[i, j]),
+            terms={k: float(v[i, j]) for k, v in terms.items()},
+            body_part=int(i), robot_part=int(j), reaction_time=float(T_r),
+            stopping_time=float(T_s),
+            human_speed=float(terms["S_h"][i, j] / (T_r + T_s)),
+            robot_speed=float(v_measured[i, j]),
+            violation=bool(np.any(separation < protective)),
+            speed_scale=speed_scale)
+
+
+# Power and force limiting (ISO/TS 15066:2016, Annex A): for each of our
+# body capsules the body region it stands for, with that region's
+# quasi-static force limit F [N] and effective spring constant k [N/mm]
+# (Table A.2) and the effective mass of the body region m_H [kg] (Table
+# A.3), as reproduced in public summaries of the standard; check them
+# against your copy of the standard before relying on them. Transient
+# contact allows twice the quasi-static force (Annex A.3.2).
+PFL_REGIONS = {
+    "torso": ("chest", 140.0, 25.0, 40.0),
+    "head": ("skull and forehead", 130.0, 150.0, 4.4),
+    "upper_arm_left": ("upper arm", 150.0, 30.0, 3.0),
+    "forearm_left": ("lower arm", 160.0, 40.0, 2.0),
+    "hand_left": ("hand and fingers", 140.0, 75.0, 0.6),
+    "upper_arm_right": ("upper arm", 150.0, 30.0, 3.0),
+    "forearm_right": ("lower arm", 160.0, 40.0, 2.0),
+    "hand_right": ("hand and fingers", 140.0, 75.0, 0.6),
+}
+TRANSIENT_FACTOR = 2.0
+
+
+def permissible_contact_speed(capsule_name, robot_mass):
+    """The largest relative speed [m/s] of a transient contact with the
+    body region of a capsule (BODY_REGIONS name) for a robot of effective
+    mass robot_mass [kg] (ISO/TS 15066 A.3: v = F / sqrt(mu k), mu the
+    reduced mass of the region and the robot). Returns (region, speed)."""
+    region, force, k, human_mass = PFL_REGIONS[capsule_name]
+    mu = 1.0 / (1.0 / human_mass + 1.0 / robot_mass)
+    return region, TRANSIENT_FACTOR * force / np.sqrt(mu * k * 1000.0)
+
+
+def validate_safety(config, fail):
+    """Checks the safety block; `fail(field, problem)` raises."""
+    if config.mode not in SAFETY_MODES:
+        fail("safety.mode", f"must be one of {SAFETY_MODES}, not "
+             f"{config.mode!r}")
+    if config.speed_policy not in SPEED_POLICIES:
+        fail("safety.speed_policy", f"must be one of {SPEED_POLICIES}, not "
+             f"{config.speed_policy!r}")
+    for field in ("hand_speed", "body_speed", "stop_delay",
+                  "standstill_speed", "kalman_acceleration_noise"):
+        if not getattr(config, field) > 0:
+            fail(f"safety.{field}", "must be positive")
+    for field in ("max_acceleration", "velocity_sigmas",
+                  "intrusion_distance", "uncertainty_sigmas",
+                  "robot_uncertainty", "resume_hysteresis"):
+        if not getattr(config, field) >= 0:
+            fail(f"safety.{field}", "must be zero or positive")
+    if not config.lookahead_periods >= 1:
+        fail("safety.lookahead_periods", "must be at least 1")
+    if not 0 < config.min_speed_scale <= 1:
+        fail("safety.min_speed_scale", "must be in (0, 1]")

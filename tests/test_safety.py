@@ -1,0 +1,269 @@
+"""Speed and separation monitoring against hand computations: S_p and its
+terms, the speed scale, the capsule separation against brute-force
+sampling, the human-motion filter, the stopping model against the
+simulated arm, and Annex A's permissible contact speed."""
+
+import dataclasses
+import math
+import unittest
+
+import numpy as np
+
+from cell.human_motion import FilterState, HumanState, kalman_step
+from cell.safety import (
+    BODY_REGIONS,
+    SafetyConfig,
+    SeparationMonitor,
+    human_travel,
+    largest_scale,
+    permissible_contact_speed,
+)
+from cell.skeleton import BODY_CAPSULES, UPPER_BODY, FusedSkeleton, JointType
+from cell.stopping import measure_stop, model_stop
+
+J = JointType
+U = {joint: i for i, joint in enumerate(UPPER_BODY)}
+PERIOD = 0.016
+LATENCY = 0.07
+
+
+def human_with_right_hand(wrist, tip, elbow, sigma=0.01, stamp=0.0,
+                          unseen=None, velocities=None):
+    """Every joint 10 m away except the right arm's wrist, hand, tip and
+    elbow (the shoulder far behind the elbow)."""
+    positions = np.tile([10.0, 0.0, 0.0], (len(UPPER_BODY), 1))
+    positions[U[J.WristRight]] = wrist
+    positions[U[J.HandRight]] = (np.array(wrist) + tip) / 2
+    positions[U[J.HandTipRight]] = tip
+    positions[U[J.ElbowRight]] = elbow
+    n = len(UPPER_BODY)
+    return HumanState(
+        positions, np.zeros((n, 3)) if velocities is None else velocities,
+        np.full(n, sigma), np.full(n, 0.1),
+        np.zeros(n) if unseen is None else unseen, stamp, True)
+
+
+def one_capsule_robot():
+    """A vertical robot capsule at the origin (radius 0.05) whose points
+    all move at qdot[0] along +x (a Jacobian by construction)."""
+    ends = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, 0.1]]])
+    jacobians = np.zeros((1, 2, 3, 6))
+    jacobians[0, :, 0, 0] = 1.0
+    return ends, jacobians
+
+
+class TestProtectiveDistance(unittest.TestCase):
+    def setUp(self):
+        self.config = SafetyConfig(mode="ssm")
+        self.monitor = SeparationMonitor(self.config, [0.05], 3.0, PERIOD,
+                                         LATENCY)
+        self.ends, self.jacobians = one_capsule_robot()
+        # The hand capsule (radius 0.045) 0.5 m out along +x.
+        self.human = human_with_right_hand([0.5, 0, 0.05], [0.6, 0, 0.05],
+                                           [0.8, 0, 0.05])
+
+    def test_iso_terms_by_hand(self):
+        qdot = np.array([0.3, 0, 0, 0, 0, 0])
+        result = self.monitor.evaluate(0.05, self.human, self.ends,
+                                       self.jacobians, qdot, qdot)
+        c = self.config
+        S = 0.5 - 0.05 - 0.045
+        T_r = LATENCY + PERIOD                 # age 0.05 < latency
+        T_s = c.stop_delay + 0.3 / 3.0
+        expected = {
+            "S_h": 2.0 * (T_r + T_s),
+            "S_r": 0.3 * T_r,
+            "S_s": 0.3 * (c.stop_delay + 0.3 / 3.0 / 2),
+            "C": c.intrusion_distance,
+            "Z_d": c.uncertainty_sigmas * 0.01,
+            "Z_r": c.robot_uncertainty,
+        }
+        self.assertAlmostEqual(result.separation, S, places=9)
+        self.assertEqual(BODY_REGIONS[result.body_part], "hand_right")
+        self.assertAlmostEqual(result.reaction_time, T_r, places=9)
+        self.assertAlmostEqual(result.stopping_time, T_s, places=9)
+        for term, value in expected.items():
+            self.assertAlmostEqual(result.terms[term], value, places=9, msg=term)
+        self.assertAlmostEqual(result.protective_distance,
+                               sum(expected.values()), places=9)
+        self.assertTrue(result.violation)           # 0.405 < 0.50
+        self.assertEqual(result.speed_scale, 0.0)   # and not stoppable
+
+    def test_speed_scale_keeps_the_margin_it_promises(self):
+        # Far enough that a scale between 0 and 1 exists.
+        human = human_with_right_hand([0.9, 0, 0.05], [1.0, 0, 0.05],
+                                      [1.2, 0, 0.05])
+        command = np.array([1.0, 0, 0, 0, 0, 0])
+        still = np.zeros(6)
+        result = self.monitor.evaluate(0.0, human, self.ends, self.jacobians,
+                                       still, command)
+        scale = result.speed_scale
+        self.assertGreater(scale, 0.05)
+        self.assertLess(scale, 1.0)
+        # At the scaled speed, S_p plus the look-ahead just fits in S;
+        # 10 % faster it does not (an independent evaluation).
+        for factor, fits in ((1.0, True), (1.1, False)):
+            moving = command * scale * factor
+            again = self.monitor.evaluate(0.0, human, self.ends,
+                                          self.jacobians, moving, moving)
+            v_r = moving[0]
+            ahead = (2.0 + v_r) * PERIOD * self.config.lookahead_periods
+            slack = again.separation - ahead - again.protective_distance
+            self.assertEqual(slack >= -1e-9, fits, (factor, slack))
+
+    def test_unseen_joint_grows_at_the_hand_speed(self):
+        seen = self.monitor.evaluate(0.05, self.human, self.ends,
+                                     self.jacobians, np.zeros(6), np.zeros(6))
+        unseen = np.zeros(len(UPPER_BODY))
+        unseen[U[J.HandTipRight]] = 0.1
+        hidden = dataclasses.replace(self.human, unseen=unseen)
+        later = self.monitor.evaluate(0.05, hidden, self.ends,
+                                      self.jacobians, np.zeros(6),
+                                      np.zeros(6))
+        self.assertAlmostEqual(later.terms["Z_d"] - seen.terms["Z_d"],
+                               2.0 * 0.1, places=9)
+
+    def test_measured_policy_uses_the_directed_speed(self):
+        config = SafetyConfig(mode="ssm", speed_policy="measured",
+                              max_acceleration=10.0, velocity_sigmas=0.0)
+        monitor = SeparationMonitor(config, [0.05], 3.0, PERIOD, LATENCY)
+        velocities = np.zeros((len(UPPER_BODY), 3))
+        # The hand moves toward the robot (-x) at 0.5 m/s, sideways fast.
+        for joint in (J.WristRight, J.HandRight, J.HandTipRight):
+            velocities[U[joint]] = [-0.5, 3.0, 0.0]
+        human = dataclasses.replace(self.human, velocities=velocities)
+        result = monitor.evaluate(0.05, human, self.ends, self.jacobians,
+                                  np.zeros(6), np.zeros(6))
+        H = LATENCY + PERIOD + config.stop_delay
+        # 0.5 m/s growing at 10 m/s^2 reaches the 2 m/s cap after 0.15 s.
+        expected = 0.5 * H + 5.0 * H ** 2 if H < 0.15 else None
+        self.assertAlmostEqual(result.terms["S_h"], expected, places=9)
+
+
+class TestClosedForms(unittest.TestCase):
+    def test_largest_scale(self):
+        # 2 s^2 + 3 s <= 2 -> s = 0.5; c < 0 -> 0; a = 0 -> c / b.
+        np.testing.assert_allclose(largest_scale(2.0, 3.0, 2.0), 0.5)
+        self.assertEqual(largest_scale(1.0, 1.0, -0.1), 0.0)
+        np.testing.assert_allclose(largest_scale(0.0, 4.0, 1.0), 0.25)
+        np.testing.assert_allclose(largest_scale(0.0, 0.0, 1.0), 1.0)
+
+    def test_human_travel(self):
+        # From 0.5 m/s at 10 m/s^2, capped at 2 m/s: 0.15 s to the cap.
+        self.assertAlmostEqual(float(human_travel(0.5, 10.0, 2.0, 0.1)),
+                               0.5 * 0.1 + 5 * 0.01)
+        self.assertAlmostEqual(float(human_travel(0.5, 10.0, 2.0, 0.3)),
+                               0.5 * 0.15 + 5 * 0.15 ** 2 + 2.0 * 0.15)
+        self.assertAlmostEqual(float(human_travel(2.0, 0.0, 2.0, 0.2)), 0.4)
+
+    def test_permissible_contact_speed_of_a_hand(self):
+        # F = 2 x 140 N, k = 75 N/mm, m_H = 0.6 kg, m_R = 2 kg.
+        region, speed = permissible_contact_speed("hand_right", 2.0)
+        mu = 1 / (1 / 0.6 + 1 / 2.0)
+        self.assertEqual(region, "hand and fingers")
+        self.assertAlmostEqual(speed, 280 / math.sqrt(mu * 75e3))
+
+
+class TestSeparationGeometry(unittest.TestCase):
+    def test_separation_against_sampled_surfaces(self):
+        rng = np.random.default_rng(3)
+        config = SafetyConfig()
+        for _ in range(20):
+            ends = rng.uniform(-0.3, 0.3, (3, 2, 3))
+            radii = rng.uniform(0.02, 0.06, 3)
+            monitor = SeparationMonitor(config, radii, 3.0, PERIOD, LATENCY)
+            positions = rng.uniform(-0.6, 0.6, (len(UPPER_BODY), 3))
+            n = len(UPPER_BODY)
+            human = HumanState(positions, np.zeros((n, 3)), np.zeros(n),
+                               np.zeros(n), np.zeros(n), 0.0, True)
+            result = monitor.evaluate(0.0, human, ends,
+                                      np.zeros((3, 2, 3, 6)), np.zeros(6),
+                                      np.zeros(6))
+            # Brute force: dense samples along every segment pair.
+            s = np.linspace(0, 1, 401)
+            best = np.inf
+            for name, a, b, r_h in BODY_CAPSULES:
+                pa = positions[U[a]] + s[:, None] * (positions[U[b]] -
+                                                     positions[U[a]])
+                for (p, q), r in zip(ends, radii):
+                    pb = p + s[:, None] * (q - p)
+                    d = np.linalg.norm(pa[:, None] - pb[None], axis=2).min()
+                    best = min(best, d - r_h - r)
+            self.assertLessEqual(result.separation, best + 1e-12)
+            self.assertGreater(result.separation, best - 2e-3)
+
+
+class TestHumanMotion(unittest.TestCase):
+    def test_velocity_of_a_known_trajectory(self):
+        rng = np.random.default_rng(0)
+        velocity = np.array([0.8, -0.3, 0.2])
+        state = FilterState(HumanState.invalid(), np.zeros((15, 2, 2)),
+                            np.full(15, -np.inf))
+        errors = []
+        for k in range(90):
+            t = k / 30
+            z = np.tile(velocity * t, (15, 1)) + rng.normal(0, 0.01, (15, 3))
+            fused = FusedSkeleton(z, np.ones(15), t, True, 2, 0,
+                                  np.full(15, 0.01))
+            state = kalman_step(state, fused, 10.0, 1.0, 0.5)
+            if k >= 30:
+                errors.append(state.human.velocities - velocity)
+        errors = np.array(errors)
+        rms = np.sqrt(np.mean(np.square(errors)))
+        sigma = state.human.velocity_sigma[0]
+        print(f"\n  Kalman velocity RMS error {rms:.3f} m/s per axis, "
+              f"its sigma {sigma:.3f}, bias {np.abs(errors.mean((0, 1)))}")
+        # Unbiased on a constant velocity, and no worse than the filter
+        # claims (the safety layer adds velocity_sigmas of that sigma).
+        self.assertLess(np.max(np.abs(errors.mean(axis=(0, 1)))), 0.05)
+        self.assertLessEqual(rms, sigma)
+
+    def test_a_joint_nobody_sees_stays_and_counts_its_unseen_time(self):
+        state = FilterState(HumanState.invalid(), np.zeros((15, 2, 2)),
+                            np.full(15, -np.inf))
+        confidence = np.ones(15)
+        for k in range(10):
+            t = k / 30
+            z = np.tile([0.1 * t, 0.0, 0.0], (15, 1))
+            if k >= 5:
+                confidence[3] = 0.0          # Head hidden from frame 5 on
+                z[3] = [5.0, 5.0, 5.0]       # the fusion's stale guess
+            state = kalman_step(state, FusedSkeleton(
+                z, confidence, t, True, 1, 0, np.full(15, 0.01)),
+                10.0, 1.0, 0.5)
+        self.assertAlmostEqual(state.human.unseen[3], 5 / 30)
+        self.assertEqual(state.human.unseen[0], 0.0)
+        self.assertLess(np.linalg.norm(state.human.positions[3] -
+                                       [0.1 * 4 / 30, 0, 0]), 0.01)
+
+
+class TestStoppingModel(unittest.TestCase):
+    def test_model_bounds_the_simulated_stop(self):
+        from cell.diagram import build_cell
+        from cell.kinematics import ArmKinematics
+        from cell.models import DEFAULT_DIRECTIVES
+        from cell.scenario import Scenario
+        from cell.ur3_station import make_control_plant, make_ur3_station
+        scenario = Scenario()
+        q0 = build_cell(scenario).q_home
+        station = make_ur3_station(scenario.robot, DEFAULT_DIRECTIVES, q0)
+        kinematics = ArmKinematics(make_control_plant(DEFAULT_DIRECTIVES))
+        for qdot in ([0.3, 0, 0, 0, 0, 0], [0, -0.6, 0.5, 0.2, 0, 0]):
+            speed, time, distance = measure_stop(
+                station, kinematics, q0, qdot,
+                scenario.safety.standstill_speed)
+            model_time, model_distance = model_stop(
+                scenario.safety, scenario.robot.speedj_acceleration, qdot,
+                speed)
+            print(f"\n  stop from {qdot}: {time * 1e3:.0f} ms / "
+                  f"{distance * 1e3:.1f} mm, model {model_time * 1e3:.0f} "
+                  f"ms / {model_distance * 1e3:.1f} mm")
+            self.assertGreater(speed, 0.05)
+            self.assertGreaterEqual(model_time, time)
+            self.assertLess(model_time - time, 0.03)
+            self.assertGreaterEqual(model_distance, distance)
+            self.assertLess(model_distance, 1.25 * distance)
+
+
+if __name__ == "__main__":
+    unittest.main()

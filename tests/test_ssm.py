@@ -1,0 +1,119 @@
+"""The whole cell under speed and separation monitoring, with operators who
+reach into the robot's path at up to 2.0 m/s: no S_p violation and no
+contact while the arm moves (measured: true capsule clearance and the
+arm's measured joint velocity), over 20 seeds each; the paper mode on the
+same operator counts its contacts, and that count is checked against
+independent geometry."""
+
+from pathlib import Path
+import unittest
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from cell.diagram import build_cell
+from cell.monitor import COLUMNS
+from cell.scenario import load_scenario
+from cell.simulation import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+C = {name: i for i, name in enumerate(COLUMNS)}
+SEEDS = range(1, 21)
+
+
+def window(path, seconds, *overrides):
+    scenario = load_scenario(ROOT / "diagrams" / path, list(overrides))
+    run = simulate(scenario, duration=seconds)
+    return run.summary, run.cell.monitor.log(run.context).array()
+
+
+class TestSsmHolds(unittest.TestCase):
+    def check(self, path, seconds, overrides):
+        closest, moving_share = [], []
+        for seed in SEEDS:
+            summary, data = window(path, seconds, f"seed={seed}",
+                                   *overrides)
+            self.assertEqual(summary.ssm_violations["count"], 0, seed)
+            self.assertEqual(summary.contacts_while_moving["count"], 0,
+                             seed)
+            # Independently of the summary: wherever the true clearance is
+            # gone, the measured joint speeds say the arm stands still.
+            touching = data[:, C["clearance"]] <= 0
+            speeds = data[touching, C["max_joint_speed"]]
+            self.assertTrue(np.all(speeds <= 0.01), (seed, speeds.max()
+                                                     if len(speeds) else 0))
+            closest.append(summary.min_clearance)
+            moving_share.append(np.mean(data[:, C["max_joint_speed"]] >
+                                        0.01))
+        print(f"\n  {path} {' '.join(overrides)}: 20 seeds x {seconds} s, "
+              f"0 violations, 0 contacts while moving; closest true "
+              f"clearance {min(closest):.3f} m (median "
+              f"{np.median(closest):.3f}); arm moving "
+              f"{100 * np.mean(moving_share):.0f} % of the time")
+        return closest, moving_share
+
+    def test_ssm_scenario(self):
+        _, moving = self.check("ssm.yaml", 6.0, ())
+        self.assertGreater(np.mean(moving), 0.05)   # the robot did work
+
+    def test_intruding_operator_at_2_m_per_s(self):
+        closest, _ = self.check(
+            "intrusions.yaml", 10.0,
+            ("safety.mode=ssm",
+             "operator.random_intrusions.rate_per_minute=20",
+             "operator.random_intrusions.peak_hand_speed=[1.5, 2.0]"))
+        # The operator did reach the robot (touched it, standing still).
+        self.assertLess(min(closest), 0.02)
+
+
+class TestPaperModeCountsContacts(unittest.TestCase):
+    def test_hand_driven_into_the_moving_robot_is_a_contact(self):
+        summary, data = window("intrusions.yaml", 16.0)
+        print(f"\n  paper mode, intrusions.yaml 16 s: "
+              f"{summary.contacts_while_moving} contacts while moving, "
+              f"{summary.ssm_violations} S_p violations, min clearance "
+              f"{summary.min_clearance:.3f} m, contacts {summary.contacts}")
+        self.assertGreaterEqual(summary.contacts_while_moving["count"], 1)
+        self.assertGreater(summary.ssm_violations["count"], 0)
+        # Check the first contact with independent geometry and motion:
+        # simulate to it, sample the capsule surfaces, and difference the
+        # plant's joint positions over one control period.
+        contact = summary.contacts[0]
+        scenario = load_scenario(ROOT / "diagrams" / "intrusions.yaml")
+        cell = build_cell(scenario)
+        simulator = Simulator(cell.diagram)
+        context = simulator.get_mutable_context()
+        cell.initialize(context)
+        q_port = cell.station.GetOutputPort("q")
+        station_context = cell.station.GetMyContextFromRoot(context)
+        simulator.AdvanceTo(contact["time"] - 0.016)
+        q_before = q_port.Eval(station_context).copy()
+        simulator.AdvanceTo(contact["time"])
+        q_now = q_port.Eval(station_context).copy()
+        self.assertGreater(np.max(np.abs(q_now - q_before)) / 0.016, 0.01)
+        body = cell.operator.GetOutputPort("body").Eval(
+            cell.operator.GetMyContextFromRoot(context))
+        robot = cell.station.GetOutputPort("robot_geometry").Eval(
+            station_context)
+        s = np.linspace(0, 1, 201)[:, None]
+        gap = np.inf
+        for a, b, r in zip(body.starts, body.ends, body.radii):
+            pa = a + s * (b - a)
+            for c, d, q in zip(robot.starts, robot.ends, robot.radii):
+                pc = c + s * (d - c)
+                distance = np.linalg.norm(pa[:, None] - pc[None], axis=2)
+                gap = min(gap, distance.min() - r - q)
+        self.assertLessEqual(gap, 0.002)
+        self.assertGreater(contact["relative_speed"], 0.0)
+        self.assertIn("permissible_speed", contact)
+
+
+class TestSsmDeterminism(unittest.TestCase):
+    def test_same_seed_same_records(self):
+        a = window("ssm.yaml", 5.0, "seed=3")[1]
+        b = window("ssm.yaml", 5.0, "seed=3")[1]
+        np.testing.assert_array_equal(a, b)
+
+
+if __name__ == "__main__":
+    unittest.main()
