@@ -67,7 +67,8 @@ class PerceptionRig:
         self.context = self.simulator.get_mutable_context()
         self._sub = {s: s.GetMyContextFromRoot(self.context)
                      for s in [self.operator, self.fusion, *self.kinects]}
-        self.operator.GetInputPort("robot_in_zone").FixValue(self._sub[self.operator],
+        self.operator.GetInputPort("robot_in_zone").FixValue(
+            self._sub[self.operator],
                                                 [0.0])
         robot = robot if robot is not None else Capsules.none()
         for kinect in self.kinects:

@@ -5,11 +5,10 @@ import dataclasses
 import unittest
 
 import numpy as np
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
 from cell.models import DEFAULT_DIRECTIVES, station_layout
-from pydrake.math import RigidTransform
-
 from cell.operator import (
     HUMAN_PHASES,
     Intrusion,

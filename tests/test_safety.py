@@ -83,7 +83,8 @@ class TestProtectiveDistance(unittest.TestCase):
         self.assertAlmostEqual(result.reaction_time, T_r, places=9)
         self.assertAlmostEqual(result.stopping_time, T_s, places=9)
         for term, value in expected.items():
-            self.assertAlmostEqual(result.terms[term], value, places=9, msg=term)
+            self.assertAlmostEqual(result.terms[term], value, places=9,
+                                   msg=term)
         self.assertAlmostEqual(result.protective_distance,
                                sum(expected.values()), places=9)
         self.assertTrue(result.violation)           # 0.405 < 0.50
