@@ -68,8 +68,7 @@ class PerceptionRig:
         self._sub = {s: s.GetMyContextFromRoot(self.context)
                      for s in [self.operator, self.fusion, *self.kinects]}
         self.operator.GetInputPort("robot_in_zone").FixValue(
-            self._sub[self.operator],
-                                                [0.0])
+            self._sub[self.operator], [0.0])
         robot = robot if robot is not None else Capsules.none()
         for kinect in self.kinects:
             kinect.GetInputPort("robot_geometry").FixValue(self._sub[kinect],
