@@ -183,11 +183,6 @@ class SeparationMonitor:
         control period in which the next decision takes effect."""
         return max(age, self._latency) + self._period
 
-    def stopping_time(self, qdot):
-        """T_s of the speedj ramp from joint velocities qdot."""
-        return self._config.stop_delay + \
-            float(np.max(np.abs(qdot))) / self._acceleration
-
     def _human_speed(self, human, s, normal):
         """(speed, growth) of each pair's body point toward the robot: the
         ISO constant and no growth, or the measured directed speed plus
