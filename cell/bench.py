@@ -117,7 +117,7 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
                                  np.zeros(6), reference), repeats)))))
     # The same update with speed and separation monitoring against the
     # robot's capsules (ssm mode: S, S_p per pair and the speed scale).
-    capsules = cell.station.GetSubsystemByName("robot_geometry").capsules
+    capsules = cell.station.GetSubsystemByName("robot_pose").capsules
     ssm_controller = PotentialFieldController(
         scenario.avoidance, control_plant,
         dataclasses.replace(scenario.safety, mode="ssm"), capsules,

@@ -6,9 +6,7 @@ import dataclasses
 import enum
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from cell.human_motion import HumanState
@@ -18,7 +16,7 @@ from cell.kinematics import (
     VELOCITY_LIMITS,
     ArmKinematics,
     ControlPoint,
-    pose_error,
+    rotation_vector,
 )
 from cell.safety import SafetyConfig, SeparationMonitor, SsmResult
 from cell.skeleton import FusedSkeleton, ImmutableValue
@@ -49,23 +47,42 @@ def make_reference(X_WT, v_task=np.zeros(6)):
                            v_task])
 
 
-def unpack_reference(reference):
-    """(X_WT desired, v_task) from a reference vector."""
-    quaternion = Quaternion(reference[3:7] / np.linalg.norm(reference[3:7]))
-    return (RigidTransform(RotationMatrix(quaternion), reference[:3]),
-            np.asarray(reference[7:13]))
+def reference_pose_error(reference, X_WT):
+    """kinematics.pose_error of the reference's desired pose against X_WT,
+    read straight from the reference vector (position, unit quaternion w,
+    x, y, z) in numpy: [position; axis * angle of R_desired R_actual^T]."""
+    w, x, y, z = reference[3:7] / np.linalg.norm(reference[3:7])
+    R_desired = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.concatenate([
+        reference[:3] - X_WT.translation(),
+        rotation_vector(R_desired @ X_WT.rotation().matrix().T)])
 
 
 def damped_pseudoinverse(J, damping, threshold):
     """J^T (J J^T + lambda^2 I)^-1 with lambda growing from 0 as the
     smallest singular value falls below `threshold` (Nakamura & Hanafusa;
     Chiaverini): exact away from singularities, bounded near them."""
+    return damped_pseudoinverses(J[None], [min(J.shape)], damping,
+                                 threshold)[0]
+
+
+def damped_pseudoinverses(J, ranks, damping, threshold):
+    """damped_pseudoinverse of a stack of matrices J (b, r, c) at once (one
+    batched SVD). ranks (b,): how many leading columns of each matrix are
+    its own (the partial Jacobian of a point on link k has k columns; the
+    zero columns after them get zero rows in its pseudo-inverse)."""
     U, sigma, Vt = np.linalg.svd(J, full_matrices=False)
-    smallest = sigma[-1]
-    lam2 = 0.0
-    if smallest < threshold:
-        lam2 = (1.0 - (smallest / threshold) ** 2) * damping ** 2
-    return (Vt.T * (sigma / (sigma ** 2 + lam2))) @ U.T
+    ranks = np.minimum(np.asarray(ranks), sigma.shape[1])
+    smallest = sigma[np.arange(len(ranks)), ranks - 1]
+    lam2 = np.where(smallest < threshold,
+                    (1.0 - (smallest / threshold) ** 2) * damping ** 2, 0.0)
+    own = np.arange(sigma.shape[1])[None] < ranks[:, None]
+    gain = np.where(own, sigma / np.maximum(sigma ** 2 + lam2[:, None],
+                                            1e-300), 0.0)
+    return (Vt.transpose(0, 2, 1) * gain[:, None]) @ U.transpose(0, 2, 1)
 
 
 @dataclasses.dataclass
@@ -267,20 +284,18 @@ class PotentialFieldController(LeafSystem):
         speeds = repulsive_speed(d, config.v_max, config.rho, config.alpha)
         directions = d_vectors[cluster_points] / np.maximum(d, 1e-9)[:, None]
         repulsive = speeds[:, None] * directions                # eq. (2)
-        X_desired, v_task = unpack_reference(reference)
-        error = pose_error(X_desired, kinematics.X_WT)
-        tcp_resultant = v_task + self._K * error                # eq. (3)
+        error = reference_pose_error(reference, kinematics.X_WT)
+        tcp_resultant = reference[7:13] + self._K * error       # eq. (3)
         tcp_resultant[:3] += repulsive[4]
         command = damped_pseudoinverse(
             kinematics.tcp_jacobian, config.damping,
             config.singular_threshold) @ tcp_resultant           # eq. (4)
-        for c in range(4):
-            i = cluster_points[c]
-            k = self._counts[i]
-            partial = kinematics.point_jacobians[i][:, :k]
-            command[:k] += damped_pseudoinverse(
-                partial, config.damping,
-                config.singular_threshold) @ repulsive[c]
+        # The other clusters' partial pseudo-inverses in one batch: their
+        # Jacobians' columns beyond the joints moving the point are zero.
+        chosen = cluster_points[:4]
+        command += np.einsum("bjk,bk->j", damped_pseudoinverses(
+            kinematics.point_jacobians[chosen], self._counts[chosen],
+            config.damping, config.singular_threshold), repulsive[:4])
         # Saturate at the joint limits, keeping the direction.
         scale = np.max(np.abs(command) / VELOCITY_LIMITS)
         if scale > 1.0:

@@ -128,7 +128,7 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
     controller = builder.AddNamedSystem(
         "avoidance", PotentialFieldController(
             scenario.avoidance, control_plant, scenario.safety,
-            station.GetSubsystemByName("robot_geometry").capsules,
+            station.GetSubsystemByName("robot_pose").capsules,
             scenario.robot.speedj_acceleration, sensor_latency))
     builder.Connect(human.GetOutputPort("human"),
                     controller.GetInputPort("human"))

@@ -88,7 +88,14 @@ def sight_blocked(eye, targets, capsules, skip=None):
 
 
 def point_capsule_distances(points, capsules):
-    """Surface distance (n, m) from each point to each capsule."""
-    return segment_distances(points[:, None], points[:, None],
-                             capsules.starts[None],
-                             capsules.ends[None]) - capsules.radii[None]
+    """Surface distance (n, m) from each point to each capsule (the point
+    projected onto each capsule's segment)."""
+    starts, axes = capsules.starts[None], (capsules.ends - capsules.starts)[
+        None]
+    offsets = points[:, None] - starts
+    lengths = np.einsum("...k,...k->...", axes, axes)
+    t = _unit_clip(np.einsum("...k,...k->...", offsets, axes) /
+                   np.maximum(lengths, _EPS))
+    gap = offsets - t[..., None] * axes
+    return np.sqrt(np.einsum("...k,...k->...", gap, gap)) - \
+        capsules.radii[None]

@@ -114,10 +114,23 @@ class OperatorConfig:
         default_factory=RandomIntrusions)
 
 
+def _unit(x, y, z):
+    """The unit vector along (x, y, z), as three floats."""
+    norm = math.sqrt(x * x + y * y + z * z)
+    return x / norm, y / norm, z / norm
+
+
 def minimum_jerk(start, end, s):
     """Flash & Hogan's minimum-jerk blend at normalized time s in [0, 1]."""
     s = min(max(s, 0.0), 1.0)
     return start + (end - start) * (s**3 * (10 - 15 * s + 6 * s * s))
+
+
+# The arm joints skeleton_at computes, per side, in the order it fills them.
+_ARM_JOINTS = ("Shoulder", "Elbow", "Wrist", "Hand", "HandTip", "Thumb")
+_RIGHT_ARM = np.array([J[f"{name}Right"] for name in _ARM_JOINTS])
+_LEFT_ARM = np.array([J[f"{name}Left"] for name in _ARM_JOINTS])
+_LATERAL = np.array([0.0, 1.0, 0.0])       # the operator's right
 
 
 class _Body:
@@ -174,6 +187,7 @@ class OperatorModel(LeafSystem):
         self.body = _Body(stature)
         self._pelvis = np.array([config.position[0], config.position[1],
                                  config.floor_z + self.body.pelvis_height])
+        self._standing = self._standing_joints()
         self._work = {"right": np.array(config.work_right, dtype=float),
                       "left": np.array(config.work_left, dtype=float)}
         # Hand targets: just above the cube, where the fingers close on it.
@@ -389,15 +403,42 @@ class OperatorModel(LeafSystem):
             - body.shoulder_drop * up
         return up, spine_top, right, left
 
+    def _standing_joints(self):
+        """The 25 joints with the pelvis and the legs where they stand (they
+        do not move during the task); skeleton_at fills in the rest."""
+        body = self.body
+        forward = np.array([-1.0, 0.0, 0.0])
+        z = np.array([0.0, 0.0, 1.0])
+        p = np.zeros((NUM_KINECT_JOINTS, 3))
+        p[J.SpineBase] = self._pelvis
+        for side, sign in (("Right", 1.0), ("Left", -1.0)):
+            hip = self._pelvis + sign * body.hip_half_width * _LATERAL \
+                - 0.03 * z
+            knee = hip - body.thigh * z + 0.02 * forward
+            ankle = knee - body.shank * z - 0.02 * forward
+            p[J[f"Hip{side}"]] = hip
+            p[J[f"Knee{side}"]] = knee
+            p[J[f"Ankle{side}"]] = ankle
+            p[J[f"Foot{side}"]] = ankle + body.foot * forward - 0.02 * z
+        return p
+
     def _lean_for(self, right_hand, left_hand):
         """The smallest forward lean (up to 45 deg) that brings both hands
-        within 92 % of arm reach (bisection)."""
-        limit = 0.92 * self.body.reach
+        within 92 % of arm reach (bisection, in scalars: it runs for every
+        skeleton)."""
+        body = self.body
+        limit2 = (0.92 * body.reach) ** 2
+        rise = body.trunk - body.shoulder_drop
+        px, py, pz = self._pelvis
+        # Each hand relative to the pelvis and to its shoulder's side.
+        hands = [(hand[0] - px, hand[1] - py - side *
+                  body.shoulder_half_width, hand[2] - pz)
+                 for hand, side in ((right_hand, 1.0), (left_hand, -1.0))]
 
         def fits(lean):
-            _, _, right, left = self._shoulders(lean)
-            return (np.linalg.norm(right_hand - right) <= limit and
-                    np.linalg.norm(left_hand - left) <= limit)
+            ux, uz = -math.sin(lean) * rise, math.cos(lean) * rise
+            return all((x - ux) ** 2 + y * y + (z - uz) ** 2 <= limit2
+                       for x, y, z in hands)
 
         if fits(0.0):
             return 0.0
@@ -412,27 +453,32 @@ class OperatorModel(LeafSystem):
 
     def _arm(self, shoulder, hand, outward):
         """Elbow, wrist and hand direction for a hand target (two-link IK;
-        the elbow hangs down and slightly outward, as people hold it)."""
+        the elbow hangs down and slightly outward, as people hold it). In
+        scalars: it runs twice for every skeleton."""
         body = self.body
-        reach_dir = hand - shoulder
-        reach_dir /= np.linalg.norm(reach_dir)
-        hand_dir = reach_dir + np.array([0.0, 0.0, -0.5])
-        hand_dir /= np.linalg.norm(hand_dir)
-        wrist = hand - body.wrist_to_hand * hand_dir
-        axis = wrist - shoulder
-        distance = np.linalg.norm(axis)
-        axis /= distance
+        sx, sy, sz = shoulder
+        rx, ry, rz = _unit(hand[0] - sx, hand[1] - sy, hand[2] - sz)
+        hx, hy, hz = _unit(rx, ry, rz - 0.5)               # hand direction
+        w = body.wrist_to_hand
+        ax, ay, az = hand[0] - w * hx - sx, hand[1] - w * hy - sy, \
+            hand[2] - w * hz - sz
+        distance = math.sqrt(ax * ax + ay * ay + az * az)
+        ax, ay, az = ax / distance, ay / distance, az / distance
         l1, l2 = body.upper_arm, body.forearm
         distance = min(distance, 0.999 * (l1 + l2))
-        wrist = shoulder + distance * axis
         along = (l1**2 + distance**2 - l2**2) / (2 * distance)
         radius = math.sqrt(max(l1**2 - along**2, 0.0))
-        pole = np.array([0.0, 0.35 * outward, -1.0])
-        pole -= pole.dot(axis) * axis
-        pole /= np.linalg.norm(pole)
-        elbow = shoulder + along * axis + radius * pole
-        hand = wrist + body.wrist_to_hand * hand_dir
-        return elbow, wrist, hand, hand_dir
+        # The pole: down and outward, orthogonal to the shoulder-wrist axis.
+        px, py, pz = 0.0, 0.35 * outward, -1.0
+        dot = py * ay + pz * az
+        px, py, pz = _unit(px - dot * ax, py - dot * ay, pz - dot * az)
+        wrist = np.array([sx + distance * ax, sy + distance * ay,
+                          sz + distance * az])
+        elbow = np.array([sx + along * ax + radius * px,
+                          sy + along * ay + radius * py,
+                          sz + along * az + radius * pz])
+        hand_dir = np.array([hx, hy, hz])
+        return elbow, wrist, wrist + w * hand_dir, hand_dir
 
     def skeleton_at(self, phase_state, time, intrusion=np.zeros(9)):
         """The 25 joints (25, 3) in W for a phase state, a time and an
@@ -443,36 +489,22 @@ class OperatorModel(LeafSystem):
         lean = self._lean_for(right_hand, left_hand)
         up, spine_top, right_shoulder, left_shoulder = self._shoulders(lean)
         body = self.body
-        forward = np.array([-1.0, 0.0, 0.0])
-        lateral = np.array([0.0, 1.0, 0.0])
-        z = np.array([0.0, 0.0, 1.0])
-        p = np.empty((NUM_KINECT_JOINTS, 3))
-        p[J.SpineBase] = self._pelvis
+        p = self._standing.copy()
         p[J.SpineMid] = self._pelvis + 0.5 * body.trunk * up
         p[J.SpineShoulder] = spine_top
         p[J.Neck] = spine_top + body.neck * up
         # The head sits a little ahead of the neck, leaning with the torso.
         chest_forward = np.array([-math.cos(lean), 0.0, -math.sin(lean)])
         p[J.Head] = p[J.Neck] + body.head * up + 0.01 * chest_forward
-        for side, shoulder, hand, sign in (
-                ("Right", right_shoulder, right_hand, 1.0),
-                ("Left", left_shoulder, left_hand, -1.0)):
+        for joints, shoulder, hand, sign in (
+                (_RIGHT_ARM, right_shoulder, right_hand, 1.0),
+                (_LEFT_ARM, left_shoulder, left_hand, -1.0)):
             elbow, wrist, hand, hand_dir = self._arm(shoulder, hand, sign)
-            p[J[f"Shoulder{side}"]] = shoulder
-            p[J[f"Elbow{side}"]] = elbow
-            p[J[f"Wrist{side}"]] = wrist
-            p[J[f"Hand{side}"]] = hand
-            p[J[f"HandTip{side}"]] = hand + body.hand_to_tip * hand_dir
-            p[J[f"Thumb{side}"]] = (wrist + 0.6 * body.wrist_to_hand *
-                                    hand_dir - 0.03 * sign * lateral)
-            hip = self._pelvis + sign * body.hip_half_width * lateral \
-                - 0.03 * z
-            knee = hip - body.thigh * z + 0.02 * forward
-            ankle = knee - body.shank * z - 0.02 * forward
-            p[J[f"Hip{side}"]] = hip
-            p[J[f"Knee{side}"]] = knee
-            p[J[f"Ankle{side}"]] = ankle
-            p[J[f"Foot{side}"]] = ankle + body.foot * forward - 0.02 * z
+            p[joints] = (
+                shoulder, elbow, wrist, hand,
+                hand + body.hand_to_tip * hand_dir,
+                wrist + 0.6 * body.wrist_to_hand * hand_dir -
+                0.03 * sign * _LATERAL)
         return p
 
     def _phase_state(self, context):

@@ -136,20 +136,29 @@ def human_travel(start, growth, cap, horizon):
     """How far [m] a body point can move toward the robot in `horizon` [s]
     when its speed starts at `start` and grows at `growth` [m/s^2] up to
     `cap` [m/s] (a start above the cap is kept): the integral of
-    min(max(cap, start), start + growth tau)."""
-    start, growth, cap = np.broadcast_arrays(start, growth, cap)
+    min(max(cap, start), start + growth tau). Arrays broadcast."""
     top = np.maximum(cap, start)
     with np.errstate(divide="ignore", invalid="ignore"):
-        reach = np.where(growth > 0, (top - start) / growth, np.inf)
+        reach = np.where(np.greater(growth, 0), (top - start) / growth,
+                         np.inf)
     accelerating = np.minimum(reach, horizon)
     return start * accelerating + 0.5 * growth * accelerating ** 2 + \
         top * (horizon - accelerating)
 
 
+def _at(values, i, j):
+    """values[i, j] of an array broadcast to the pairs (or a scalar)."""
+    values = np.asarray(values)
+    if values.ndim == 0:
+        return float(values)
+    return float(values[i if values.shape[0] > 1 else 0,
+                        j if values.shape[1] > 1 else 0])
+
+
 def largest_scale(a, b, c):
     """The largest s in [0, 1] with a s^2 + b s <= c (a, b >= 0), per
     element; 0 where even s = 0 fails (c < 0)."""
-    a, b, c = np.broadcast_arrays(a, b, c)
+    a, b, c = np.asarray(a, float), np.asarray(b, float), np.asarray(c, float)
     with np.errstate(divide="ignore", invalid="ignore"):
         quadratic = (-b + np.sqrt(b * b + 4 * a * np.maximum(c, 0))) / (2 * a)
         linear = np.where(b > 0, c / b, np.inf)
@@ -222,23 +231,21 @@ class SeparationMonitor:
         gap = robot_point - human_point
         normal = gap / np.maximum(distance, 1e-9)[..., None]  # human->robot
 
-        def robot_speed_toward_human(velocity):
-            ends_velocity = np.einsum("mekj,j->mek", capsule_jacobians,
-                                      velocity)
-            point_velocity = ends_velocity[None, :, 0] + t[..., None] * (
-                ends_velocity[None, :, 1] - ends_velocity[None, :, 0])
-            return np.maximum(0.0, -np.einsum("hmk,hmk->hm", point_velocity,
-                                              normal))
-
-        v_measured = robot_speed_toward_human(qdot)
-        v_command = robot_speed_toward_human(command)
+        # The robot's speed toward the human at each pair's closest point,
+        # at the measured (column 0) and the commanded (1) joint velocity.
+        ends_velocity = capsule_jacobians @ np.stack([qdot, command], axis=1)
+        point_velocity = ends_velocity[None, :, 0] + t[..., None, None] * (
+            ends_velocity[None, :, 1] - ends_velocity[None, :, 0])
+        toward = np.maximum(0.0, -np.einsum("hmkv,hmk->hmv", point_velocity,
+                                            normal))
+        v_measured, v_command = toward[..., 0], toward[..., 1]
         T_r = self.reaction_time(human.age(time))
         delay = config.stop_delay
         lead = float(np.max(np.abs(qdot))) / self._acceleration
         lead_command = float(np.max(np.abs(command))) / self._acceleration
         T_s = delay + lead
         start, growth = self._human_speed(human, s, normal)
-        cap = np.broadcast_to(self._iso_speed, separation.shape)
+        cap = self._iso_speed
         # Z_d: the joints' uncertainty, grown at the hand speed while unseen.
         joint_z = config.uncertainty_sigmas * human.position_sigma + \
             config.hand_speed * np.minimum(human.unseen, 10.0)
@@ -247,11 +254,12 @@ class SeparationMonitor:
             "S_h": human_travel(start, growth, cap, T_r + T_s),
             "S_r": v_measured * T_r,
             "S_s": v_measured * (delay + lead / 2),
-            "C": np.full(separation.shape, config.intrusion_distance),
-            "Z_d": np.broadcast_to(z_d, separation.shape),
-            "Z_r": np.full(separation.shape, config.robot_uncertainty),
+            "C": config.intrusion_distance,
+            "Z_d": z_d,
+            "Z_r": config.robot_uncertainty,
         }
-        protective = sum(terms.values())
+        protective = terms["S_h"] + terms["S_r"] + terms["S_s"] + z_d + \
+            self._constant
         critical = np.unravel_index(np.argmin(separation - protective),
                                     separation.shape)
         # The human's speed at the end of the longest horizon considered
@@ -278,10 +286,10 @@ class SeparationMonitor:
         return SsmResult(
             separation=float(np.min(separation)),
             protective_distance=float(protective[i, j]),
-            terms={k: float(v[i, j]) for k, v in terms.items()},
+            terms={k: _at(v, i, j) for k, v in terms.items()},
             body_part=int(i), robot_part=int(j), reaction_time=float(T_r),
             stopping_time=float(T_s),
-            human_speed=float(terms["S_h"][i, j] / (T_r + T_s)),
+            human_speed=_at(terms["S_h"], i, j) / (T_r + T_s),
             robot_speed=float(v_measured[i, j]),
             violation=bool(np.any(separation < protective)),
             speed_scale=speed_scale)

@@ -13,7 +13,11 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
 from pydrake.systems.controllers import InverseDynamics
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import (
+    DiagramBuilder,
+    LeafSystem,
+    ValueProducer,
+)
 from pydrake.systems.primitives import Demultiplexer, SharedPointerSystem
 
 from cell.kinematics import (
@@ -145,72 +149,65 @@ class Gripper(LeafSystem):
         discrete_state.set_value(self._opening, [opening + step])
 
 
-class TcpPose(LeafSystem):
-    """The TCP pose X_WT (RigidTransform) from the measured joint state."""
+def robot_capsules(plant, scene_graph):
+    """The robot's collision capsules (arm and gripper) as RobotCapsules
+    fixed to their bodies, read from the scene graph's inspector."""
+    inspector = scene_graph.model_inspector()
+    capsules = []
+    for instance in (plant.GetModelInstanceByName("ur3"),
+                     plant.GetModelInstanceByName("gripper")):
+        for body_index in plant.GetBodyIndices(instance):
+            body = plant.get_body(body_index)
+            for geometry in plant.GetCollisionGeometriesForBody(body):
+                shape = inspector.GetShape(geometry)
+                if isinstance(shape, Capsule):
+                    half = np.array([0.0, 0.0, shape.length() / 2])
+                    X_BG = inspector.GetPoseInFrame(geometry)
+                    capsules.append(RobotCapsule(
+                        plant.GetModelInstanceName(instance), body.name(),
+                        tuple(float(v) for v in X_BG.multiply(-half)),
+                        tuple(float(v) for v in X_BG.multiply(half)),
+                        shape.radius(), inspector.GetName(geometry)))
+    return tuple(capsules)
 
-    def __init__(self, control_plant):
+
+class RobotPose(LeafSystem):
+    """Where the robot is, from the measured joint positions, in one
+    kinematics pass per plant step that both outputs share: tcp_pose
+    (X_WT, RigidTransform) and robot_geometry (the robot's capsules in W,
+    Capsules), which the Kinects' lines of sight, the true clearance and
+    the operator read."""
+
+    def __init__(self, control_plant, capsules):
         super().__init__()
-        self._kinematics = ArmKinematics(control_plant)
+        self.capsules = tuple(capsules)
+        self._kinematics = ArmKinematics(control_plant,
+                                         capsules=self.capsules)
+        self._radii = np.array([c.radius for c in self.capsules])
+        self._names = tuple(c.name for c in self.capsules)
         self._state = self.DeclareVectorInputPort("state", 2 * NUM_JOINTS)
+        self._pose = self.DeclareCacheEntry(
+            "pose", ValueProducer(
+                allocate=AbstractValue.Make((RigidTransform(),
+                                             Capsules.none())).Clone,
+                calc=self._CalcPose),
+            {self.input_port_ticket(self._state.get_index())})
         self.DeclareAbstractOutputPort(
             "tcp_pose", lambda: AbstractValue.Make(RigidTransform()),
-            self._CalcPose)
-
-    def _CalcPose(self, context, output):
-        q = self._state.Eval(context)[:NUM_JOINTS]
-        output.set_value(self._kinematics.tcp_pose(q))
-
-
-class RobotGeometry(LeafSystem):
-    """The robot's capsules (arm and gripper collision geometry) in W, from
-    the SceneGraph query object: what the Kinects' lines of sight and the
-    true human-robot clearance are computed against."""
-
-    def __init__(self, plant, scene_graph):
-        super().__init__()
-        inspector = scene_graph.model_inspector()
-        self._geometries = []
-        names = []
-        capsules = []
-        for instance in (plant.GetModelInstanceByName("ur3"),
-                         plant.GetModelInstanceByName("gripper")):
-            for body_index in plant.GetBodyIndices(instance):
-                body = plant.get_body(body_index)
-                for geometry in plant.GetCollisionGeometriesForBody(body):
-                    shape = inspector.GetShape(geometry)
-                    if isinstance(shape, Capsule):
-                        half = np.array([0.0, 0.0, shape.length() / 2])
-                        self._geometries.append(
-                            (geometry, half, shape.radius()))
-                        names.append(inspector.GetName(geometry))
-                        X_BG = inspector.GetPoseInFrame(geometry)
-                        capsules.append(RobotCapsule(
-                            plant.GetModelInstanceName(instance),
-                            body.name(),
-                            tuple(float(v) for v in X_BG.multiply(-half)),
-                            tuple(float(v) for v in X_BG.multiply(half)),
-                            shape.radius(),
-                            names[-1]))
-        self._names = tuple(names)
-        # The same capsules fixed to their bodies, for kinematics that
-        # compute them (and their velocities) from joint positions.
-        self.capsules = tuple(capsules)
-        self._radii = np.array([g[2] for g in self._geometries])
-        self._query = self.DeclareAbstractInputPort(
-            "query_object", scene_graph.get_query_output_port().Allocate())
+            lambda context, output: output.set_value(
+                self._pose.Eval(context)[0]),
+            {self._pose.ticket()})
         self.DeclareAbstractOutputPort(
             "robot_geometry", lambda: AbstractValue.Make(Capsules.none()),
-            self._CalcCapsules)
+            lambda context, output: output.set_value(
+                self._pose.Eval(context)[1]),
+            {self._pose.ticket()})
 
-    def _CalcCapsules(self, context, output):
-        query = self._query.Eval(context)
-        starts, ends = [], []
-        for geometry, half, _ in self._geometries:
-            X_WG = query.GetPoseInWorld(geometry)
-            starts.append(X_WG.multiply(-half))
-            ends.append(X_WG.multiply(half))
-        output.set_value(Capsules(np.array(starts), np.array(ends),
-                                  self._radii, self._names))
+    def _CalcPose(self, context, value):
+        X_WT, ends = self._kinematics.locate(
+            self._state.Eval(context)[:NUM_JOINTS])
+        value.set_value((X_WT, Capsules(ends[:, 0], ends[:, 1], self._radii,
+                                        self._names)))
 
 
 def make_control_plant(directives):
@@ -264,27 +261,26 @@ def make_ur3_station(config, directives, q0):
     split = builder.AddNamedSystem("state_split",
                                    Demultiplexer([NUM_JOINTS, NUM_JOINTS]))
     builder.Connect(state, split.get_input_port())
-    tcp = builder.AddNamedSystem("tcp_pose", TcpPose(control_plant))
-    builder.Connect(state, tcp.get_input_port())
+    pose = builder.AddNamedSystem(
+        "robot_pose", RobotPose(control_plant,
+                                robot_capsules(plant, scene_graph)))
+    builder.Connect(state, pose.get_input_port())
     gripper = builder.AddNamedSystem(
         "gripper", Gripper(config.gripper_speed, config.gripper_open_width))
-    geometry = builder.AddNamedSystem("robot_geometry",
-                                      RobotGeometry(plant, scene_graph))
-    builder.Connect(scene_graph.get_query_output_port(),
-                    geometry.get_input_port())
 
     builder.ExportInput(servo.GetInputPort("qdot_command"), "qdot_command")
     builder.ExportInput(gripper.get_input_port(), "gripper_command")
     builder.ExportOutput(split.get_output_port(0), "q")
     builder.ExportOutput(split.get_output_port(1), "qdot")
     builder.ExportOutput(state, "state")
-    builder.ExportOutput(tcp.get_output_port(), "tcp_pose")
+    builder.ExportOutput(pose.GetOutputPort("tcp_pose"), "tcp_pose")
     builder.ExportOutput(gripper.get_output_port(), "gripper_opening")
     builder.ExportOutput(servo.GetOutputPort("desired_state"),
                          "desired_state")
     builder.ExportOutput(servo.GetOutputPort("rejected_commands"),
                          "rejected_commands")
-    builder.ExportOutput(geometry.get_output_port(), "robot_geometry")
+    builder.ExportOutput(pose.GetOutputPort("robot_geometry"),
+                         "robot_geometry")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     station = builder.Build()
     station.set_name("ur3_station")

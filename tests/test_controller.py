@@ -6,17 +6,24 @@ import math
 import unittest
 
 import numpy as np
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from cell.controller import (
     CONTROL_PERIOD,
     AvoidanceConfig,
     PotentialFieldController,
     StopReason,
+    damped_pseudoinverses,
     make_reference,
+    reference_pose_error,
     repulsive_speed,
 )
-from cell.kinematics import VELOCITY_LIMITS, ArmKinematics, solve_tcp_ik
+from cell.kinematics import (
+    VELOCITY_LIMITS,
+    ArmKinematics,
+    pose_error,
+    solve_tcp_ik,
+)
 from cell.models import DEFAULT_DIRECTIVES
 from cell.sequencer import tool_down
 from cell.skeleton import FusedSkeleton
@@ -24,6 +31,51 @@ from cell.ur3_station import make_control_plant
 from tests.control_rig import closed_loop, line_distance, skeleton_with_hand
 
 START, END = [0.3, -0.12, 0.3], [0.3, 0.12, 0.3]
+
+
+class TestDampedPseudoinverses(unittest.TestCase):
+    def test_batch_equals_each_partial_jacobians_own_inverse(self):
+        # Zero-padded partial Jacobians (3 x 6, k own columns) in one batch:
+        # each equals numpy's pinv of its 3 x k block away from
+        # singularities, with zero rows for the padding.
+        rng = np.random.default_rng(3)
+        ranks = [2, 3, 4, 6]
+        J = np.zeros((4, 3, 6))
+        for b, k in enumerate(ranks):
+            J[b, :, :k] = rng.normal(size=(3, k))
+        inverses = damped_pseudoinverses(J, ranks, 0.04, 1e-6)
+        for b, k in enumerate(ranks):
+            np.testing.assert_allclose(inverses[b, :k],
+                                       np.linalg.pinv(J[b, :, :k]),
+                                       atol=1e-12)
+            np.testing.assert_array_equal(inverses[b, k:], 0.0)
+
+    def test_damping_near_a_singularity_is_the_closed_form(self):
+        # Smallest singular value 0.01 below the 0.04 threshold: lambda^2 =
+        # (1 - (0.01 / 0.04)^2) 0.04^2, and the inverse is J^T (J J^T +
+        # lambda^2 I)^-1.
+        U, _ = np.linalg.qr(np.random.default_rng(4).normal(size=(3, 3)))
+        V, _ = np.linalg.qr(np.random.default_rng(5).normal(size=(3, 3)))
+        J = U @ np.diag([1.0, 0.5, 0.01]) @ V.T
+        lam2 = (1 - (0.01 / 0.04) ** 2) * 0.04 ** 2
+        expected = J.T @ np.linalg.inv(J @ J.T + lam2 * np.eye(3))
+        np.testing.assert_allclose(
+            damped_pseudoinverses(J[None], [3], 0.04, 0.04)[0], expected,
+            atol=1e-12)
+
+
+class TestReferencePoseError(unittest.TestCase):
+    def test_equals_the_rigid_transform_pose_error(self):
+        # The controller reads the desired pose straight from the reference
+        # vector; Drake's RigidTransform arithmetic must agree.
+        rng = np.random.default_rng(6)
+        for _ in range(20):
+            X_desired, X_actual = (RigidTransform(
+                RotationMatrix(RollPitchYaw(rng.uniform(-3, 3, 3))),
+                rng.uniform(-1, 1, 3)) for _ in range(2))
+            np.testing.assert_allclose(
+                reference_pose_error(make_reference(X_desired), X_actual),
+                pose_error(X_desired, X_actual), atol=1e-9)
 
 
 class TestRepulsiveSpeed(unittest.TestCase):

@@ -9,6 +9,7 @@ import unittest
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.tree import JacobianWrtVariable
 
 from cell.kinematics import (
     ArmKinematics,
@@ -18,7 +19,7 @@ from cell.kinematics import (
     solve_tcp_ik,
 )
 from cell.models import DEFAULT_DIRECTIVES
-from cell.ur3_station import make_control_plant
+from cell.ur3_station import RobotConfig, make_control_plant, make_ur3_station
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -96,6 +97,39 @@ class TestJacobians(unittest.TestCase):
                       - self.kinematics.evaluate(q - dq).points) / (2 * h)
                 np.testing.assert_allclose(
                     result.point_jacobians[:, :, j], fd, atol=1e-6)
+
+    def test_capsule_ends_and_jacobians_match_drakes_own(self):
+        # The kinematics read body poses from Drake and form the Jacobians
+        # as z_j x (p - o_j) in numpy: checked against Drake's own
+        # CalcJacobianTranslationalVelocity and CalcPointsPositions.
+        station = make_ur3_station(RobotConfig(), DEFAULT_DIRECTIVES,
+                                   np.zeros(6))
+        capsules = station.GetSubsystemByName("robot_pose").capsules
+        plant = make_control_plant(DEFAULT_DIRECTIVES)
+        kinematics = ArmKinematics(plant, capsules=capsules)
+        context, world = plant.CreateDefaultContext(), plant.world_frame()
+        self.assertEqual(len(capsules), 11)
+        for q in self._configurations():
+            result = kinematics.evaluate(q)
+            plant.SetPositions(context, q)
+            for i, capsule in enumerate(capsules):
+                frame = plant.GetBodyByName(
+                    capsule.body, plant.GetModelInstanceByName(capsule.model)
+                ).body_frame()
+                ends = np.array([capsule.start, capsule.end]).T
+                np.testing.assert_allclose(
+                    result.capsule_ends[i],
+                    plant.CalcPointsPositions(context, frame, ends, world).T,
+                    atol=1e-12)
+                J = plant.CalcJacobianTranslationalVelocity(
+                    context, JacobianWrtVariable.kV, frame, ends, world,
+                    world).reshape(2, 3, 6)
+                np.testing.assert_allclose(result.capsule_jacobians[i], J,
+                                           atol=1e-12)
+            X_WT, ends = kinematics.locate(q)
+            np.testing.assert_allclose(ends, result.capsule_ends, atol=1e-15)
+            np.testing.assert_allclose(X_WT.GetAsMatrix4(),
+                                       result.X_WT.GetAsMatrix4(), atol=1e-15)
 
     def test_partial_jacobian_columns_beyond_the_link_are_zero(self):
         result = self.kinematics.evaluate(self._configurations()[0])

@@ -104,6 +104,40 @@ class TestSpeedj(unittest.TestCase):
         self.assertAlmostEqual(attribute.period_sec(), 0.002)
 
 
+class TestRobotPose(unittest.TestCase):
+    def test_capsules_and_tcp_equal_the_scene_graphs_poses(self):
+        # The station's robot_geometry comes from one kinematics pass of the
+        # control plant; the scene graph places the same capsules from the
+        # simulated plant: both must agree.
+        station = make_ur3_station(RobotConfig(), DEFAULT_DIRECTIVES,
+                                   Q_START)
+        context = station.CreateDefaultContext()
+        set_station_configuration(station, context, Q_START)
+        capsules = station.GetOutputPort("robot_geometry").Eval(context)
+        query = station.GetOutputPort("query_object").Eval(context)
+        inspector = query.inspector()
+        by_name = {inspector.GetName(g): g
+                   for g in inspector.GetAllGeometryIds()}
+        self.assertEqual(len(capsules.names), 11)
+        for name, start, end, radius in zip(capsules.names, capsules.starts,
+                                            capsules.ends, capsules.radii):
+            geometry = by_name[name]
+            shape = inspector.GetShape(geometry)
+            X_WG = query.GetPoseInWorld(geometry)
+            half = np.array([0.0, 0.0, shape.length() / 2])
+            np.testing.assert_allclose(start, X_WG.multiply(-half),
+                                       atol=1e-12)
+            np.testing.assert_allclose(end, X_WG.multiply(half), atol=1e-12)
+            self.assertEqual(radius, shape.radius())
+        plant = station.GetSubsystemByName("plant")
+        X_WT = station.GetOutputPort("tcp_pose").Eval(context)
+        np.testing.assert_allclose(
+            X_WT.GetAsMatrix4(),
+            plant.GetFrameByName("tcp").CalcPoseInWorld(
+                plant.GetMyContextFromRoot(context)).GetAsMatrix4(),
+            atol=1e-12)
+
+
 class TestModelErrors(unittest.TestCase):
     def test_missing_directives_file_is_named(self):
         with self.assertRaises(CellInputError) as caught:
