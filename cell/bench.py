@@ -6,6 +6,9 @@ import dataclasses
 import importlib.metadata
 import os
 import platform
+import resource
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -20,6 +23,7 @@ from cell.kinect import KINECT_PERIOD, KinectSensor
 from cell.kinematics import ArmKinematics
 from cell.models import station_layout
 from cell.operator import OperatorModel
+from cell.profiling import SystemProfile, profiled_systems
 from cell.skeleton import body_capsules
 from cell.ur3_station import (
     make_control_plant,
@@ -59,7 +63,7 @@ def machine():
 
 
 def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
-                   plant_seconds=5.0):
+                   plant_seconds=5.0, build_repeats=3):
     """Returns a list of rows {name, median_us, p99_us, rtf, budget}."""
     rng = np.random.default_rng(0)
     directives = scenario.resolve(scenario.model_directives)
@@ -146,20 +150,63 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
         zip(("median_us", "p99_us"), _time_calls(
             lambda i: cKDTree(fused.positions).query(points), repeats)))))
 
-    station = make_ur3_station(scenario.robot, directives, q_home)
+    def station_rtf(time_step):
+        config = dataclasses.replace(scenario.robot, time_step=time_step)
+        station = make_ur3_station(config, directives, q_home)
 
-    def init_station(context):
-        set_station_configuration(station, context, q_home)
-        station.GetInputPort("qdot_command").FixValue(context, np.zeros(6))
-        station.GetInputPort("gripper_command").FixValue(context, [0.085])
+        def init_station(context):
+            set_station_configuration(station, context, q_home)
+            station.GetInputPort("qdot_command").FixValue(context,
+                                                          np.zeros(6))
+            station.GetInputPort("gripper_command").FixValue(context,
+                                                             [0.085])
+        return _real_time_factor(station, init_station, plant_seconds)
 
-    plant_rtf = _real_time_factor(station, init_station, plant_seconds)
+    step = scenario.robot.time_step
+    e_series_rtf = station_rtf(0.002)
+    plant_rtf = e_series_rtf if step == 0.002 else station_rtf(step)
     cell_rtf = _real_time_factor(cell.diagram, cell.initialize, cell_seconds)
-    rows.append(dict(name="UR3 station alone, 2 ms step", rtf=plant_rtf))
+    rows.append(dict(name="UR3 station alone, 2 ms step", rtf=e_series_rtf))
+    if step != 0.002:
+        rows.append(dict(name=f"UR3 station alone, {step * 1e3:g} ms step",
+                         rtf=plant_rtf))
     rows.append(dict(name="full cell (responsive)", rtf=cell_rtf))
     rows.append(dict(name="full cell / station alone", ratio=cell_rtf /
                      plant_rtf))
+    rows.append(dict(name="full cell / station alone 2 ms",
+                     ratio=cell_rtf / e_series_rtf))
+    rows.append(dict(name="build the cell (parse, diagram)", **dict(zip(
+        ("median_us", "p99_us"), _time_calls(
+            lambda i: build_cell(scenario), build_repeats)))))
     return rows
+
+
+def profile_cell(scenario, seconds):
+    """The full cell's wall time per system over `seconds` of simulated
+    time (cell/profiling.py): rows (system, share, us per simulated
+    second, calls per simulated second)."""
+    profile = SystemProfile()
+    with profiled_systems(profile):
+        cell = build_cell(scenario)
+    simulator = Simulator(cell.diagram)
+    cell.initialize(simulator.get_mutable_context())
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(seconds)
+    return profile.table(time.perf_counter() - start, seconds)
+
+
+def peak_memory_mb(scenario_path, overrides, cycles):
+    """Peak resident memory [MB] of `hrc-cell simulate` running `cycles`
+    cycles of a scenario, in a child process of its own."""
+    command = [sys.executable, "-m", "cell.cli", "simulate",
+               str(scenario_path), "--cycles", str(cycles), "-q"]
+    for override in overrides:
+        command += ["--set", override]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return max(peak, before) / 1024.0       # Linux reports kB
 
 
 def format_table(rows):
@@ -171,6 +218,7 @@ def format_table(rows):
             return f"{row[key]:8.1f}us" if key in row else " " * 10
         rtf = (f"{row['rtf']:6.2f}x" if "rtf" in row else
                f"{row['ratio']:6.2f} " if "ratio" in row else " " * 7)
-        lines.append(f"{row['name']:40s} {us('median_us')} {us('p99_us')} "
+        median = f"{row['mb']:8.0f}MB" if "mb" in row else us("median_us")
+        lines.append(f"{row['name']:40s} {median} {us('p99_us')} "
                      f"{us('budget_us')} {rtf}")
     return "\n".join(lines)

@@ -335,14 +335,36 @@ def command_replay(args):
 
 
 def command_bench(args):
-    from cell.bench import format_table, machine, run_benchmarks
+    from cell.bench import (
+        format_table,
+        machine,
+        peak_memory_mb,
+        profile_cell,
+        run_benchmarks,
+    )
+    from cell.profiling import format_profile
     scenario = _load(args.scenario, args)
     rows = run_benchmarks(scenario, repeats=args.repeats)
+    if args.memory_cycles > 0:
+        rows.append(dict(
+            name=f"peak memory, {args.memory_cycles}-cycle run",
+            mb=peak_memory_mb(args.scenario, [
+                *(args.set or []),
+                *([f"seed={args.seed}"] if args.seed is not None else [])],
+                args.memory_cycles)))
     print(f"machine: {machine()}")
     print(format_table(rows))
+    result = {"machine": machine(), "rows": rows}
+    if args.profile:
+        profile = profile_cell(scenario, args.profile_seconds)
+        print(f"\nfull cell, {args.profile_seconds:g} s simulated: where "
+              "the wall time goes (each system's own callbacks)")
+        print(format_profile(profile))
+        result["profile"] = [dict(zip(("system", "share", "us_per_second",
+                                       "calls_per_second"), row))
+                             for row in profile]
     if args.json:
-        Path(args.json).write_text(json.dumps(
-            {"machine": machine(), "rows": rows}, indent=2) + "\n")
+        Path(args.json).write_text(dumps_strict(result) + "\n")
     return 0
 
 
@@ -479,7 +501,17 @@ def make_parser():
                     "steps and the real-time factors, in one table.")
     p.add_argument("scenario", nargs="?",
                    default=str(DIAGRAMS / "responsive.yaml"))
-    p.add_argument("--repeats", type=int, default=1000)
+    p.add_argument("--repeats", type=int, default=1000,
+                   help="calls per component row (default 1000)")
+    p.add_argument("--memory-cycles", type=int, default=3, metavar="N",
+                   help="measure the peak memory of an N-cycle run in a "
+                        "child process (default 3; 0 skips it)")
+    p.add_argument("--profile", action="store_true",
+                   help="also print the share of a full-cell tick per "
+                        "system")
+    p.add_argument("--profile-seconds", type=float, default=20.0,
+                   metavar="S", help="simulated seconds profiled "
+                                     "(default 20)")
     p.add_argument("--json", metavar="FILE", help="also write JSON")
     scenario_options(p, cycles=False)
     p.set_defaults(run=command_bench)

@@ -112,12 +112,22 @@ class TestCommandLine(unittest.TestCase):
             self.assertIn("missing.mcap: log file not found", result.stderr)
 
     def test_bench_prints_its_table(self):
-        result = hrc_cell("bench", "--repeats", "20")
-        self.assertEqual(result.returncode, 0, result.stderr)
-        for row in ("controller update", "fusion step", "Kinect step",
-                    "kinematics", "full cell", "UR3 station alone"):
-            self.assertIn(row, result.stdout)
-        self.assertIn("machine:", result.stdout)
+        with tempfile.TemporaryDirectory() as out:
+            path = Path(out) / "bench.json"
+            result = hrc_cell("bench", "--repeats", "20", "--memory-cycles",
+                              "0", "--profile", "--profile-seconds", "1",
+                              "--json", str(path))
+            self.assertEqual(result.returncode, 0, result.stderr)
+            for row in ("controller update", "fusion step", "Kinect step",
+                        "kinematics", "full cell", "UR3 station alone, 2 ms",
+                        "UR3 station alone, 8 ms", "build the cell",
+                        "full cell / station alone 2 ms"):
+                self.assertIn(row, result.stdout)
+            self.assertIn("machine:", result.stdout)
+            profile = json.loads(path.read_text())["profile"]
+            systems = {row["system"] for row in profile}
+            self.assertLessEqual({"PotentialFieldController", "KinectSensor",
+                                  "SkeletonFusion"}, systems)
 
 
 if __name__ == "__main__":
