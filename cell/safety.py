@@ -66,8 +66,9 @@ class SafetyConfig:
     robot_uncertainty: float = 0.005
     # T_s = stop_delay + (leading joint speed) / speedj acceleration: the
     # speedj ramp to zero, after the servo and PD lag of stop_delay [s]
-    # (measured in the simulated station: `hrc-cell stopping`).
-    stop_delay: float = 0.012
+    # (measured in the simulated station with `hrc-cell stopping`: 20 ms
+    # bound every stop of the CB3's 8 ms servo, 12 ms the e-Series' 2 ms).
+    stop_delay: float = 0.020
     # After an SSM stop the robot moves again once S exceeds S_p at
     # min_speed_scale by this much [m].
     resume_hysteresis: float = 0.02

@@ -37,12 +37,13 @@ _log = logging.getLogger(__name__)
 class RobotConfig:
     """The UR3 station's parameters (the `robot:` block of a scenario)."""
 
-    # Plant time step [s]: 2 ms, the UR e-Series servo period; 8 steps make
-    # one 16 ms control period.
-    time_step: float = 0.002
+    # Plant time step [s] = the UR controller's servo period: 8 ms for the
+    # CB3 (125 Hz, the paper's UR3), 2 ms for an e-Series (500 Hz). Two CB3
+    # steps make one 16 ms control period.
+    time_step: float = 0.008
     # PD gains of the joint servos [N m/rad], [N m s/rad]: stiff enough
     # that the tracking error stays below a milliradian at the task speeds,
-    # and stable in Drake's implicit (SAP) PD actuators at 2 ms.
+    # and stable in Drake's implicit (SAP) PD actuators at 8 ms and 2 ms.
     kp: list[float] = dataclasses.field(
         default_factory=lambda: [2000.0, 2000.0, 1000.0, 200.0, 200.0, 100.0])
     kd: list[float] = dataclasses.field(

@@ -11,7 +11,7 @@ cycles: 3
 model_directives: package://hrc_cell/cell.dmd.yaml
 
 robot:
-  time_step: 0.002            # UR e-Series servo period; 8 steps = 16 ms
+  time_step: 0.008            # CB3 servo period (the paper's UR3); 0.002 = e-Series
   speedj_acceleration: 3.0    # rad/s^2 of the leading axis
   kp: [2000, 2000, 1000, 200, 200, 100]
   kd: [100, 100, 50, 10, 10, 5]

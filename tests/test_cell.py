@@ -94,6 +94,31 @@ class TestPaperCell(unittest.TestCase):
         self.assertLess(deviation[first], 0.003)
         self.assertLess(np.linalg.norm(tcp - p_A), 0.02)
 
+    def test_e_series_plant_gives_the_cb3_cell(self):
+        # The scenarios model the paper's CB3 (8 ms servo); an e-Series
+        # (2 ms) runs the same cell: the same cycle time and the same
+        # Figure 10 evasion, within the tracking of the two servos.
+        scenario, cb3, cb3_data = self.runs["responsive"]
+        self.assertEqual(scenario.robot.time_step, 0.008)
+        run = simulate(load_scenario(ROOT / "diagrams" / "responsive.yaml",
+                                     ["robot.time_step=0.002"]), cycles=1)
+        e_data = run.cell.monitor.log(run.context).array()
+
+        def deviation(data):
+            placing = data[:, C["robot_operation"]] == PLACE_A
+            return data[placing, C["path_deviation"]].max()
+        e = run.summary
+        print(f"\n  CB3 8 ms: {cb3.mean_cycle_time:.2f} s, deviation "
+              f"{deviation(cb3_data) * 1e3:.1f} mm, RTF "
+              f"{cb3.real_time_factor:.2f}; e-Series 2 ms: "
+              f"{e.mean_cycle_time:.2f} s, {deviation(e_data) * 1e3:.1f} mm,"
+              f" RTF {e.real_time_factor:.2f}")
+        self.assertAlmostEqual(e.mean_cycle_time, 112.0, delta=0.05 * 112)
+        self.assertAlmostEqual(cb3.mean_cycle_time, e.mean_cycle_time,
+                               delta=0.5)
+        self.assertAlmostEqual(deviation(cb3_data), deviation(e_data),
+                               delta=0.003)
+
     def test_no_contact(self):
         # Measured, not the stop rule restated: the true clearance of the
         # body and robot capsules, and the arm's measured joint speeds.

@@ -46,7 +46,14 @@ def run_station(command, duration, q0=Q_START, config=None, sample=0.004):
 
 class TestSpeedj(unittest.TestCase):
     def test_step_reached_at_configured_acceleration_then_tracked(self):
-        config = RobotConfig(speedj_acceleration=2.0)
+        # Both generations: the CB3's 8 ms servo (the default, the paper's
+        # UR3) and the e-Series' 2 ms.
+        for step in (0.008, 0.002):
+            with self.subTest(time_step=step):
+                self._check_step_response(step)
+
+    def _check_step_response(self, step):
+        config = RobotConfig(speedj_acceleration=2.0, time_step=step)
         command = np.array([0.4, -0.2, 0.3, 0.1, 0.0, -0.4])
         t, q, qdot, v_d, _ = run_station(command, 1.0, config=config)
         # The leading axes (|0.4|) reach the command after 0.4 / 2 = 0.2 s;
@@ -54,7 +61,9 @@ class TestSpeedj(unittest.TestCase):
         lead_time = 0.4 / 2.0
         before = t < lead_time - 0.01
         ramp = np.outer(np.minimum(t, lead_time) / lead_time, command)
-        np.testing.assert_allclose(v_d, ramp, atol=2.0 * 0.002 + 1e-9)
+        # The reference moves once per servo step: within one step's
+        # velocity increment of the continuous ramp.
+        np.testing.assert_allclose(v_d, ramp, atol=2.0 * step + 1e-9)
         moving = command != 0
         self.assertTrue(np.all(np.abs(v_d[before][:, moving])
                                < np.abs(command[moving]) - 1e-3))
@@ -65,7 +74,8 @@ class TestSpeedj(unittest.TestCase):
         # Then tracked: RMS velocity error after the ramp.
         after = t > lead_time + 0.1
         rms = np.sqrt(np.mean((qdot[after] - command) ** 2))
-        print(f"\n  speedj tracking RMS error after the ramp: {rms:.2e} rad/s")
+        print(f"\n  speedj tracking RMS error after the ramp ({step * 1e3:.0f} "
+              f"ms step): {rms:.2e} rad/s")
         self.assertLess(rms, 5e-3)
 
     def test_commands_above_the_limits_are_clipped(self):
@@ -99,9 +109,14 @@ class TestSpeedj(unittest.TestCase):
         self.assertEqual(x[12], 1.0)
 
     def test_servo_period_is_the_plant_step(self):
-        servo = SpeedjServo(0.002, 3.0)
-        attribute = servo.GetUniquePeriodicDiscreteUpdateAttribute()
-        self.assertAlmostEqual(attribute.period_sec(), 0.002)
+        for step in (0.008, 0.002):
+            station = make_ur3_station(RobotConfig(time_step=step),
+                                       DEFAULT_DIRECTIVES, Q_START)
+            servo = station.GetSubsystemByName("speedj")
+            attribute = servo.GetUniquePeriodicDiscreteUpdateAttribute()
+            self.assertAlmostEqual(attribute.period_sec(), step)
+            self.assertAlmostEqual(
+                station.GetSubsystemByName("plant").time_step(), step)
 
 
 class TestRobotPose(unittest.TestCase):
