@@ -4,6 +4,7 @@ limited) and tracked by the plant's PD actuators with gravity feed-forward.
 """
 
 import dataclasses
+import functools
 import logging
 
 import numpy as np
@@ -211,9 +212,14 @@ class RobotPose(LeafSystem):
                                         self._names)))
 
 
+@functools.lru_cache(maxsize=8)
 def make_control_plant(directives):
     """A continuous plant of the same models, for gravity feed-forward and
-    for the controllers' kinematics (no SceneGraph)."""
+    for the controllers' kinematics (no SceneGraph).
+
+    One per directives file and process: a finalized plant is read-only
+    and every user keeps its own context, so the builds of a study share
+    it instead of parsing the models again (a third of a cell's build)."""
     plant = MultibodyPlant(0.0)
     add_cell_models(plant, directives)
     plant.Finalize()
