@@ -25,10 +25,6 @@ NUM_JOINTS = 6
 # 180 deg/s for joints 1-3, 360 deg/s for joints 4-6 (UR3 CB3 manual).
 VELOCITY_LIMITS = np.array([math.pi] * 3 + [2 * math.pi] * 3)
 TCP_FRAME = "tcp"
-# Index maps of a written-out cross product: (a x b)_i = a_{i+1} b_{i+2} -
-# a_{i+2} b_{i+1}.
-_NEXT = [1, 2, 0]
-_AFTER = [2, 0, 1]
 
 
 def flange_pose_dh(q):
@@ -159,11 +155,8 @@ class ArmKinematics:
                 np.count_nonzero(self.clusters == 5) != 1:
             raise ValueError("control points must cover clusters 1-5 with "
                              "exactly one TCP point (cluster 5)")
-        # Every point (control points, then each capsule's two ends) as
-        # (body, offset in the body frame). One pass per call reads each
-        # body's pose from Drake once; the points and their Jacobians (a
-        # revolute joint j moves a point p at z_j x (p - o_j)) follow in
-        # numpy.
+        # Every point (control points, then each capsule's two ends),
+        # grouped by frame so that each frame costs one Drake call.
         located = [(plant.GetFrameByName(p.body), p.offset)
                    for p in self.control_points]
         for capsule in self.capsules:
@@ -171,34 +164,26 @@ class ArmKinematics:
                 capsule.body, plant.GetModelInstanceByName(capsule.model)
             ).body_frame()
             located += [(frame, capsule.start), (frame, capsule.end)]
-        joints = [plant.GetJointByName(name, robot_instance)
-                  for name in JOINT_NAMES]
-        self._bodies = []
-
-        def body_slot(body):
-            for i, known in enumerate(self._bodies):
-                if known.index() == body.index():
-                    return i
-            self._bodies.append(body)
-            return len(self._bodies) - 1
-
-        self._point_body = np.array([body_slot(f.body()) for f, _ in located])
-        self._point_offsets = np.array([
-            f.GetFixedPoseInBodyFrame().multiply(np.asarray(o, dtype=float))
-            for f, o in located])
-        self._point_moved = np.array([
-            np.arange(NUM_JOINTS) < self._joints_moving(
-                plant, robot_instance, f.body()) for f, _ in located])
-        # Each joint's axis and origin in its child body's frame.
-        self._joint_body = np.array([body_slot(j.child_body())
-                                     for j in joints])
-        X_CJ = [j.frame_on_child().GetFixedPoseInBodyFrame() for j in joints]
-        self._joint_axes = np.array([
-            X.rotation().multiply(j.revolute_axis())
-            for X, j in zip(X_CJ, joints)])
-        self._joint_origins = np.array([X.translation() for X in X_CJ])
-        self.joint_counts = np.count_nonzero(
-            self._point_moved[:len(self.control_points)], axis=1)
+        self._num_points = len(located)
+        self._groups = []
+        frames = {}
+        for i, (frame, _) in enumerate(located):
+            frames.setdefault(int(frame.index()), (frame, []))[1].append(i)
+        for frame, indices in frames.values():
+            offsets = np.array([located[i][1] for i in indices],
+                               dtype=float).T
+            self._groups.append((frame, np.array(indices), offsets))
+        # The same groups restricted to the capsule ends (for locate()).
+        first_end = len(self.control_points)
+        self._capsule_groups = [
+            (frame, indices[indices >= first_end],
+             offsets[:, indices >= first_end])
+            for frame, indices, offsets in self._groups
+            if np.any(indices >= first_end)]
+        self.joint_counts = np.array([
+            self._joints_moving(plant, robot_instance,
+                                plant.GetFrameByName(p.body).body())
+            for p in self.control_points])
 
     @staticmethod
     def _joints_moving(plant, robot_instance, body):
@@ -219,48 +204,40 @@ class ArmKinematics:
             raise ValueError(f"joint positions must be 6 finite numbers: {q}")
         self._plant.SetPositions(self._context, q)
 
-    def _poses(self, q):
-        """(R (b, 3, 3), p (b, 3)) of the bodies in W, and the points (n, 3)
-        in W, at q."""
-        self._set_positions(q)
-        plant, context = self._plant, self._context
-        poses = np.array([plant.EvalBodyPoseInWorld(context, body)
-                          .GetAsMatrix4() for body in self._bodies])
-        R, p = poses[:, :3, :3], poses[:, :3, 3]
-        points = np.einsum("nij,nj->ni", R[self._point_body],
-                           self._point_offsets) + p[self._point_body]
-        return R, p, points
-
     def locate(self, q):
         """(X_WT, capsule_ends (m, 2, 3)) at joint positions q: the TCP
         pose and the capsules' segment ends, without Jacobians (what the
-        station's outputs need)."""
-        R, p, points = self._poses(q)
-        n, m = len(self.control_points), len(self.capsules)
-        return (self._tcp.CalcPoseInWorld(self._context),
-                points[n:].reshape(m, 2, 3))
+        station's outputs need, at about a third of evaluate()'s cost)."""
+        self._set_positions(q)
+        plant, context, world = self._plant, self._context, self._world
+        ends = np.empty((len(self.capsules) * 2, 3))
+        first_end = len(self.control_points)
+        for frame, indices, offsets in self._capsule_groups:
+            ends[indices - first_end] = plant.CalcPointsPositions(
+                context, frame, offsets, world).T
+        return (self._tcp.CalcPoseInWorld(context),
+                ends.reshape(len(self.capsules), 2, 3))
 
     def evaluate(self, q):
         """Kinematics at joint positions q (6,); raises ValueError on a
         wrong size or a non-finite entry instead of handing it to Drake."""
-        R, p, points = self._poses(q)
-        body = self._joint_body
-        axes = np.einsum("jik,jk->ji", R[body], self._joint_axes)
-        origins = np.einsum("jik,jk->ji", R[body], self._joint_origins) + \
-            p[body]
-        X_WT = self._tcp.CalcPoseInWorld(self._context)
-        # Rows: the points, then the TCP; columns: the joints. The cross
-        # product written out (np.cross costs four times as much here).
-        arms = np.concatenate([points, X_WT.translation()[None]])[:, None] \
-            - origins[None]
-        linear = axes[:, _NEXT] * arms[..., _AFTER] - \
-            axes[:, _AFTER] * arms[..., _NEXT]        # (n + 1, 6, 3)
-        linear[:-1] *= self._point_moved[..., None]
-        jacobians = linear[:-1].transpose(0, 2, 1)
+        self._set_positions(q)
+        plant, context, world = self._plant, self._context, self._world
+        points = np.empty((self._num_points, 3))
+        jacobians = np.empty((self._num_points, 3, NUM_JOINTS))
+        for frame, indices, offsets in self._groups:
+            points[indices] = plant.CalcPointsPositions(
+                context, frame, offsets, world).T
+            jv = plant.CalcJacobianTranslationalVelocity(
+                context, JacobianWrtVariable.kV, frame, offsets, world, world)
+            jacobians[indices] = jv.reshape(len(indices), 3, NUM_JOINTS)
+        spatial = plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kV, self._tcp, np.zeros(3), world,
+            world)
         n, m = len(self.control_points), len(self.capsules)
         return ArmKinematicsResult(
-            X_WT=X_WT,
-            tcp_jacobian=np.vstack([linear[-1].T, axes.T]),
+            X_WT=self._tcp.CalcPoseInWorld(context),
+            tcp_jacobian=np.vstack([spatial[3:], spatial[:3]]),
             points=points[:n],
             point_jacobians=jacobians[:n],
             capsule_ends=points[n:].reshape(m, 2, 3),

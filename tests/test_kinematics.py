@@ -99,9 +99,10 @@ class TestJacobians(unittest.TestCase):
                     result.point_jacobians[:, :, j], fd, atol=1e-6)
 
     def test_capsule_ends_and_jacobians_match_drakes_own(self):
-        # The kinematics read body poses from Drake and form the Jacobians
-        # as z_j x (p - o_j) in numpy: checked against Drake's own
-        # CalcJacobianTranslationalVelocity and CalcPointsPositions.
+        # The kinematics compute all points of a frame in one Drake call
+        # and split the result by capsule: each capsule's ends and
+        # Jacobians computed on their own must be the same, and locate()
+        # (no Jacobians) must agree with evaluate().
         station = make_ur3_station(RobotConfig(), DEFAULT_DIRECTIVES,
                                    np.zeros(6))
         capsules = station.GetSubsystemByName("robot_pose").capsules
