@@ -38,22 +38,29 @@ _C = {name: i for i, name in enumerate(COLUMNS)}
 class CycleLog:
     """The records of one run (one per monitor sample). Mutable on purpose:
     it is the monitor's log sink, kept in the context like Drake's
-    VectorLogSink keeps its log."""
+    VectorLogSink keeps its log. The rows live in an array that doubles
+    when full, so that reading all of them (every simulated second, for
+    the cycle count) costs no copy."""
 
     def __init__(self):
-        self._rows = []
+        self._data = np.zeros((1024, len(COLUMNS)))
+        self._size = 0
 
     def append(self, row):
-        self._rows.append(row)
+        if self._size == len(self._data):
+            self._data = np.concatenate([self._data,
+                                         np.zeros_like(self._data)])
+        self._data[self._size] = row
+        self._size += 1
 
     def __deepcopy__(self, memo):
         return self
 
     def array(self):
-        """All records as an (n, len(COLUMNS)) array."""
-        if not self._rows:
-            return np.zeros((0, len(COLUMNS)))
-        return np.array(self._rows)
+        """All records as an (n, len(COLUMNS)) array (a read-only view)."""
+        view = self._data[:self._size]
+        view.setflags(write=False)
+        return view
 
 
 CLEARANCE_SIZE = 7
@@ -285,16 +292,9 @@ def safety_figures(data, standstill_speed, effective_mass=None):
     return figures
 
 
-def summarize(log, scenario_name="", collaboration="", seed=0,
-              standstill_speed=0.01, effective_mass=None):
-    """Cycle times, waits and safety figures from a CycleLog's records.
-
-    A cycle starts when the operator begins "take A" and ends when both
-    agents have finished it: the operator "check and deliver", the robot
-    "home". Only cycles that both finished are reported. standstill_speed
-    and effective_mass: see safety_figures.
-    """
-    data = log.array()
+def _finished_cycles(data):
+    """The CycleSummary of every cycle both agents finished, from the
+    records (n, len(COLUMNS))."""
     t = data[:, _C["time"]]
     human = data[:, [_C["human_cycle"], _C["human_phase"],
                      _C["human_waiting"]]]
@@ -340,6 +340,21 @@ def summarize(log, scenario_name="", collaboration="", seed=0,
                                    float(end - start), float(human_end),
                                    float(robot_end), human_waits,
                                    robot_waits))
+    return cycles
+
+
+def summarize(log, scenario_name="", collaboration="", seed=0,
+              standstill_speed=0.01, effective_mass=None):
+    """Cycle times, waits and safety figures from a CycleLog's records.
+
+    A cycle starts when the operator begins "take A" and ends when both
+    agents have finished it: the operator "check and deliver", the robot
+    "home". Only cycles that both finished are reported. standstill_speed
+    and effective_mass: see safety_figures.
+    """
+    data = log.array()
+    cycles = _finished_cycles(data)
+    t = data[:, _C["time"]]
     reason = data[:, _C["stop_reason"]]
     stops, stop_time = _flag_runs(t, reason == StopReason.TOO_CLOSE)
     blind = (reason == StopReason.SKELETON_INVALID) | \
@@ -378,5 +393,6 @@ def summarize(log, scenario_name="", collaboration="", seed=0,
 
 
 def completed_cycles(log):
-    """How many cycles both agents have finished so far."""
-    return len(summarize(log).cycles)
+    """How many cycles both agents have finished so far (the cycles alone,
+    not the safety figures: it runs every simulated second)."""
+    return len(_finished_cycles(log.array()))
