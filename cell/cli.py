@@ -6,6 +6,7 @@ import argparse
 import csv
 import json
 import logging
+import math
 from pathlib import Path
 import sys
 import time
@@ -192,7 +193,14 @@ def command_compare(args):
     other = "ssm" if responsive.safety.mode == "paper" else "paper"
     scenario = _load(args.responsive, args)
     scenario.safety.mode = other
-    runs.insert(1, (scenario, _run(scenario, args.quiet).summary))
+    # Under ssm the cell may not finish a cycle at all (README, "The price,
+    # and what is not met"): that run ends after the time the others were
+    # allowed, and its finished cycles (maybe none) are reported.
+    cycles = args.cycles or scenario.cycles
+    allowed = scenario.operator.start_delay + cycles * \
+        scenario.max_cycle_time
+    runs.insert(1, (scenario, _run(scenario, args.quiet,
+                                   duration=allowed).summary))
     runs.sort(key=lambda run: (run[0].collaboration,
                                run[0].safety.mode != "paper"))
     sequential = runs[-1][1].mean_cycle_time
@@ -217,7 +225,8 @@ def command_compare(args):
     print(f"{'':26s}" + "".join(f"{c:>22s}" for c in columns) +
           f"{'paper':>16s}")
     for label, values, fmt, paper in rows:
-        cells = "".join(f"{fmt.format(v):>22s}" for v in values)
+        cells = "".join(f"{fmt.format(v) if v == v else 'no cycle':>22s}"
+                        for v in values)
         known = [p for p in paper if p is not None]
         print(f"{label:26s}{cells}"
               f"{('/'.join(f'{p:g}' for p in known) if known else '-'):>16s}")
@@ -320,6 +329,10 @@ def command_replay(args):
                cycles=scenario.cycles)
     print(f"replayed {recording.duration:.1f} s of body frames from "
           f"{args.log_file}")
+    for kinect in run.cell.kinects:
+        if kinect.dropped:
+            print(f"dropped {kinect.dropped} unusable frames of "
+                  f"{kinect.get_name()} (first at {kinect.first_problem})")
     print(format_summary(run.summary))
     comparison = compare_tcp(recording, run.cell.monitor.log(run.context))
     if comparison:
@@ -368,6 +381,33 @@ def command_bench(args):
     return 0
 
 
+def positive(text):
+    """argparse type: a finite number above zero."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(
+            f"must be a finite number above 0, not {text}")
+    return value
+
+
+def count(minimum):
+    """argparse type: an integer of at least `minimum`."""
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"not an integer: {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(
+                f"must be at least {minimum}, not {value}")
+        return value
+    return parse
+
+
 def make_parser():
     parser = argparse.ArgumentParser(
         prog="hrc-cell",
@@ -378,9 +418,10 @@ def make_parser():
     commands = parser.add_subparsers(dest="command", required=True)
 
     def scenario_options(p, cycles=True):
-        p.add_argument("--seed", type=int, help="override the scenario seed")
+        p.add_argument("--seed", type=count(0),
+                       help="override the scenario seed")
         if cycles:
-            p.add_argument("--cycles", type=int,
+            p.add_argument("--cycles", type=count(1),
                            help="assembly cycles to simulate")
         p.add_argument("--set", action="append", metavar="FIELD=VALUE",
                        help="override a scenario field, e.g. "
@@ -405,11 +446,11 @@ def make_parser():
                         "runs/NAME-seedS-TIME.mcap)")
     p.add_argument("--meshcat", action="store_true",
                    help="show the run live in Meshcat, at real-time speed")
-    p.add_argument("--meshcat-port", type=int, default=0,
+    p.add_argument("--meshcat-port", type=count(0), default=0,
                    help="Meshcat's port (default: any free one)")
     p.add_argument("--html", metavar="FILE.html",
                    help="write a self-contained HTML replay of the run")
-    p.add_argument("--duration", type=float, metavar="S",
+    p.add_argument("--duration", type=positive, metavar="S",
                    help="stop after S simulated seconds")
     p.set_defaults(run=command_simulate)
 
@@ -458,7 +499,7 @@ def make_parser():
     p.add_argument("--out", default="extrinsics.yaml", metavar="FILE",
                    help="where to write the extrinsics (default: "
                         "extrinsics.yaml)")
-    p.add_argument("--duration", type=float, default=20.0,
+    p.add_argument("--duration", type=positive, default=20.0,
                    help="seconds of calibration motion (default 20)")
     scenario_options(p, cycles=False)
     p.set_defaults(run=command_calibrate)
@@ -501,15 +542,16 @@ def make_parser():
                     "steps and the real-time factors, in one table.")
     p.add_argument("scenario", nargs="?",
                    default=str(DIAGRAMS / "responsive.yaml"))
-    p.add_argument("--repeats", type=int, default=1000,
+    p.add_argument("--repeats", type=count(1), default=1000,
                    help="calls per component row (default 1000)")
-    p.add_argument("--memory-cycles", type=int, default=3, metavar="N",
+    p.add_argument("--memory-cycles", type=count(0), default=3,
+                   metavar="N",
                    help="measure the peak memory of an N-cycle run in a "
                         "child process (default 3; 0 skips it)")
     p.add_argument("--profile", action="store_true",
                    help="also print the share of a full-cell tick per "
                         "system")
-    p.add_argument("--profile-seconds", type=float, default=20.0,
+    p.add_argument("--profile-seconds", type=positive, default=20.0,
                    metavar="S", help="simulated seconds profiled "
                                      "(default 20)")
     p.add_argument("--json", metavar="FILE", help="also write JSON")

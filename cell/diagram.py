@@ -10,6 +10,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import SharedPointerSystem
 
 from cell.controller import PotentialFieldController
+from cell.errors import CellInputError
 from cell.fusion import SkeletonFusion
 from cell.human_motion import HumanMotionEstimator
 from cell.kinect import KINECT_PERIOD, KinectSensor
@@ -20,7 +21,7 @@ from cell.operator import OperatorModel
 from cell.recording import McapRecorder
 from cell.replay import RecordedKinect, RecordedOperator
 from cell.scenario import sensor_extrinsics
-from cell.sequencer import TaskSequencer, tool_down
+from cell.sequencer import TaskSequencer, make_task_plan, tool_down
 from cell.ur3_station import (
     make_control_plant,
     make_ur3_station,
@@ -86,6 +87,43 @@ def _add_playback(builder, scenario, recording):
     return operator, kinects
 
 
+def _reachable_field(scenario, point):
+    """The scenario field that put a task point where it is."""
+    task = scenario.task
+    if np.allclose(point[:2], task.home) and point[2] == task.path_height:
+        return "task.home"
+    if np.allclose(point[:2], task.gate) and point[2] == task.path_height:
+        return "task.gate"
+    if point[2] == task.path_height:
+        return "task.path_height"
+    return "model_directives"          # a grasp point on a modelled cube
+
+
+def _check_reachable(scenario, kinematics, plan):
+    """Every point of the task's path is reachable with the tool down (the
+    IK converges); returns the joint positions at home. Raises
+    CellInputError naming the field that put a point out of reach."""
+    task = scenario.task
+    home = np.array([*task.home, task.path_height])
+    points = [home] + [p for operation in plan for segment in operation
+                       for p in (segment.start, segment.end)]
+    solved = {}
+    for point in points:
+        key = tuple(np.round(point, 9))
+        if key in solved:
+            continue
+        try:
+            solved[key] = solve_tcp_ik(kinematics,
+                                       RigidTransform(tool_down(), point))
+        except ValueError:
+            raise CellInputError(
+                scenario.source or "<scenario>",
+                f"{_reachable_field(scenario, point)}: the UR3 cannot put "
+                f"its TCP at {np.round(point, 3).tolist()} with the tool "
+                "down (out of reach)") from None
+    return solved[tuple(np.round(home, 9))]
+
+
 def build_cell(scenario, log=None, meshcat=None, recording=None):
     """The cell Diagram of a Scenario (see README.md, "How the cell is
     built"). `log`: an McapLog to record into; `meshcat`: a Meshcat to draw
@@ -97,9 +135,8 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
     builder.AddNamedSystem("control_plant_keep_alive",
                            SharedPointerSystem(control_plant))
     layout = station_layout(control_plant)
-    home = RigidTransform(tool_down(),
-                          [*scenario.task.home, scenario.task.path_height])
-    q_home = solve_tcp_ik(ArmKinematics(control_plant), home)
+    q_home = _check_reachable(scenario, ArmKinematics(control_plant),
+                              make_task_plan(layout, scenario.task))
 
     station = builder.AddNamedSystem(
         "ur3_station", make_ur3_station(scenario.robot, directives, q_home))

@@ -4,7 +4,9 @@ examples/hardware_sim), overridable from the command line."""
 
 import dataclasses
 import json
+import math
 from pathlib import Path
+import re
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
@@ -79,11 +81,119 @@ class Scenario:
         return str((base / path).resolve())
 
 
+# Physical sense, field by field (a `*` matches every list entry): the
+# open interval (low, high) a value must lie in; None leaves a side open.
+# Every number of a scenario must be finite besides.
+_POSITIVE = (0.0, None)
+_RANGES = {
+    "max_cycle_time": (0.0, 86400.0),
+    # From 0.1 ms (finer costs hours per cycle) to the 16 ms control period.
+    "robot.time_step": (1e-4, 0.0161),
+    "robot.kp[*]": _POSITIVE,
+    "robot.kd[*]": _POSITIVE,
+    "robot.speedj_acceleration": _POSITIVE,
+    "robot.gripper_speed": _POSITIVE,
+    "robot.gripper_open_width": _POSITIVE,
+    # A person: ISO 7250 statures run from about 1.4 to 2.0 m.
+    "operator.stature": (1.0, 2.5),
+    "operator.peak_hand_speed": _POSITIVE,
+    "kinects[*].horizontal_fov_deg": (0.0, 180.0),
+    "kinects[*].vertical_fov_deg": (0.0, 180.0),
+    "kinects[*].max_range": _POSITIVE,
+    "fusion.max_age": _POSITIVE,
+    "fusion.weight_tracked": _POSITIVE,
+    "fusion.sigma_torso": _POSITIVE,
+    "fusion.sigma_limbs": _POSITIVE,
+    "fusion.sigma_hands": _POSITIVE,
+    "fusion.sigma_inferred": _POSITIVE,
+    "avoidance.gain_position": _POSITIVE,
+    "avoidance.gain_orientation": _POSITIVE,
+    "avoidance.singular_threshold": _POSITIVE,
+    "avoidance.max_skeleton_age": _POSITIVE,
+    "task.path_height": _POSITIVE,
+    "task.lag_start": _POSITIVE,
+    "task.zone_height": _POSITIVE,
+    "monitor.period": (5e-4, 10.0),
+}
+# Upper bounds of counts and rates whose work or memory grows with them (a
+# latency of a billion frames would fill the memory before a step).
+_AT_MOST = {
+    "kinects[*].latency_frames": 30,            # 1 s of frames
+    "kinects[*].min_tracked_joints": 21,        # the upper body's joints
+    "fusion.iterations": 100,
+    "operator.random_intrusions.rate_per_minute": 120.0,
+    "task.stock": 10000,
+}
+# Values that may be zero but never negative.
+_NON_NEGATIVE = (
+    "seed", "operator.start_delay", "operator.stature_jitter",
+    "operator.duration_jitter", "operator.hand_speed_jitter",
+    "operator.target_jitter", "kinects[*].min_range",
+    "kinects[*].noise_torso", "kinects[*].noise_limbs",
+    "kinects[*].noise_hands", "kinects[*].noise_inferred",
+    "kinects[*].latency_frames", "kinects[*].trigger_delay",
+    "kinects[*].min_tracked_joints", "fusion.weight_inferred",
+    "fusion.min_view_weight", "fusion.bone_weight", "fusion.iterations",
+    "fusion.disagreement_smoothing", "fusion.processing_delay",
+    "operator.random_intrusions.rate_per_minute",
+    "avoidance.resume_hysteresis", "avoidance.damping", "task.grasp_dwell",
+    "task.release_dwell", "task.zone_margin", "task.hand_margin",
+    "task.stock",
+)
+# Relative jitters and weights that are fractions.
+_BELOW_ONE = ("operator.stature_jitter", "operator.duration_jitter",
+              "operator.hand_speed_jitter", "fusion.min_view_weight",
+              "fusion.disagreement_smoothing")
+
+
+def _numbers(value, where):
+    """(field path, number) for every number in a scenario value."""
+    if dataclasses.is_dataclass(value):
+        for field in dataclasses.fields(value):
+            name = f"{where}.{field.name}" if where else field.name
+            yield from _numbers(getattr(value, field.name), name)
+    elif isinstance(value, (list, tuple)):
+        for i, item in enumerate(value):
+            yield from _numbers(item, f"{where}[{i}]")
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        yield where, value
+
+
+def _pattern(field):
+    """A field path with its list indices replaced by *."""
+    return re.sub(r"\[\d+\]", "[*]", field)
+
+
+def _check_physical_sense(scenario, fail):
+    for field, value in _numbers(scenario, ""):
+        if not math.isfinite(value):
+            fail(field, f"must be a finite number, not {value}")
+        pattern = _pattern(field)
+        low, high = _RANGES.get(pattern, (None, None))
+        if high is not None and not low < value < high:
+            fail(field, f"must be between {low:g} and {high:g}, not "
+                 f"{value:g}")
+        if low is not None and not value > low:
+            fail(field, f"must be above {low:g}, not {value:g}")
+        if pattern in _AT_MOST and value > _AT_MOST[pattern]:
+            fail(field, f"must be at most {_AT_MOST[pattern]:g}, not "
+                 f"{value:g}")
+        if pattern in _NON_NEGATIVE and value < 0:
+            fail(field, f"must be zero or positive, not {value:g}")
+        if pattern in _BELOW_ONE and not value < 1:
+            fail(field, f"must be below 1, not {value:g}")
+    for i, kinect in enumerate(scenario.kinects):
+        if not kinect.min_range < kinect.max_range:
+            fail(f"kinects[{i}].min_range", "must be below max_range")
+
+
 def validate(scenario, path="<scenario>"):
-    """Checks what the schema cannot; raises CellInputError naming the
-    field."""
+    """Checks what the schema cannot (ranges, physical sense, consistency);
+    raises CellInputError naming the file and the field."""
     def fail(field, problem):
         raise CellInputError(path, f"{field}: {problem}")
+
+    _check_physical_sense(scenario, fail)
 
     if scenario.collaboration not in COLLABORATION_MODES:
         fail("collaboration", f"must be one of {COLLABORATION_MODES}, "
@@ -136,6 +246,14 @@ def validate(scenario, path="<scenario>"):
     if not robot.time_step > 0:
         fail("robot.time_step", "must be positive")
     avoidance = scenario.avoidance
+    clusters = [p.cluster for p in avoidance.control_points]
+    if set(clusters) != {1, 2, 3, 4, 5} or clusters.count(5) != 1:
+        fail("avoidance.control_points", "clusters must cover 1-5 (the "
+             f"paper's Figure 6) with exactly one TCP point (cluster 5), "
+             f"not {clusters}")
+    for i, point in enumerate(avoidance.control_points):
+        if len(point.offset) != 3:
+            fail(f"avoidance.control_points[{i}].offset", "needs 3 numbers")
     for field in ("v_max", "rho", "alpha"):
         if not getattr(avoidance, field) > 0:
             fail(f"avoidance.{field}", "must be positive")
