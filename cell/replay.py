@@ -5,6 +5,7 @@ simulated robot."""
 
 import bisect
 import dataclasses
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,8 @@ from cell.skeleton import (
     body_capsules,
 )
 
+_log = logging.getLogger(__name__)
+
 
 class _Playback(LeafSystem):
     """Holds time-stamped values and outputs the latest one at or before
@@ -41,12 +44,30 @@ class _Playback(LeafSystem):
 
 class RecordedKinect(_Playback):
     """A Kinect played back: output body_frame (BodyFrame) as delivered in
-    the recording."""
+    the recording. A frame that cannot be used (a wrong shape, a missing
+    field, an unknown tracking state: a real tracker's stream has such
+    frames) is dropped, counted in `dropped` and logged once; the replay
+    goes on with the frames around it."""
 
     def __init__(self, messages, sensor):
-        super().__init__([t for t, _ in messages],
-                         [BodyFrame.from_dict(_nulls(m, -np.inf))
-                          for _, m in messages])
+        times, frames = [], []
+        self.dropped = 0
+        self.first_problem = None
+        for t, message in messages:
+            try:
+                frame = BodyFrame.from_dict(_nulls(message, -np.inf)
+                                            if isinstance(message, dict)
+                                            else message)
+            except ValueError as e:
+                self.dropped += 1
+                if self.first_problem is None:
+                    self.first_problem = f"t = {t:.3f} s: {e}"
+                    _log.warning("%s: dropping an unusable body frame at "
+                                 "%s", sensor, self.first_problem)
+                continue
+            times.append(t)
+            frames.append(frame)
+        super().__init__(times, frames)
         empty = BodyFrame.empty(sensor)
         self.DeclareAbstractOutputPort(
             "body_frame", lambda: AbstractValue.Make(empty),

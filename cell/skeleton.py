@@ -155,8 +155,38 @@ class BodyFrame(ImmutableValue):
 
     @staticmethod
     def from_dict(data):
-        return BodyFrame(data["sensor"], data["positions"], data["tracking"],
-                         data["sample_time"], data["trigger_time"],
+        """A frame from the documented schema; raises ValueError saying
+        what is wrong (a missing field, a wrong shape, an unknown tracking
+        state, a non-finite time). Non-finite joint positions are kept:
+        the fusion rejects and counts them."""
+        if not isinstance(data, dict):
+            raise ValueError(f"a body frame is a mapping, not "
+                             f"{type(data).__name__}")
+        missing = [k for k in ("sensor", "positions", "tracking",
+                               "sample_time", "trigger_time", "body_tracked")
+                   if k not in data]
+        if missing:
+            raise ValueError(f"missing fields {missing}")
+        try:
+            positions = np.array(data["positions"], dtype=float)
+            tracking = np.array(data["tracking"], dtype=float)
+            times = [float(data["sample_time"]), float(data["trigger_time"])]
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"not numbers: {e}") from None
+        if positions.shape != (NUM_KINECT_JOINTS, 3):
+            raise ValueError(f"positions have shape {positions.shape}, not "
+                             f"({NUM_KINECT_JOINTS}, 3)")
+        if tracking.shape != (NUM_KINECT_JOINTS,) or not np.all(
+                np.isin(tracking, [int(s) for s in TrackingState])):
+            raise ValueError(f"tracking must be {NUM_KINECT_JOINTS} of the "
+                             f"states {[int(s) for s in TrackingState]}")
+        # -inf (null in a log) is the frame of a sensor with no sample yet.
+        if np.isnan(times).any() or max(times) == np.inf:
+            raise ValueError(f"sample_time and trigger_time must be numbers "
+                             f"or null, not {times}")
+        if not isinstance(data["body_tracked"], bool):
+            raise ValueError("body_tracked must be true or false")
+        return BodyFrame(str(data["sensor"]), positions, tracking, *times,
                          data["body_tracked"])
 
 

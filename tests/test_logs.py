@@ -148,6 +148,33 @@ class TestRunArtifacts(unittest.TestCase):
         self.assertLess(comparison["max"], 1e-6)
 
 
+    def test_unusable_frames_are_dropped_counted_and_the_replay_goes_on(self):
+        # Corrupt four of the master's frames the ways a tracker's stream
+        # (or a bridge's bug) can: 24 joints, a missing field, an unknown
+        # tracking state, a NaN sample time.
+        recording = load_recording(self.log_path)
+        frames = recording.messages["/kinect/master/body"]
+        bad = [dict(frames[100][1]), dict(frames[101][1]),
+               dict(frames[102][1]), dict(frames[103][1])]
+        bad[0]["positions"] = bad[0]["positions"][:24]
+        del bad[1]["tracking"]
+        bad[2]["tracking"] = [7] * 25
+        bad[3]["sample_time"] = float("nan")
+        for i, message in enumerate(bad):
+            frames[100 + i] = (frames[100 + i][0], message)
+        replayed = simulate(self.scenario, recording=recording,
+                            duration=recording.duration)
+        master = replayed.cell.kinects[0]
+        self.assertEqual(master.dropped, 4)
+        self.assertIn("shape (24, 3)", master.first_problem)
+        self.assertEqual(replayed.cell.kinects[1].dropped, 0)
+        # Four frames of 720 missing (about 0.13 s of the master's view):
+        # the robot's path is still the recording's within a millimetre.
+        comparison = compare_tcp(recording,
+                                 replayed.cell.monitor.log(replayed.context))
+        self.assertLess(comparison["max"], 1e-3)
+
+
 class TestCrashedLog(unittest.TestCase):
     def test_a_log_cut_by_a_crash_reads_up_to_the_cut(self):
         with tempfile.TemporaryDirectory() as out:
