@@ -60,7 +60,8 @@ def _add_perception(builder, scenario, layout, station):
     for i, config in enumerate(scenario.kinects):
         kinect = builder.AddNamedSystem(
             f"kinect_{config.name}",
-            KinectSensor(config, i, scenario.seed, master=(i == 0)))
+            KinectSensor(config, i, scenario.seed, master=(i == 0),
+                         faults=scenario.faults))
         builder.Connect(operator.GetOutputPort("skeleton"),
                         kinect.GetInputPort("skeleton"))
         builder.Connect(operator.GetOutputPort("body"),

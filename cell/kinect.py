@@ -10,6 +10,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from cell.faults import SensorFaults
 from cell.geometry import point_capsule_distances, sight_blocked
 from cell.skeleton import (
     BODY_CAPSULES,
@@ -105,8 +106,9 @@ class KinectSensor(LeafSystem):
     exactly for a seed.
     """
 
-    def __init__(self, config, index, seed=0, master=True):
+    def __init__(self, config, index, seed=0, master=True, faults=()):
         super().__init__()
+        self._faults = SensorFaults(faults, config.name, KINECT_PERIOD)
         self._config = config
         self._index = int(index)
         self._seed = int(seed)
@@ -129,10 +131,12 @@ class KinectSensor(LeafSystem):
         self._robot = self.DeclareAbstractInputPort(
             "robot_geometry", AbstractValue.Make(Capsules.none()))
         empty = BodyFrame.empty(config.name)
-        # State: the latency_frames samples not yet delivered, oldest
-        # first, then the delivered frame.
+        # State: the latest samples, oldest first (the latency_frames not
+        # yet delivered, and as many more as a latency-spike fault may
+        # hold back), then the delivered frame.
+        self._history = config.latency_frames + self._faults.extra_frames
         self._frames = self.DeclareAbstractState(AbstractValue.Make(
-            (empty,) * (config.latency_frames + 1)))
+            (empty,) * (self._history + 1)))
         self.DeclareAbstractOutputPort(
             "body_frame", lambda: AbstractValue.Make(empty),
             self._CalcDelivered,
@@ -171,21 +175,31 @@ class KinectSensor(LeafSystem):
         rng = np.random.default_rng([self._seed, 300, self._index,
                                      frame_number])
         frames = context.get_abstract_state(self._frames).get_value()
-        latency = self._config.latency_frames
-        if rng.uniform() < self._config.drop_probability:
-            # A lost frame: the newest sample is repeated down the line.
-            sampled = frames[latency - 1] if latency else frames[0]
+        history = frames[:-1]
+        newest = history[-1] if history else frames[-1]
+        faults = self._faults
+        lost = rng.uniform() < self._config.drop_probability
+        if lost or faults.silent(t):
+            # A lost frame (or a dead sensor): the newest sample is
+            # repeated down the line, and ages.
+            sampled = newest
+        elif faults.frozen(t) and newest.body_tracked:
+            # A frozen stream: the same body with a fresh timestamp.
+            sampled = dataclasses.replace(
+                newest, sample_time=t + faults.sample_time_offset(t),
+                trigger_time=trigger)
         else:
             sampled = self.measure(
                 self._skeleton.Eval(context).positions,
                 self._body.Eval(context), self._robot.Eval(context), rng, t,
                 trigger)
-        # The pipeline moves one frame: the oldest sample is delivered.
-        if latency:
-            frames = frames[1:latency] + (sampled, frames[0])
-        else:
-            frames = (sampled,)
-        state.get_mutable_abstract_state(self._frames).set_value(frames)
+        # The pipeline moves one frame: the sample latency_frames old (more
+        # during a latency spike) is delivered.
+        samples = history + (sampled,)
+        delivered = samples[-1 - self._config.latency_frames -
+                            faults.lag_frames(t)]
+        state.get_mutable_abstract_state(self._frames).set_value(
+            samples[1:] + (delivered,) if history else (delivered,))
 
     def tracking_states(self, p_C, p_W, body, robot):
         """TrackingState of each joint: NotTracked outside the field of view
@@ -211,18 +225,27 @@ class KinectSensor(LeafSystem):
     def measure(self, p_W, body, robot, rng, time, trigger):
         """One frame of the true joints p_W (25, 3), with noise from rng."""
         config = self._config
+        faults = self._faults
         p_C = self._X_CW.multiply(p_W.T).T
         tracking = self.tracking_states(p_C, p_W, body, robot)
-        if any(a <= time < b for a, b in config.blackouts):
+        if faults:
+            # A lying sensor reports its joints as tracked where it sees
+            # them truly; it is the positions that are wrong.
+            p_C = faults.distort(p_W, self.X_WC, time)
+        if any(a <= time < b for a, b in config.blackouts) or \
+                faults.blind(time):
             tracking[:] = TrackingState.NotTracked
         noise = rng.standard_normal((NUM_KINECT_JOINTS, 3))
         sigma = np.where(tracking == TrackingState.Tracked, self._sigma,
                          config.noise_inferred)
         measured = p_C + noise * sigma[:, None]
+        if faults:
+            measured = faults.corrupt(measured, time)
         upper_tracked = np.count_nonzero(
             tracking[:21] == TrackingState.Tracked)
         body_tracked = upper_tracked >= config.min_tracked_joints
         if not body_tracked:
             tracking[:] = TrackingState.NotTracked
-        return BodyFrame(config.name, measured, tracking, time, trigger,
+        return BodyFrame(config.name, measured, tracking,
+                         time + faults.sample_time_offset(time), trigger,
                          body_tracked)

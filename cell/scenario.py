@@ -15,6 +15,7 @@ from yaml import safe_load
 
 from cell.controller import AvoidanceConfig
 from cell.errors import CellInputError
+from cell.faults import Fault, validate_faults
 from cell.fusion import FusionConfig
 from cell.kinect import KinectConfig
 from cell.models import DEFAULT_DIRECTIVES
@@ -70,6 +71,8 @@ class Scenario:
     task: TaskConfig = dataclasses.field(default_factory=TaskConfig)
     safety: SafetyConfig = dataclasses.field(default_factory=SafetyConfig)
     monitor: MonitorConfig = dataclasses.field(default_factory=MonitorConfig)
+    # Sensor faults injected at given times (cell/faults.py).
+    faults: list[Fault] = dataclasses.field(default_factory=list)
     # Where the file came from (set by load_scenario, not read from YAML).
     source: str = ""
 
@@ -102,6 +105,7 @@ _RANGES = {
     "kinects[*].max_range": _POSITIVE,
     "fusion.max_age": _POSITIVE,
     "fusion.weight_tracked": _POSITIVE,
+    "fusion.outlier_gate": _POSITIVE,
     "fusion.sigma_torso": _POSITIVE,
     "fusion.sigma_limbs": _POSITIVE,
     "fusion.sigma_hands": _POSITIVE,
@@ -267,6 +271,8 @@ def validate(scenario, path="<scenario>"):
     if not task.lag_start < task.lag_stop:
         fail("task.lag_start", "must be below task.lag_stop")
     validate_safety(scenario.safety, fail)
+    validate_faults(scenario.faults, [k.name for k in scenario.kinects],
+                    fail)
 
 
 def _explain(path, error):

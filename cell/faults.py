@@ -1,0 +1,141 @@
+"""Sensor faults as a scenario feature (the `faults:` list): what a Kinect
+or its PC does wrong, injected into the simulated sensors at a given time
+for a given duration, so that a fault campaign (`hrc-cell faults`) and
+studies can show what the cell does about each one."""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from cell.skeleton import JointType
+
+# Each fault kind and what it does to the sensor's stream.
+FAULT_KINDS = {
+    "sensor_dead": "the sensor's PC stops sending: no new frame, the last "
+                   "one ages",
+    "frame_burst": "a burst of lost frames (the last one held)",
+    "blackout": "the sensor sees no body",
+    "frozen_frames": "the same body repeated with fresh timestamps",
+    "latency_spike": "frames delivered `delay` seconds late",
+    "nan_joints": "NaN positions on `joint`",
+    "infinite_joints": "infinite positions on `joint`",
+    "outlier_joint": "`joint` jumps by `offset` (W) [m]",
+    "extrinsic_drift": "the sensor is bumped by `offset` [m] and `angle` "
+                       "[deg] about its vertical; its calibration is not",
+    "clock_skew": "the sensor's timestamps run `skew` seconds ahead",
+}
+SENSORS = ("master", "slave", "both")
+
+
+@dataclasses.dataclass
+class Fault:
+    """One fault (an entry of the scenario's `faults:` list)."""
+
+    kind: str = "sensor_dead"
+    # Which Kinect (by name: the scenario's master, slave, or both).
+    sensor: str = "master"
+    # When it starts and how long it lasts [s].
+    time: float = 15.0
+    duration: float = 2.0
+    # nan_joints, infinite_joints, outlier_joint: the joint (JointType name).
+    joint: str = "HandRight"
+    # outlier_joint: the jump in W; extrinsic_drift: the sensor's shift in
+    # its own camera frame [m].
+    offset: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 1.0])
+    # extrinsic_drift: rotation about the camera's vertical [deg].
+    angle: float = 5.0
+    # latency_spike: extra delivery delay [s].
+    delay: float = 0.5
+    # clock_skew [s].
+    skew: float = 0.1
+
+    def active(self, time):
+        return self.time <= time < self.time + self.duration
+
+
+def validate_faults(faults, sensor_names, fail):
+    """Checks the faults block; `fail(field, problem)` raises."""
+    for i, fault in enumerate(faults):
+        where = f"faults[{i}]"
+        if fault.kind not in FAULT_KINDS:
+            fail(f"{where}.kind", f"must be one of {tuple(FAULT_KINDS)}, "
+                 f"not {fault.kind!r}")
+        if fault.sensor not in (*sensor_names, "both"):
+            fail(f"{where}.sensor", f"must be one of "
+                 f"{(*sensor_names, 'both')}, not {fault.sensor!r}")
+        if fault.joint not in JointType.__members__:
+            fail(f"{where}.joint", f"must be a Kinect joint name, not "
+                 f"{fault.joint!r}")
+        if len(fault.offset) != 3:
+            fail(f"{where}.offset", "needs 3 numbers")
+        if not fault.time >= 0:
+            fail(f"{where}.time", "must be zero or positive")
+        for field in ("duration", "delay"):
+            if not getattr(fault, field) > 0:
+                fail(f"{where}.{field}", "must be positive")
+        if not 0 < fault.delay <= 2.0:
+            fail(f"{where}.delay", "must be in (0, 2] s")
+
+
+class SensorFaults:
+    """The faults of one sensor, applied by its KinectSensor."""
+
+    def __init__(self, faults, sensor_name, period):
+        self._faults = [f for f in faults
+                        if f.sensor in (sensor_name, "both")]
+        self._period = period
+        # How many frames the delivery may lag beyond the latency.
+        self.extra_frames = max(
+            [int(math.ceil(f.delay / period - 1e-9)) for f in self._faults
+             if f.kind == "latency_spike"], default=0)
+
+    def __bool__(self):
+        return bool(self._faults)
+
+    def _active(self, kind, time):
+        return [f for f in self._faults if f.kind == kind and f.active(time)]
+
+    def silent(self, time):
+        """No new frame at `time` (dead sensor, lost frames)."""
+        return bool(self._active("sensor_dead", time) or
+                    self._active("frame_burst", time))
+
+    def blind(self, time):
+        return bool(self._active("blackout", time))
+
+    def frozen(self, time):
+        return bool(self._active("frozen_frames", time))
+
+    def lag_frames(self, time):
+        """Extra frames of delivery delay at `time`."""
+        return max([int(math.ceil(f.delay / self._period - 1e-9))
+                    for f in self._active("latency_spike", time)],
+                   default=0)
+
+    def sample_time_offset(self, time):
+        return sum(f.skew for f in self._active("clock_skew", time))
+
+    def distort(self, p_W, X_WC, time):
+        """The true joints as the faulty sensor reports them, in its camera
+        frame: p_C (25, 3) from p_W (25, 3)."""
+        p_W = np.array(p_W, dtype=float)
+        for fault in self._active("outlier_joint", time):
+            p_W[JointType[fault.joint]] += fault.offset
+        X_WC_actual = X_WC
+        for fault in self._active("extrinsic_drift", time):
+            X_WC_actual = X_WC_actual @ RigidTransform(
+                RollPitchYaw(0.0, math.radians(fault.angle), 0.0),
+                fault.offset)
+        return X_WC_actual.inverse().multiply(p_W.T).T
+
+    def corrupt(self, measured, time):
+        """The delivered positions (25, 3) with the non-finite values of a
+        broken driver or bridge (the joint's tracking state unchanged)."""
+        for kind, value in (("nan_joints", np.nan),
+                            ("infinite_joints", np.inf)):
+            for fault in self._active(kind, time):
+                measured[JointType[fault.joint]] = value
+        return measured
