@@ -9,6 +9,7 @@ frames; it is solved by a few Gauss-Newton steps from the weighted mean.
 """
 
 import dataclasses
+import logging
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -26,6 +27,7 @@ from cell.skeleton import (
     TrackingState,
 )
 
+_log = logging.getLogger(__name__)
 _N = len(UPPER_BODY)
 _BONES = np.array(UPPER_BODY_BONES)
 _SHOULDER_LEFT = UPPER_BODY.index(JointType.ShoulderLeft)
@@ -66,6 +68,11 @@ class FusionConfig:
     sigma_limbs: float = 0.015
     sigma_hands: float = 0.03
     sigma_inferred: float = 0.08
+    # Two sensors placing a joint farther apart than this [m] disagree
+    # beyond any noise (a Kinect's hand error is a few cm, an Inferred
+    # joint's about 8 cm): the one farther from the last estimate is
+    # dropped for that frame.
+    outlier_gate: float = 0.3
     # Weight of a new frame in the running mean of the disagreement.
     disagreement_smoothing: float = 0.1
     # Fusion runs this long after the master's trigger [s], once the
@@ -88,6 +95,10 @@ class FusionState(ImmutableValue):
     # per-axis variance of a two-sensor mean that the sensors' measured
     # disagreement implies.
     disagreement: np.ndarray = None
+    # Each sensor's last new positions, and how many new frames in a row
+    # repeated them exactly (a frozen stream: real noise never repeats).
+    last_positions: tuple = ()
+    repeats: tuple = ()
 
 
 class SkeletonFusion(LeafSystem):
@@ -143,6 +154,9 @@ class SkeletonFusion(LeafSystem):
         rejected = previous.fused.rejected_nonfinite
         positions, weights, stamps, used, sigmas = [], [], [], [], []
         last_samples = list(previous.last_samples)
+        last_positions = list(previous.last_positions or
+                              (None,) * len(frames))
+        repeats = list(previous.repeats or (0,) * len(frames))
         for s, frame in enumerate(frames):
             if not frame.body_tracked or \
                     time - frame.sample_time > config.max_age:
@@ -153,6 +167,16 @@ class SkeletonFusion(LeafSystem):
             if frame.sample_time > last_samples[s]:
                 rejected += int(np.count_nonzero(~finite))
                 last_samples[s] = frame.sample_time
+                same = last_positions[s] is not None and np.array_equal(
+                    frame.positions, last_positions[s], equal_nan=True)
+                if same and not repeats[s]:
+                    _log.warning("fusion: %s repeats its last body exactly "
+                                 "with a new timestamp (t = %.3f s): frozen "
+                                 "stream, not used", frame.sensor, time)
+                repeats[s] = repeats[s] + 1 if same else 0
+                last_positions[s] = frame.positions
+            if repeats[s]:
+                continue
             tracking[~finite] = TrackingState.NotTracked
             p_C[~finite] = 0.0
             positions.append(p_C @ self._R[s].T + self._p[s])
@@ -168,11 +192,15 @@ class SkeletonFusion(LeafSystem):
             used.append(s)
         if not positions or not np.any(np.sum(weights, axis=0) > 0):
             return FusionState(
-                FusedSkeleton.invalid(previous.fused.stamp, rejected),
+                FusedSkeleton.invalid(previous.fused.stamp, rejected,
+                                      previous.fused.rejected_outliers),
                 previous.bone_sums, previous.bone_counts,
-                tuple(last_samples), previous.disagreement)
+                tuple(last_samples), previous.disagreement,
+                tuple(last_positions), tuple(repeats))
         positions = np.array(positions)
         weights = np.array(weights)
+        outliers = previous.fused.rejected_outliers + self._gate_outliers(
+            previous.fused, positions, weights)
         weights = weights * self._view_weights(positions, weights,
                                                used)[:, None]
         total = weights.sum(axis=0)
@@ -192,9 +220,28 @@ class SkeletonFusion(LeafSystem):
         disagreement, uncertainty = self._uncertainty(
             previous.disagreement, positions, np.array(sigmas), seen)
         fused = FusedSkeleton(x, confidence, max(stamps), True, len(used),
-                              rejected, uncertainty)
+                              rejected, uncertainty, outliers)
         return FusionState(fused, bone_sums, bone_counts,
-                           tuple(last_samples), disagreement)
+                           tuple(last_samples), disagreement,
+                           tuple(last_positions), tuple(repeats))
+
+    def _gate_outliers(self, previous, positions, weights):
+        """Where two sensors see a joint more than outlier_gate apart, one
+        of them is wrong (a body part mistaken for another, a bridge's
+        bug): keep the one nearer the last fused estimate, zero the other's
+        weight (in place). Returns how many joints were dropped."""
+        if len(positions) < 2 or not previous.valid:
+            return 0
+        both = (weights[0] > 0) & (weights[1] > 0)
+        gap = np.linalg.norm(positions[0] - positions[1], axis=1)
+        wrong = both & (gap > self._config.outlier_gate)
+        if not np.any(wrong):
+            return 0
+        jump = np.linalg.norm(positions - previous.positions[None], axis=2)
+        farther = np.argmax(jump, axis=0)
+        for joint in np.flatnonzero(wrong):
+            weights[farther[joint], joint] = 0.0
+        return int(np.count_nonzero(wrong))
 
     def _uncertainty(self, disagreement, positions, sigmas, seen):
         """Each joint's per-axis standard deviation: the larger of the

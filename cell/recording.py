@@ -70,7 +70,7 @@ SCHEMAS = {
         "stamp": {"type": "number"}, "valid": {"type": "boolean"},
         "sources": {"type": "integer"},
         "rejected_nonfinite": {"type": "integer"},
-        "uncertainty": _NUMBERS},
+        "uncertainty": _NUMBERS, "rejected_outliers": {"type": "integer"}},
         "The optimized 15-joint skeleton in W, with each joint's "
         "uncertainty (one standard deviation per axis, m)."),
     "hrc_cell.RobotJoints": _object("hrc_cell.RobotJoints", {

@@ -197,8 +197,9 @@ class FusedSkeleton(ImmutableValue):
 
     stamp: sample time of the newest sensor data used [s];
     valid: False when no sensor has fresh data (the controller stops);
-    sources: how many sensors contributed; rejected_nonfinite: how many
-    non-finite joints the fusion has thrown away so far; uncertainty:
+    sources: how many sensors contributed; rejected_nonfinite and
+    rejected_outliers: how many non-finite joints, and joints two sensors
+    placed too far apart, the fusion has thrown away so far; uncertainty:
     each joint's position error, one standard deviation per axis [m] (0
     for a joint no sensor sees: its confidence is 0 and its position the
     last estimate).
@@ -211,6 +212,7 @@ class FusedSkeleton(ImmutableValue):
     sources: int = 0
     rejected_nonfinite: int = 0
     uncertainty: np.ndarray = None
+    rejected_outliers: int = 0
 
     def __post_init__(self):
         n = len(UPPER_BODY)
@@ -223,10 +225,10 @@ class FusedSkeleton(ImmutableValue):
             shape=(n,)))
 
     @staticmethod
-    def invalid(stamp=-np.inf, rejected_nonfinite=0):
+    def invalid(stamp=-np.inf, rejected_nonfinite=0, rejected_outliers=0):
         n = len(UPPER_BODY)
         return FusedSkeleton(np.zeros((n, 3)), np.zeros(n), stamp, False, 0,
-                             rejected_nonfinite)
+                             rejected_nonfinite, None, rejected_outliers)
 
     def age(self, time):
         """How old the newest data is at `time` [s]."""
@@ -238,14 +240,16 @@ class FusedSkeleton(ImmutableValue):
                 "stamp": float(self.stamp), "valid": bool(self.valid),
                 "sources": int(self.sources),
                 "rejected_nonfinite": int(self.rejected_nonfinite),
-                "uncertainty": self.uncertainty.tolist()}
+                "uncertainty": self.uncertainty.tolist(),
+                "rejected_outliers": int(self.rejected_outliers)}
 
     @staticmethod
     def from_dict(data):
         return FusedSkeleton(data["positions"], data["confidence"],
                              data["stamp"], data["valid"], data["sources"],
                              data["rejected_nonfinite"],
-                             data.get("uncertainty"))
+                             data.get("uncertainty"),
+                             data.get("rejected_outliers", 0))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
