@@ -261,6 +261,38 @@ def command_stopping(args):
     return 0
 
 
+def command_faults(args):
+    import dataclasses
+
+    from cell.fault_campaign import (
+        CAMPAIGN,
+        fault_name,
+        format_campaign,
+        run_campaign,
+    )
+    scenario = _load(args.scenario, args)
+    faults = [dataclasses.replace(f, time=args.time) for f in CAMPAIGN]
+    if args.fault:
+        chosen = [f for f in faults if args.fault in (f.kind, fault_name(f))]
+        if not chosen:
+            names = sorted({f.kind for f in CAMPAIGN})
+            raise CellInputError("--fault", f"unknown fault {args.fault!r};"
+                                 f" one of {names}")
+        faults = chosen
+
+    def progress(i, n, name):
+        if not args.quiet:
+            print(f"[{i + 1}/{n}] {name}", file=sys.stderr, flush=True)
+    results = run_campaign(scenario, faults, args.window, progress)
+    print(f"faults injected at t = {args.time:g} s into {args.scenario} "
+          f"(safety mode {scenario.safety.mode}):")
+    print(format_campaign(results))
+    if args.json:
+        Path(args.json).write_text(dumps_strict(
+            {"faults": [r.to_dict() for r in results]}) + "\n")
+    return 0 if all(r.safe for r in results) else 1
+
+
 def command_graph(args):
     from cell.diagram import build_cell
     from cell.graph import write_graph
@@ -480,6 +512,29 @@ def make_parser():
     p.add_argument("--json", metavar="FILE", help="also write JSON")
     scenario_options(p, cycles=False)
     p.set_defaults(run=command_stopping)
+
+    p = commands.add_parser(
+        "faults", help="run the scenario once per sensor fault, in a table",
+        description="Injects each sensor fault (a dead, blind, frozen, late "
+                    "or lying Kinect, NaN joints, a bumped sensor, a skewed "
+                    "clock) while the robot works near the operator, and "
+                    "prints what noticed it and when, the reaction and the "
+                    "time to standstill, contacts while moving, S_p "
+                    "violations, recovery, and whether the outcome was "
+                    "safe. Exit status 1 when a fault was not.")
+    p.add_argument("scenario", nargs="?",
+                   default=str(DIAGRAMS / "responsive.yaml"))
+    p.add_argument("--fault", metavar="NAME",
+                   help="only this fault kind, e.g. frozen_frames")
+    p.add_argument("--time", type=positive, default=15.0, metavar="S",
+                   help="when each fault starts (default 15 s: the robot "
+                        "crosses p_B while the operator takes B)")
+    p.add_argument("--window", type=positive, metavar="S",
+                   help="simulate only this long after each fault (default:"
+                        " until the first cycle is complete)")
+    p.add_argument("--json", metavar="FILE", help="also write JSON")
+    scenario_options(p, cycles=False)
+    p.set_defaults(run=command_faults)
 
     p = commands.add_parser(
         "graph", help="export the system graph (dot, SVG)",

@@ -1,0 +1,230 @@
+"""The fault campaign of `hrc-cell faults`: the scenario run once per fault,
+injected while the robot works near the operator, and what the cell did
+about it, measured: which system noticed and when, the reaction and the
+time to standstill, contacts while moving and S_p violations, and whether
+the robot moved again afterwards."""
+
+import copy
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from cell.controller import CONTROL_PERIOD, StopReason
+from cell.diagram import build_cell
+from cell.faults import Fault
+from cell.monitor import COLUMNS, completed_cycles, safety_figures
+
+_C = {name: i for i, name in enumerate(COLUMNS)}
+# The robot carries cube a to p_A across p_B while the operator takes B
+# (the paper's Figure 9, 15.6-17.7 s into the responsive cycle): faults
+# start just before, so the robot is moving near the hand when they hit.
+DEFAULT_TIME = 15.0
+
+# One fault of each kind, on the master (whose view of the right hand the
+# robot hides) unless it concerns both sensors.
+CAMPAIGN = (
+    Fault("sensor_dead", "master"),
+    Fault("sensor_dead", "slave"),
+    Fault("blackout", "both"),
+    Fault("frame_burst", "master", duration=0.3),
+    Fault("frozen_frames", "master"),
+    Fault("latency_spike", "both", delay=0.5),
+    Fault("nan_joints", "master", joint="HandRight"),
+    Fault("infinite_joints", "master", joint="WristRight"),
+    Fault("outlier_joint", "master", joint="HandRight",
+          offset=[0.0, 0.0, 1.0]),
+    Fault("extrinsic_drift", "master", offset=[0.05, 0.0, 0.0], angle=5.0),
+    Fault("clock_skew", "slave", skew=0.1),
+)
+_FAIL_CLOSED = (StopReason.SKELETON_INVALID, StopReason.SKELETON_STALE,
+                StopReason.BAD_ROBOT_STATE)
+
+
+def fault_name(fault):
+    """A short name for a fault: kind, and sensor."""
+    return f"{fault.kind} ({fault.sensor})"
+
+
+@dataclasses.dataclass
+class FaultResult:
+    """What one fault did (a row of the campaign's table)."""
+
+    fault: str
+    injected: float
+    duration: float
+    detected_by: str            # "" when nothing noticed
+    detection_delay: float      # [s] after injection (nan: not detected)
+    reaction: str               # the controller's stop reason, or "none"
+    standstill_after: float     # [s] from injection to a stopped arm (nan)
+    contacts_while_moving: int
+    ssm_violations: int
+    recovered: bool             # the arm moved again after the fault
+    cycle_completed: bool
+    safe: bool
+    error: str = ""
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+
+def _poll(cell, context):
+    """(fused valid, sources, non-finite joints rejected, stop reason, max
+    joint speed, outlier joints rejected)."""
+    fused = cell.fusion.GetOutputPort("fused").Eval(
+        cell.fusion.GetMyContextFromRoot(context))
+    status = cell.controller.GetOutputPort("status").Eval(
+        cell.controller.GetMyContextFromRoot(context))
+    qdot = cell.station.GetOutputPort("qdot").Eval(
+        cell.station.GetMyContextFromRoot(context))
+    return (fused.valid, fused.sources, fused.rejected_nonfinite,
+            StopReason(int(status[1])), float(np.max(np.abs(qdot))),
+            fused.rejected_outliers)
+
+
+def _detection(baseline, now):
+    """What the fault changed at one control instant, against the same
+    instant of the fault-free run (same seed: everything else is equal):
+    the controller failing closed, the skeleton invalid, joints rejected
+    as non-finite, a sensor excluded, or joints rejected as outliers; ""
+    when nothing differs."""
+    valid, sources, rejected, reason, _, outliers = now
+    if reason in _FAIL_CLOSED and baseline[3] not in _FAIL_CLOSED:
+        return f"controller ({reason.name.lower()})"
+    if not valid and baseline[0]:
+        return "fusion (skeleton invalid)"
+    if rejected > baseline[2]:
+        return "fusion (non-finite joints rejected)"
+    if sources < baseline[1]:
+        return f"fusion ({sources} sensor{'s' * (sources != 1)})"
+    if outliers > baseline[5]:
+        return "fusion (outlier joints rejected)"
+    return ""
+
+
+def _start(scenario, faults):
+    """A cell of `scenario` with `faults`, simulated to rest at t = 0."""
+    scenario = copy.deepcopy(scenario)
+    scenario.faults = list(faults)
+    cell = build_cell(scenario)
+    simulator = Simulator(cell.diagram)
+    context = simulator.get_mutable_context()
+    cell.initialize(context)
+    simulator.Initialize()
+    return cell, simulator, context
+
+
+def baseline_trace(scenario, start, end):
+    """The fault-free run's polls at every control instant in (start,
+    end]: what each fault run is compared with."""
+    cell, simulator, context = _start(scenario, [])
+    simulator.AdvanceTo(start)
+    trace, t = [], start
+    while t < end - 1e-9:
+        t = min(t + CONTROL_PERIOD, end)
+        simulator.AdvanceTo(t)
+        trace.append(_poll(cell, context))
+    return trace
+
+
+def run_fault(scenario, fault, window=None, baseline=None):
+    """Runs `scenario` with `fault` injected; returns FaultResult.
+
+    window: seconds simulated after the fault ends (None: until the first
+    cycle is complete, or the scenario's max_cycle_time). baseline: the
+    fault-free run's polls from the fault's start (baseline_trace), made
+    here when not given.
+    """
+    end = fault.time + fault.duration
+    if baseline is None:
+        baseline = baseline_trace(scenario, fault.time, end + 0.5)
+    standstill = scenario.safety.standstill_speed
+    cell, simulator, context = _start(scenario, [fault])
+    simulator.AdvanceTo(fault.time)
+    limit = scenario.operator.start_delay + scenario.max_cycle_time
+    stop_at = min(end + window, limit) if window is not None else limit
+    detected_by, detected_at = "", math.nan
+    reaction, stopped_at, standstill_at = "none", math.nan, math.nan
+    moved_after = False
+    log = cell.monitor.log(context)
+    t, k = fault.time, 0
+    while t < stop_at - 1e-9:
+        t = min(t + CONTROL_PERIOD, stop_at)
+        simulator.AdvanceTo(t)
+        now = _poll(cell, context)
+        if not detected_by and k < len(baseline):
+            detected_by = _detection(baseline[k], now)
+            if detected_by:
+                detected_at = t
+        k += 1
+        if now[3] != StopReason.NONE and reaction == "none" and \
+                t <= end + 0.5:
+            reaction, stopped_at = now[3].name.lower(), t
+        if not math.isnan(stopped_at) and math.isnan(standstill_at) and \
+                now[4] < standstill:
+            standstill_at = t
+        if t > end + 0.5 and now[4] > 2 * standstill:
+            moved_after = True
+        if window is None and t > end + 1.0 and moved_after and \
+                completed_cycles(log) >= 1:
+            break
+    data = log.array()
+    after = data[data[:, _C["time"]] >= fault.time]
+    figures = safety_figures(after, standstill)
+    contacts = figures["contacts_while_moving"]["count"]
+    violations = figures["ssm_violations"]["count"]
+    detected = bool(detected_by)
+    return FaultResult(
+        fault=fault_name(fault), injected=fault.time,
+        duration=fault.duration, detected_by=detected_by,
+        detection_delay=detected_at - fault.time,
+        reaction=reaction, standstill_after=standstill_at - fault.time,
+        contacts_while_moving=contacts, ssm_violations=violations,
+        recovered=moved_after, cycle_completed=completed_cycles(log) >= 1,
+        safe=contacts == 0 and detected)
+
+
+def run_campaign(scenario, faults=CAMPAIGN, window=None, progress=None):
+    """run_fault for each fault; a fault whose run raises is recorded with
+    its error and safe = False, and the campaign goes on."""
+    results = []
+    traces = {}
+    for i, fault in enumerate(faults):
+        if progress:
+            progress(i, len(faults), fault_name(fault))
+        try:
+            # One fault-free run serves every fault that starts and ends
+            # at the same times.
+            span = (fault.time, fault.time + fault.duration + 0.5)
+            if span not in traces:
+                traces[span] = baseline_trace(scenario, *span)
+            results.append(run_fault(scenario, fault, window, traces[span]))
+        except Exception as e:  # a crash is a finding, not the end
+            results.append(FaultResult(
+                fault_name(fault), fault.time, fault.duration, "", math.nan,
+                "none", math.nan, 0, 0, False, False, False,
+                error=f"{type(e).__name__}: {e}"))
+    return results
+
+
+def format_campaign(results):
+    """The campaign as a text table."""
+    lines = [f"{'fault':28s} {'at [s]':>6s} {'detected by':36s} "
+             f"{'after':>6s} {'reaction':18s} {'stop':>6s} {'contacts':>8s}"
+             f" {'S_p viol.':>9s} {'recovered':>9s} {'cycle':>5s} "
+             f"{'safe':>4s}"]
+
+    def seconds(value):
+        return "-" if math.isnan(value) else f"{value:.2f}"
+    for r in results:
+        lines.append(
+            f"{r.fault:28s} {r.injected:6.1f} {r.detected_by or '-':36s} "
+            f"{seconds(r.detection_delay):>6s} {r.reaction:18s} "
+            f"{seconds(r.standstill_after):>6s} "
+            f"{r.contacts_while_moving:8d} {r.ssm_violations:9d} "
+            f"{'yes' if r.recovered else 'no':>9s} "
+            f"{'yes' if r.cycle_completed else 'no':>5s} "
+            f"{'yes' if r.safe else 'NO':>4s}"
+            + (f"  error: {r.error}" if r.error else ""))
+    return "\n".join(lines)

@@ -1,0 +1,224 @@
+"""Sensor faults: each kind's effect on a noise-free Kinect's stream
+against the truth, the fusion's answers to a frozen stream and to an
+outlier, and the fault campaign of `hrc-cell faults`, measured."""
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import unittest
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.analysis import Simulator
+
+from cell.faults import Fault
+from cell.fusion import FusionConfig, SkeletonFusion
+from cell.kinect import KINECT_PERIOD, KinectConfig, KinectSensor
+from cell.skeleton import (
+    UPPER_BODY,
+    UPPER_BODY_INDICES,
+    BodyFrame,
+    Capsules,
+    JointType,
+    Skeleton,
+    TrackingState,
+    body_capsules,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+# A standing operator 2 m in front of the sensor, arms down.
+TRUTH = np.zeros((25, 3))
+for joint in JointType:
+    TRUTH[int(joint)] = [2.0, 0.02 * (int(joint) % 7 - 3),
+                         1.2 - 0.04 * int(joint)]
+HAND = int(JointType.HandRight)
+
+
+def noise_free(**overrides):
+    config = KinectConfig(position=[0.0, 0.0, 1.0], look_at=[2.0, 0.0, 0.5],
+                          noise_torso=0.0, noise_limbs=0.0, noise_hands=0.0,
+                          noise_inferred=0.0, drop_probability=0.0,
+                          latency_frames=2, min_tracked_joints=0)
+    return dataclasses.replace(config, **overrides)
+
+
+def delivered_frames(fault, seconds=2.0, config=None):
+    """(time, delivered BodyFrame) of one Kinect with `fault`, every frame,
+    the operator standing still."""
+    sensor = KinectSensor(config or noise_free(), 0, 0, master=True,
+                          faults=[fault])
+    simulator = Simulator(sensor)
+    context = simulator.get_mutable_context()
+    sensor.GetInputPort("skeleton").FixValue(context, Skeleton(TRUTH))
+    sensor.GetInputPort("body").FixValue(context, body_capsules(TRUTH))
+    sensor.GetInputPort("robot_geometry").FixValue(context, Capsules.none())
+    frames = []
+    for k in range(int(seconds / KINECT_PERIOD)):
+        t = (k + 0.5) * KINECT_PERIOD
+        simulator.AdvanceTo(t)
+        frames.append((t, sensor.GetOutputPort("body_frame").Eval(context)))
+    return sensor, frames
+
+
+class TestFaultsOnTheStream(unittest.TestCase):
+    def test_dead_sensor_stops_sending_then_resumes(self):
+        _, frames = delivered_frames(Fault("sensor_dead", time=0.5,
+                                           duration=0.5))
+        during = [f.sample_time for t, f in frames if 0.65 < t < 1.0]
+        self.assertEqual(len(set(during)), 1)          # one frame, ageing
+        after = [f.sample_time for t, f in frames if t > 1.2]
+        self.assertEqual(len(set(after)), len(after))  # new frames again
+
+    def test_latency_spike_delays_delivery_by_its_frames(self):
+        _, frames = delivered_frames(Fault("latency_spike", time=1.0,
+                                           duration=0.6, delay=0.5),
+                                     seconds=2.5)
+        for t, frame in frames:
+            tick = math.floor(t / KINECT_PERIOD) * KINECT_PERIOD
+            if tick > 0.2:
+                age = round((tick - frame.sample_time) / KINECT_PERIOD)
+                spiking = 1.0 <= tick < 1.6
+                self.assertEqual(age, 2 + (15 if spiking else 0), t)
+
+    def test_frozen_frames_repeat_the_body_with_fresh_times(self):
+        sensor, frames = delivered_frames(
+            Fault("frozen_frames", time=0.5, duration=0.5),
+            config=noise_free(noise_torso=0.01, noise_hands=0.03,
+                              noise_limbs=0.02))
+        frozen = [f for t, f in frames if 0.65 < t < 1.0]
+        self.assertGreater(len(frozen), 5)
+        for frame in frozen[1:]:
+            np.testing.assert_array_equal(frame.positions,
+                                          frozen[0].positions)
+        times = [f.sample_time for f in frozen]
+        self.assertEqual(len(set(times)), len(times))
+
+    def test_lying_joints_and_bumped_sensor_against_the_truth(self):
+        X_WC = noise_free().pose()
+        truth_C = X_WC.inverse().multiply(TRUTH.T).T
+        cases = {
+            "nan_joints": Fault("nan_joints", time=0.5, joint="HandRight"),
+            "outlier_joint": Fault("outlier_joint", time=0.5,
+                                   joint="HandRight", offset=[0, 0, 1.0]),
+            "extrinsic_drift": Fault("extrinsic_drift", time=0.5,
+                                     offset=[0.05, 0, 0], angle=5.0),
+            "clock_skew": Fault("clock_skew", time=0.5, skew=0.1),
+        }
+        for name, fault in cases.items():
+            with self.subTest(fault=name):
+                _, frames = delivered_frames(fault, seconds=1.5)
+                t, frame = next((t, f) for t, f in frames
+                                if f.sample_time >= 0.7 and
+                                f.sample_time < 2.0)
+                sampled = round((frame.sample_time - (0.1 if name ==
+                                 "clock_skew" else 0)) / KINECT_PERIOD)
+                if name == "nan_joints":
+                    self.assertTrue(np.all(np.isnan(frame.positions[HAND])))
+                    self.assertEqual(frame.tracking[HAND],
+                                     TrackingState.Tracked)
+                elif name == "outlier_joint":
+                    p_W = X_WC.multiply(frame.positions[HAND])
+                    np.testing.assert_allclose(p_W, TRUTH[HAND] + [0, 0, 1],
+                                               atol=1e-12)
+                elif name == "extrinsic_drift":
+                    bumped = X_WC @ RigidTransform(
+                        RollPitchYaw(0, math.radians(5.0), 0), [0.05, 0, 0])
+                    np.testing.assert_allclose(
+                        frame.positions,
+                        bumped.inverse().multiply(TRUTH.T).T, atol=1e-12)
+                    self.assertGreater(np.abs(frame.positions -
+                                              truth_C).max(), 0.1)
+                else:
+                    # The sample was taken at tick k but stamped 0.1 s on.
+                    self.assertAlmostEqual(frame.sample_time,
+                                           sampled * KINECT_PERIOD + 0.1)
+
+
+def fused_frames(sensor, positions, sample_time):
+    p_C = np.zeros((25, 3))
+    p_C[UPPER_BODY_INDICES] = positions
+    return BodyFrame(sensor, p_C, np.full(25, TrackingState.Tracked),
+                     sample_time, sample_time, True)
+
+
+class TestFusionAgainstFaults(unittest.TestCase):
+    def setUp(self):
+        # Both sensors at the world origin, axes aligned: camera = world.
+        self.fusion = SkeletonFusion(FusionConfig(bone_weight=0.0),
+                                     [RigidTransform(), RigidTransform()])
+        self.state = self.fusion.CreateDefaultContext() \
+            .get_abstract_state(0).get_value()
+        rng = np.random.default_rng(2)
+        self.body = rng.uniform(-0.3, 0.3, (len(UPPER_BODY), 3)) + \
+            [0, 0, 2.0]
+
+    def step(self, state, master, slave, t):
+        return self.fusion.fuse(state, [fused_frames("master", master, t),
+                                        fused_frames("slave", slave, t)], t)
+
+    def test_a_frozen_stream_is_not_used_until_it_moves(self):
+        rng = np.random.default_rng(3)
+        state, frozen = self.state, self.body + 0.001
+        for k in range(6):
+            t = k * KINECT_PERIOD
+            slave = self.body + rng.normal(0, 0.005, self.body.shape)
+            master = frozen if k >= 2 else self.body + 0.002 * k
+            state = self.step(state, master, slave, t)
+            self.assertEqual(state.fused.sources, 1 if k >= 3 else 2, k)
+        state = self.step(state, self.body, self.body, 6 * KINECT_PERIOD)
+        self.assertEqual(state.fused.sources, 2)
+
+    def test_an_outlier_joint_is_dropped_for_the_sensor_that_jumped(self):
+        state = self.step(self.state, self.body, self.body, 0.0)
+        hand = UPPER_BODY.index(JointType.HandRight)
+        lying = self.body.copy()
+        lying[hand] += [0.0, 0.0, 1.0]
+        state = self.step(state, lying, self.body + 0.01, KINECT_PERIOD)
+        self.assertEqual(state.fused.rejected_outliers, 1)
+        # The hand is the slave's (the master's jumped 1 m from the last
+        # estimate); the other joints the mean of both.
+        np.testing.assert_allclose(state.fused.positions[hand],
+                                   self.body[hand] + 0.01, atol=1e-9)
+
+
+class TestCampaign(unittest.TestCase):
+    def test_every_fault_measured_in_one_table(self):
+        with tempfile.TemporaryDirectory() as out:
+            path = Path(out) / "faults.json"
+            result = subprocess.run(
+                [sys.executable, "-m", "cell.cli", "faults",
+                 str(ROOT / "diagrams" / "responsive.yaml"), "--window",
+                 "1.5", "-q", "--json", str(path)],
+                capture_output=True, text=True, cwd=ROOT, timeout=900)
+            self.assertIn(result.returncode, (0, 1), result.stderr)
+            print("\n" + result.stdout)
+            rows = {r["fault"]: r for r in
+                    json.loads(path.read_text())["faults"]}
+        self.assertEqual(len(rows), 11)
+        for name, row in rows.items():
+            self.assertEqual(row["error"], "", name)
+            self.assertEqual(row["contacts_while_moving"], 0, name)
+            self.assertEqual(row["safe"], bool(row["detected_by"]), name)
+        # Both sensors blind: the controller fails closed and the arm is
+        # at a standstill (its measured joint speeds) within 0.5 s.
+        blind = rows["blackout (both)"]
+        self.assertEqual(blind["reaction"], "skeleton_invalid")
+        self.assertLess(blind["standstill_after"], 0.5)
+        self.assertTrue(blind["recovered"])
+        # One sensor lost: the fusion goes on with the other.
+        self.assertEqual(rows["sensor_dead (master)"]["detected_by"],
+                         "fusion (1 sensor)")
+        self.assertEqual(rows["frozen_frames (master)"]["detected_by"],
+                         "fusion (1 sensor)")
+        self.assertEqual(rows["outlier_joint (master)"]["detected_by"],
+                         "fusion (outlier joints rejected)")
+        self.assertEqual(rows["nan_joints (master)"]["detected_by"],
+                         "fusion (non-finite joints rejected)")
+
+
+if __name__ == "__main__":
+    unittest.main()
