@@ -177,12 +177,16 @@ class PotentialFieldController(LeafSystem):
     SEPARATION) while the scale is below safety.min_speed_scale.
     robot_capsules: the robot's RobotCapsules (from the station);
     speedj_acceleration [rad/s^2] and sensor_latency [s] enter T_s and T_r.
+    Output command_stamp (1): the time of the update that made the command
+    (the station's speedj watchdog reads it); controller_overrun faults
+    (cell/faults.py) make the updates in their window miss their deadline.
     """
 
     def __init__(self, config, control_plant, safety=None,
                  robot_capsules=(), speedj_acceleration=3.0,
-                 sensor_latency=0.0):
+                 sensor_latency=0.0, faults=()):
         super().__init__()
+        self._overruns = [f for f in faults if f.kind == "controller_overrun"]
         self._config = config
         self._safety = safety or SafetyConfig()
         self._ssm_mode = self._safety.mode == "ssm"
@@ -208,10 +212,12 @@ class PotentialFieldController(LeafSystem):
         self._qdot = self.DeclareVectorInputPort("qdot", NUM_JOINTS)
         self._reference = self.DeclareVectorInputPort("reference",
                                                       REFERENCE_SIZE)
-        # [qdot command (6), stopped, reason, min distance, SSM stop latch]
+        # [qdot command (6), stopped, reason, min distance, SSM stop latch,
+        # time of this update (the command's stamp)]
         self._state = self.DeclareDiscreteState(
             np.concatenate([np.zeros(NUM_JOINTS),
-                            [1.0, StopReason.SKELETON_INVALID, np.inf, 0.0]]))
+                            [1.0, StopReason.SKELETON_INVALID, np.inf, 0.0,
+                             -np.inf]]))
         self._diagnostics = self.DeclareAbstractState(AbstractValue.Make(
             ControllerDiagnostics.empty(len(clusters))))
         ticket = {self.discrete_state_ticket(self._state)}
@@ -225,6 +231,11 @@ class PotentialFieldController(LeafSystem):
             lambda context, output: output.SetFromVector(
                 context.get_discrete_state(self._state).value()[6:9]),
             prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort(
+            "command_stamp", 1,
+            lambda context, output: output.SetFromVector(
+                context.get_discrete_state(self._state).value()[10:11]),
+            prerequisites_of_calc=ticket)
         self.DeclareStateOutputPort("diagnostics", self._diagnostics)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             period_sec=CONTROL_PERIOD, offset_sec=0.0, update=self._Update)
@@ -235,6 +246,8 @@ class PotentialFieldController(LeafSystem):
         return self._kinematics
 
     def _Update(self, context, state):
+        if any(f.active(context.get_time()) for f in self._overruns):
+            return         # a missed deadline: command and stamp are held
         x = context.get_discrete_state(self._state).value()
         human = self._human.Eval(context) if self._separation else None
         diagnostics = self.compute(
@@ -248,7 +261,8 @@ class PotentialFieldController(LeafSystem):
                             [diagnostics.stopped, diagnostics.reason,
                              diagnostics.min_distance,
                              self._ssm_mode and diagnostics.ssm.speed_scale <
-                             self._safety.min_speed_scale]]))
+                             self._safety.min_speed_scale,
+                             context.get_time()]]))
         state.get_mutable_abstract_state(self._diagnostics).set_value(
             diagnostics)
 

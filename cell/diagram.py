@@ -55,7 +55,8 @@ class Cell:
 def _add_perception(builder, scenario, layout, station):
     """The simulated operator and the two Kinects."""
     operator = builder.AddNamedSystem("operator", OperatorModel(
-        scenario.operator, layout, scenario.collaboration, scenario.seed))
+        scenario.operator, layout, scenario.collaboration, scenario.seed,
+        scenario.faults))
     kinects = []
     for i, config in enumerate(scenario.kinects):
         kinect = builder.AddNamedSystem(
@@ -140,7 +141,8 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
                               make_task_plan(layout, scenario.task))
 
     station = builder.AddNamedSystem(
-        "ur3_station", make_ur3_station(scenario.robot, directives, q_home))
+        "ur3_station", make_ur3_station(scenario.robot, directives, q_home,
+                                        scenario.faults))
     if recording is None:
         operator, kinects = _add_perception(builder, scenario, layout,
                                             station)
@@ -167,7 +169,8 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
         "avoidance", PotentialFieldController(
             scenario.avoidance, control_plant, scenario.safety,
             station.GetSubsystemByName("robot_pose").capsules,
-            scenario.robot.speedj_acceleration, sensor_latency))
+            scenario.robot.speedj_acceleration, sensor_latency,
+            scenario.faults))
     builder.Connect(human.GetOutputPort("human"),
                     controller.GetInputPort("human"))
     sequencer = builder.AddNamedSystem("task", TaskSequencer(
@@ -191,6 +194,8 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
                     controller.GetInputPort("reference"))
     builder.Connect(controller.GetOutputPort("qdot_command"),
                     station.GetInputPort("qdot_command"))
+    builder.Connect(controller.GetOutputPort("command_stamp"),
+                    station.GetInputPort("command_stamp"))
     builder.Connect(sequencer.GetOutputPort("gripper_command"),
                     station.GetInputPort("gripper_command"))
     builder.Connect(station.GetOutputPort("tcp_pose"),

@@ -37,6 +37,10 @@ CAMPAIGN = (
           offset=[0.0, 0.0, 1.0]),
     Fault("extrinsic_drift", "master", offset=[0.05, 0.0, 0.0], angle=5.0),
     Fault("clock_skew", "slave", skew=0.1),
+    Fault("body_swap", "master", offset=[0.5, 0.6, 0.0]),
+    Fault("operator_leaves", "both", duration=4.0, offset=[0.0, 3.0, 0.0]),
+    Fault("controller_overrun", "both", duration=0.5),
+    Fault("command_loss", "both", duration=1.0),
 )
 _FAIL_CLOSED = (StopReason.SKELETON_INVALID, StopReason.SKELETON_STALE,
                 StopReason.BAD_ROBOT_STATE)
@@ -71,16 +75,18 @@ class FaultResult:
 
 def _poll(cell, context):
     """(fused valid, sources, non-finite joints rejected, stop reason, max
-    joint speed, outlier joints rejected)."""
+    joint speed, outlier joints rejected, speedj watchdog trips)."""
     fused = cell.fusion.GetOutputPort("fused").Eval(
         cell.fusion.GetMyContextFromRoot(context))
     status = cell.controller.GetOutputPort("status").Eval(
         cell.controller.GetMyContextFromRoot(context))
     qdot = cell.station.GetOutputPort("qdot").Eval(
         cell.station.GetMyContextFromRoot(context))
+    watchdog = cell.station.GetOutputPort("watchdog_trips").Eval(
+        cell.station.GetMyContextFromRoot(context))[0]
     return (fused.valid, fused.sources, fused.rejected_nonfinite,
             StopReason(int(status[1])), float(np.max(np.abs(qdot))),
-            fused.rejected_outliers)
+            fused.rejected_outliers, watchdog)
 
 
 def _detection(baseline, now):
@@ -89,7 +95,9 @@ def _detection(baseline, now):
     the controller failing closed, the skeleton invalid, joints rejected
     as non-finite, a sensor excluded, or joints rejected as outliers; ""
     when nothing differs."""
-    valid, sources, rejected, reason, _, outliers = now
+    valid, sources, rejected, reason, _, outliers, watchdog = now
+    if watchdog > baseline[6]:
+        return "station (speedj watchdog)"
     if reason in _FAIL_CLOSED and baseline[3] not in _FAIL_CLOSED:
         return f"controller ({reason.name.lower()})"
     if not valid and baseline[0]:
@@ -158,9 +166,11 @@ def run_fault(scenario, fault, window=None, baseline=None):
             if detected_by:
                 detected_at = t
         k += 1
-        if now[3] != StopReason.NONE and reaction == "none" and \
-                t <= end + 0.5:
-            reaction, stopped_at = now[3].name.lower(), t
+        if reaction == "none" and t <= end + 0.5:
+            if now[6] > baseline[min(k - 1, len(baseline) - 1)][6]:
+                reaction, stopped_at = "speedj watchdog", t
+            elif now[3] != StopReason.NONE:
+                reaction, stopped_at = now[3].name.lower(), t
         if not math.isnan(stopped_at) and math.isnan(standstill_at) and \
                 now[4] < standstill:
             standstill_at = t

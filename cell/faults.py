@@ -25,7 +25,17 @@ FAULT_KINDS = {
     "extrinsic_drift": "the sensor is bumped by `offset` [m] and `angle` "
                        "[deg] about its vertical; its calibration is not",
     "clock_skew": "the sensor's timestamps run `skew` seconds ahead",
+    "body_swap": "the sensor reports another person: every joint `offset` "
+                 "(W) away [m]",
+    "operator_leaves": "the operator walks `offset` (W) away [m] and back "
+                       "(sensor: both)",
+    "controller_overrun": "the controller misses its deadlines: no update, "
+                          "the last command held (sensor: both)",
+    "command_loss": "the speedj commands stop reaching the robot "
+                    "(sensor: both)",
 }
+# Faults of the cell rather than of one Kinect.
+CELL_FAULTS = ("operator_leaves", "controller_overrun", "command_loss")
 SENSORS = ("master", "slave", "both")
 
 
@@ -63,6 +73,9 @@ def validate_faults(faults, sensor_names, fail):
         if fault.kind not in FAULT_KINDS:
             fail(f"{where}.kind", f"must be one of {tuple(FAULT_KINDS)}, "
                  f"not {fault.kind!r}")
+        if fault.kind in CELL_FAULTS and fault.sensor != "both":
+            fail(f"{where}.sensor", f"{fault.kind} is not a fault of one "
+                 "sensor: sensor: both")
         if fault.sensor not in (*sensor_names, "both"):
             fail(f"{where}.sensor", f"must be one of "
                  f"{(*sensor_names, 'both')}, not {fault.sensor!r}")
@@ -78,6 +91,22 @@ def validate_faults(faults, sensor_names, fail):
                 fail(f"{where}.{field}", "must be positive")
         if not 0 < fault.delay <= 2.0:
             fail(f"{where}.delay", "must be in (0, 2] s")
+
+
+def walk_away(faults, time):
+    """Where the operator is moved to at `time` by operator_leaves faults
+    [m, W]: out along `offset` with a minimum-jerk walk (at most 1 s each
+    way), held, and back by the fault's end."""
+    shift = np.zeros(3)
+    for fault in faults:
+        if fault.kind != "operator_leaves" or not fault.active(time):
+            continue
+        walk = min(1.0, fault.duration / 2)
+        tau = time - fault.time
+        s = min(tau, fault.duration - tau, walk) / walk
+        shift += np.asarray(fault.offset, float) * (
+            s ** 3 * (10 - 15 * s + 6 * s * s))
+    return shift
 
 
 class SensorFaults:
@@ -124,6 +153,8 @@ class SensorFaults:
         p_W = np.array(p_W, dtype=float)
         for fault in self._active("outlier_joint", time):
             p_W[JointType[fault.joint]] += fault.offset
+        for fault in self._active("body_swap", time):
+            p_W += fault.offset
         X_WC_actual = X_WC
         for fault in self._active("extrinsic_drift", time):
             X_WC_actual = X_WC_actual @ RigidTransform(

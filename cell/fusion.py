@@ -28,6 +28,9 @@ from cell.skeleton import (
 )
 
 _log = logging.getLogger(__name__)
+# A frame may be stamped at most this much after the fusion instant (the
+# PCs' clocks are synchronized to well under a millisecond) [s].
+_CLOCK_TOLERANCE = 0.002
 _N = len(UPPER_BODY)
 _BONES = np.array(UPPER_BODY_BONES)
 _SHOULDER_LEFT = UPPER_BODY.index(JointType.ShoulderLeft)
@@ -125,6 +128,7 @@ class SkeletonFusion(LeafSystem):
                               np.zeros(len(_BONES)), np.zeros(len(_BONES)),
                               (-np.inf,) * len(self._extrinsics),
                               np.zeros(_N))
+        self._future_logged = -np.inf
         self._sigma_tracked = np.full(_N, config.sigma_torso)
         self._sigma_tracked[_ELBOWS] = config.sigma_limbs
         self._sigma_tracked[_HANDS] = config.sigma_hands
@@ -160,6 +164,17 @@ class SkeletonFusion(LeafSystem):
         for s, frame in enumerate(frames):
             if not frame.body_tracked or \
                     time - frame.sample_time > config.max_age:
+                continue
+            if frame.sample_time > time + _CLOCK_TOLERANCE:
+                # Stamped after the fusion instant: the sensor's clock is
+                # ahead of the master's (a skew larger than its latency),
+                # so its age means nothing. Not used; logged once a second.
+                if time - self._future_logged >= 1.0:
+                    self._future_logged = time
+                    _log.warning("fusion: %s frame stamped %.3f s in the "
+                                 "future (t = %.3f s): its clock is ahead; "
+                                 "not used", frame.sensor,
+                                 frame.sample_time - time, time)
                 continue
             p_C = np.array(frame.positions[UPPER_BODY_INDICES])
             tracking = np.array(frame.tracking[UPPER_BODY_INDICES])

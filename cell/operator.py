@@ -11,6 +11,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
+from cell.faults import walk_away
 from cell.skeleton import (
     NUM_KINECT_JOINTS,
     Capsules,
@@ -173,8 +174,10 @@ class OperatorModel(LeafSystem):
 
     PERIOD = 0.016
 
-    def __init__(self, config, layout, collaboration="responsive", seed=0):
+    def __init__(self, config, layout, collaboration="responsive", seed=0,
+                 faults=()):
         super().__init__()
+        self._faults = [f for f in faults if f.kind == "operator_leaves"]
         if collaboration not in COLLABORATION_MODES:
             raise ValueError(f"collaboration must be one of "
                              f"{COLLABORATION_MODES}, not {collaboration!r}")
@@ -505,6 +508,8 @@ class OperatorModel(LeafSystem):
                 hand + body.hand_to_tip * hand_dir,
                 wrist + 0.6 * body.wrist_to_hand * hand_dir -
                 0.03 * sign * _LATERAL)
+        if self._faults:
+            p += walk_away(self._faults, time)
         return p
 
     def _phase_state(self, context):

@@ -52,6 +52,9 @@ class RobotConfig:
     # speedj acceleration of the leading axis [rad/s^2]. UR allows up to
     # 40; 3 rad/s^2 stops a joint moving at 0.3 rad/s within 0.1 s.
     speedj_acceleration: float = 3.0
+    # The speedj watchdog: no new command for this long [s] (three 16 ms
+    # control periods) and the arm ramps to a stop.
+    command_timeout: float = 0.05
     # Finger speed of the 2F-85 [m/s] (Robotiq: 20-150 mm/s).
     gripper_speed: float = 0.1
     # Opening of the open gripper [m] (the 2F-85's stroke).
@@ -67,36 +70,76 @@ class SpeedjServo(LeafSystem):
     (UR's semantics); the command is clipped to the joint velocity limits.
     A command with a NaN or infinite entry is replaced by zero (the robot
     stops), counted in the state and logged.
+
+    Watchdog (ur_rtde's RTDEControlInterface.setWatchdog): when the
+    optional command_stamp input (the sender's time of its latest command)
+    is connected and no new stamp has arrived for `command_timeout`, the
+    command is taken as zero, the arm ramps to a stop, and the trip is
+    counted and logged. `faults` (cell/faults.py): command_loss faults
+    hide the sender's new commands from the servo.
     """
 
-    def __init__(self, time_step, acceleration, q0=np.zeros(NUM_JOINTS)):
+    def __init__(self, time_step, acceleration, q0=np.zeros(NUM_JOINTS),
+                 command_timeout=0.05, faults=()):
         super().__init__()
         if not acceleration > 0:
             raise ValueError("speedj acceleration must be positive")
         self._h = time_step
         self._dv_max = acceleration * time_step
+        self._timeout = command_timeout
+        self._losses = [f for f in faults if f.kind == "command_loss"]
         self._command = self.DeclareVectorInputPort("qdot_command",
                                                     NUM_JOINTS)
-        # [q_d (6), v_d (6), rejected commands (1)]
-        self._state = self.DeclareDiscreteState(
-            np.concatenate([q0, np.zeros(NUM_JOINTS), [0.0]]))
+        self._stamp = self.DeclareVectorInputPort("command_stamp", 1)
+        # [q_d (6), v_d (6), rejected commands, the latest command stamp,
+        # when it arrived, watchdog trips]
+        self._state = self.DeclareDiscreteState(self._initial(q0))
         self.DeclareVectorOutputPort(
             "desired_state", 2 * NUM_JOINTS, self._CalcDesiredState,
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
         self.DeclareVectorOutputPort(
             "rejected_commands", 1, self._CalcRejected,
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+        self.DeclareVectorOutputPort(
+            "watchdog_trips", 1,
+            lambda context, output: output.SetFromVector(
+                context.get_discrete_state(self._state).value()[15:16]),
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=time_step, offset_sec=0.0, update=self._Update)
 
+    @staticmethod
+    def _initial(q):
+        return np.concatenate([q, np.zeros(NUM_JOINTS), [0.0, -np.inf, 0.0,
+                                                          0.0]])
+
     def set_configuration(self, context, q):
         """Resets the reference to rest at q."""
-        context.SetDiscreteState(
-            self._state, np.concatenate([q, np.zeros(NUM_JOINTS), [0.0]]))
+        context.SetDiscreteState(self._state, self._initial(q))
+
+    def _watchdog(self, context, x):
+        """(command silent, latest stamp, when it arrived, trips)."""
+        t = context.get_time()
+        stamp, seen, trips = x[13], x[14], x[15]
+        if not self._stamp.HasValue(context):
+            return False, stamp, seen, trips
+        lost = any(f.active(t) for f in self._losses)
+        new = self._stamp.Eval(context)[0]
+        if not lost and new != stamp:
+            return False, new, t, trips
+        silent = t - seen > self._timeout
+        if silent and t - self._h - seen <= self._timeout:
+            trips += 1
+            _log.warning("speedj: no new command for %.0f ms at t = %.3f s;"
+                         " stopping", (t - seen) * 1e3, t)
+        return silent, stamp, seen, trips
 
     def _Update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).value()
         command = self._command.Eval(context)
+        silent, stamp, seen, trips = self._watchdog(context, x)
+        if silent:
+            command = np.zeros(NUM_JOINTS)
         if not np.all(np.isfinite(command)):
             if x[12] == 0:
                 _log.warning("speedj: non-finite command %s at t = %.3f s; "
@@ -112,10 +155,10 @@ class SpeedjServo(LeafSystem):
         lead = np.abs(dv).max()
         if lead > self._dv_max:
             dv *= self._dv_max / lead
-        next_state = np.empty(13)
+        next_state = np.empty(16)
         next_state[6:12] = x[6:12] + dv
         next_state[:6] = x[:6] + self._h * next_state[6:12]
-        next_state[12] = rejected
+        next_state[12:] = rejected, stamp, seen, trips
         discrete_state.set_value(self._state, next_state)
 
     def _CalcDesiredState(self, context, output):
@@ -124,7 +167,7 @@ class SpeedjServo(LeafSystem):
 
     def _CalcRejected(self, context, output):
         output.SetFromVector(context.get_discrete_state(self._state)
-                             .value()[12:])
+                             .value()[12:13])
 
 
 class Gripper(LeafSystem):
@@ -226,10 +269,12 @@ def make_control_plant(directives):
     return plant
 
 
-def make_ur3_station(config, directives, q0):
+def make_ur3_station(config, directives, q0, faults=()):
     """Builds the station Diagram.
 
-    Inputs: qdot_command (6, rad/s), gripper_command (1, opening in m).
+    Inputs: qdot_command (6, rad/s), gripper_command (1, opening in m),
+    command_stamp (1, optional: the sender's time of its latest command,
+    for the speedj watchdog).
     Outputs: q, qdot, state (measured), tcp_pose (RigidTransform),
     gripper_opening, desired_state (the servo reference),
     rejected_commands, robot_geometry (Capsules in W), query_object (the
@@ -253,7 +298,7 @@ def make_ur3_station(config, directives, q0):
 
     servo = builder.AddNamedSystem(
         "speedj", SpeedjServo(config.time_step, config.speedj_acceleration,
-                              q0))
+                              q0, config.command_timeout, faults))
     builder.Connect(servo.GetOutputPort("desired_state"),
                     plant.get_desired_state_input_port(models.ur3))
     gravity = builder.AddNamedSystem(
@@ -276,6 +321,9 @@ def make_ur3_station(config, directives, q0):
         "gripper", Gripper(config.gripper_speed, config.gripper_open_width))
 
     builder.ExportInput(servo.GetInputPort("qdot_command"), "qdot_command")
+    builder.ExportInput(servo.GetInputPort("command_stamp"), "command_stamp")
+    builder.ExportOutput(servo.GetOutputPort("watchdog_trips"),
+                         "watchdog_trips")
     builder.ExportInput(gripper.get_input_port(), "gripper_command")
     builder.ExportOutput(split.get_output_port(0), "q")
     builder.ExportOutput(split.get_output_port(1), "qdot")

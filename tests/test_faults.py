@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
-from cell.faults import Fault
+from cell.faults import Fault, walk_away
 from cell.fusion import FusionConfig, SkeletonFusion
 from cell.kinect import KINECT_PERIOD, KinectConfig, KinectSensor
 from cell.skeleton import (
@@ -107,6 +107,8 @@ class TestFaultsOnTheStream(unittest.TestCase):
             "extrinsic_drift": Fault("extrinsic_drift", time=0.5,
                                      offset=[0.05, 0, 0], angle=5.0),
             "clock_skew": Fault("clock_skew", time=0.5, skew=0.1),
+            "body_swap": Fault("body_swap", time=0.5,
+                               offset=[0.5, 0.6, 0.0]),
         }
         for name, fault in cases.items():
             with self.subTest(fault=name):
@@ -132,10 +134,25 @@ class TestFaultsOnTheStream(unittest.TestCase):
                         bumped.inverse().multiply(TRUTH.T).T, atol=1e-12)
                     self.assertGreater(np.abs(frame.positions -
                                               truth_C).max(), 0.1)
+                elif name == "body_swap":
+                    np.testing.assert_allclose(
+                        X_WC.multiply(frame.positions.T).T,
+                        TRUTH + [0.5, 0.6, 0.0], atol=1e-12)
                 else:
                     # The sample was taken at tick k but stamped 0.1 s on.
                     self.assertAlmostEqual(frame.sample_time,
                                            sampled * KINECT_PERIOD + 0.1)
+
+
+class TestOperatorLeaves(unittest.TestCase):
+    def test_the_walk_out_and_back_is_minimum_jerk(self):
+        fault = Fault("operator_leaves", "both", time=10.0, duration=4.0,
+                      offset=[0.0, 3.0, 0.0])
+        for t, expected in ((9.9, 0.0), (10.0, 0.0), (10.5, 1.5),
+                            (11.0, 3.0), (12.5, 3.0), (13.5, 1.5),
+                            (14.0, 0.0)):
+            np.testing.assert_allclose(walk_away([fault], t),
+                                       [0.0, expected, 0.0], atol=1e-12)
 
 
 def fused_frames(sensor, positions, sample_time):
@@ -198,7 +215,7 @@ class TestCampaign(unittest.TestCase):
             print("\n" + result.stdout)
             rows = {r["fault"]: r for r in
                     json.loads(path.read_text())["faults"]}
-        self.assertEqual(len(rows), 11)
+        self.assertEqual(len(rows), 15)
         for name, row in rows.items():
             self.assertEqual(row["error"], "", name)
             self.assertEqual(row["contacts_while_moving"], 0, name)
@@ -218,6 +235,18 @@ class TestCampaign(unittest.TestCase):
                          "fusion (outlier joints rejected)")
         self.assertEqual(rows["nan_joints (master)"]["detected_by"],
                          "fusion (non-finite joints rejected)")
+        # A slave clock ahead by more than its latency: stamped in the
+        # future, so not used.
+        self.assertEqual(rows["clock_skew (slave)"]["detected_by"],
+                         "fusion (1 sensor)")
+        # The commands stop (a stalled controller, a lost link): the
+        # station's watchdog stops the arm within 50 ms + the ramp.
+        for name in ("controller_overrun (both)", "command_loss (both)"):
+            row = rows[name]
+            self.assertEqual(row["detected_by"], "station (speedj watchdog)")
+            self.assertEqual(row["reaction"], "speedj watchdog")
+            self.assertLess(row["standstill_after"], 0.25)
+            self.assertTrue(row["recovered"])
 
 
 if __name__ == "__main__":

@@ -101,7 +101,8 @@ class TestSpeedj(unittest.TestCase):
     def test_nan_command_stops_and_is_counted(self):
         servo = SpeedjServo(0.002, 3.0, Q_START)
         context = servo.CreateDefaultContext()
-        servo.get_input_port().FixValue(context, [0.1, math.nan, 0, 0, 0, 0])
+        servo.GetInputPort("qdot_command").FixValue(
+            context, [0.1, math.nan, 0, 0, 0, 0])
         update = servo.EvalUniquePeriodicDiscreteUpdate(context)
         x = update.get_vector(0).value()
         np.testing.assert_array_equal(x[6:12], 0.0)
@@ -117,6 +118,42 @@ class TestSpeedj(unittest.TestCase):
             self.assertAlmostEqual(attribute.period_sec(), step)
             self.assertAlmostEqual(
                 station.GetSubsystemByName("plant").time_step(), step)
+
+
+class TestWatchdog(unittest.TestCase):
+    def test_commands_that_stop_arriving_stop_the_arm(self):
+        # A stamp refreshed every 16 ms keeps the command; when it stops
+        # changing, after command_timeout (50 ms) the arm ramps to a stop
+        # at the speedj acceleration (0.3 / 3 = 0.1 s), one trip counted.
+        config = RobotConfig()
+        station = make_ur3_station(config, DEFAULT_DIRECTIVES, Q_START)
+        simulator = Simulator(station)
+        context = simulator.get_mutable_context()
+        set_station_configuration(station, context, Q_START)
+        command = np.array([0.3, 0, 0, 0, 0, 0])
+        station.GetInputPort("qdot_command").FixValue(context, command)
+        station.GetInputPort("gripper_command").FixValue(context, [0.085])
+        t = 0.0
+        while t < 0.5:
+            station.GetInputPort("command_stamp").FixValue(context, [t])
+            t += 0.016
+            simulator.AdvanceTo(t)
+        qdot = station.GetOutputPort("qdot").Eval(context)
+        self.assertAlmostEqual(qdot[0], 0.3, delta=0.01)
+        trips = station.GetOutputPort("watchdog_trips")
+        self.assertEqual(trips.Eval(context)[0], 0)
+        silent_from = t - 0.016           # the last new stamp arrived then
+        speeds = []
+        while t < silent_from + 0.4:
+            t += 0.008
+            simulator.AdvanceTo(t)
+            speeds.append((t, station.GetOutputPort("qdot").Eval(context)[0]))
+        self.assertEqual(trips.Eval(context)[0], 1)
+        still = next(time for time, v in speeds if abs(v) < 0.01)
+        print(f"\n  speedj watchdog: standstill {still - silent_from:.3f} s "
+              "after the last command")
+        self.assertGreater(still - silent_from, 0.05 + 0.08)
+        self.assertLess(still - silent_from, 0.05 + 0.1 + 0.05)
 
 
 class TestRobotPose(unittest.TestCase):
