@@ -361,6 +361,10 @@ def command_replay(args):
                cycles=scenario.cycles)
     print(f"replayed {recording.duration:.1f} s of body frames from "
           f"{args.log_file}")
+    if recording.truncated_after is not None:
+        print(f"the log is truncated after t = "
+              f"{recording.truncated_after:.3f} s (no footer: the run that "
+              "wrote it was cut); replayed what it holds")
     for kinect in run.cell.kinects:
         if kinect.dropped:
             print(f"dropped {kinect.dropped} unusable frames of "
@@ -514,10 +518,12 @@ def make_parser():
     p.set_defaults(run=command_stopping)
 
     p = commands.add_parser(
-        "faults", help="run the scenario once per sensor fault, in a table",
-        description="Injects each sensor fault (a dead, blind, frozen, late "
-                    "or lying Kinect, NaN joints, a bumped sensor, a skewed "
-                    "clock) while the robot works near the operator, and "
+        "faults", help="run the scenario once per fault, in a table",
+        description="Injects each fault (a dead, blind, frozen, late or "
+                    "lying Kinect, NaN joints, another person, a bumped "
+                    "sensor, a skewed clock, the operator walking away, a "
+                    "stalled controller, lost speedj commands) while the "
+                    "robot works near the operator, and "
                     "prints what noticed it and when, the reaction and the "
                     "time to standstill, contacts while moving, S_p "
                     "violations, recovery, and whether the outcome was "

@@ -482,6 +482,20 @@ def read_log(path):
     return messages, metadata
 
 
+# Every complete MCAP file ends with its magic bytes (after the footer).
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def log_is_complete(path):
+    """Whether an MCAP file was closed properly (it ends with the footer
+    and the magic); a log cut by a crash or a full disk does not."""
+    with open(path, "rb") as stream:
+        if _size(stream) < 2 * len(_MCAP_MAGIC):
+            return False
+        stream.seek(-len(_MCAP_MAGIC), 2)
+        return stream.read() == _MCAP_MAGIC
+
+
 def _size(stream):
     position = stream.tell()
     stream.seek(0, 2)

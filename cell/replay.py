@@ -15,7 +15,7 @@ from pydrake.systems.framework import LeafSystem
 from cell.errors import CellInputError
 from cell.monitor import COLUMNS
 from cell.operator import HUMAN_PHASES
-from cell.recording import read_log
+from cell.recording import log_is_complete, read_log
 from cell.scenario import Scenario
 from cell.skeleton import (
     NUM_KINECT_JOINTS,
@@ -143,6 +143,8 @@ class Recording:
     messages: dict
     scenario_yaml: str
     duration: float
+    # The log was cut (no footer): it holds data up to this time [s].
+    truncated_after: float = None
 
 
 def load_recording(path):
@@ -158,8 +160,14 @@ def load_recording(path):
     duration = max(t for topic in ("/kinect/master/body",
                                    "/kinect/slave/body")
                    for t, _ in messages[topic][-1:])
+    truncated = None
+    if not log_is_complete(path):
+        truncated = max(t for topic in messages.values() for t, _ in
+                        topic[-1:])
+        _log.warning("%s: truncated after t = %.3f s (no footer): replaying "
+                     "what it holds", path, truncated)
     return Recording(messages, metadata.get("scenario", {}).get("yaml", ""),
-                     duration)
+                     duration, truncated)
 
 
 def replay_scenario(recording, path):

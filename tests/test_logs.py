@@ -138,6 +138,7 @@ class TestRunArtifacts(unittest.TestCase):
 
     def test_replay_reproduces_the_robot_path(self):
         recording = load_recording(self.log_path)
+        self.assertIsNone(recording.truncated_after)      # closed properly
         replayed = simulate(self.scenario, recording=recording,
                             duration=recording.duration)
         comparison = compare_tcp(recording,
@@ -197,6 +198,11 @@ class TestCrashedLog(unittest.TestCase):
                   f"{len(times)} joint messages up to t = {times[-1]:.2f} s")
             self.assertGreater(len(times), 100)
             np.testing.assert_allclose(np.diff(times), 0.016, atol=1e-9)
+            # The replay says the log was cut, and where.
+            recording = load_recording(log)
+            last = max(t for topic in messages.values() for t, _ in
+                       topic[-1:])
+            self.assertAlmostEqual(recording.truncated_after, last)
 
 
 if __name__ == "__main__":
