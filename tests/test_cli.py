@@ -30,7 +30,7 @@ class TestCommandLine(unittest.TestCase):
         result = hrc_cell("--help")
         self.assertEqual(result.returncode, 0)
         for command in ("simulate", "compare", "graph", "calibrate",
-                        "bench"):
+                        "bench", "plot", "replay", "stopping", "faults"):
             self.assertIn(command, result.stdout)
             sub = hrc_cell(command, "--help")
             self.assertEqual(sub.returncode, 0, command)
