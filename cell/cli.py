@@ -266,12 +266,14 @@ def command_faults(args):
 
     from cell.fault_campaign import (
         CAMPAIGN,
+        DEFAULT_TIME,
         fault_name,
         format_campaign,
         run_campaign,
     )
     scenario = _load(args.scenario, args)
-    faults = [dataclasses.replace(f, time=args.time) for f in CAMPAIGN]
+    time = DEFAULT_TIME if args.time is None else args.time
+    faults = [dataclasses.replace(f, time=time) for f in CAMPAIGN]
     if args.fault:
         chosen = [f for f in faults if args.fault in (f.kind, fault_name(f))]
         if not chosen:
@@ -284,7 +286,7 @@ def command_faults(args):
         if not args.quiet:
             print(f"[{i + 1}/{n}] {name}", file=sys.stderr, flush=True)
     results = run_campaign(scenario, faults, args.window, progress)
-    print(f"faults injected at t = {args.time:g} s into {args.scenario} "
+    print(f"faults injected at t = {time:g} s into {args.scenario} "
           f"(safety mode {scenario.safety.mode}):")
     print(format_campaign(results))
     if args.json:
@@ -532,7 +534,7 @@ def make_parser():
                    default=str(DIAGRAMS / "responsive.yaml"))
     p.add_argument("--fault", metavar="NAME",
                    help="only this fault kind, e.g. frozen_frames")
-    p.add_argument("--time", type=positive, default=15.0, metavar="S",
+    p.add_argument("--time", type=positive, metavar="S",
                    help="when each fault starts (default 15 s: the robot "
                         "crosses p_B while the operator takes B)")
     p.add_argument("--window", type=positive, metavar="S",

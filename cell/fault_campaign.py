@@ -7,6 +7,7 @@ the robot moved again afterwards."""
 import copy
 import dataclasses
 import math
+import typing
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -73,40 +74,49 @@ class FaultResult:
         return dataclasses.asdict(self)
 
 
+class Poll(typing.NamedTuple):
+    """What a fault run and its fault-free twin are compared on, at one
+    control instant."""
+
+    valid: bool                 # the fused skeleton
+    sources: int                # sensors the fusion used
+    rejected_nonfinite: int     # joints the fusion has thrown away so far
+    rejected_outliers: int
+    reason: StopReason          # the controller's stop reason
+    max_joint_speed: float      # measured [rad/s]
+    watchdog_trips: float       # the station's speedj watchdog
+
+
 def _poll(cell, context):
-    """(fused valid, sources, non-finite joints rejected, stop reason, max
-    joint speed, outlier joints rejected, speedj watchdog trips)."""
-    fused = cell.fusion.GetOutputPort("fused").Eval(
-        cell.fusion.GetMyContextFromRoot(context))
-    status = cell.controller.GetOutputPort("status").Eval(
-        cell.controller.GetMyContextFromRoot(context))
-    qdot = cell.station.GetOutputPort("qdot").Eval(
-        cell.station.GetMyContextFromRoot(context))
-    watchdog = cell.station.GetOutputPort("watchdog_trips").Eval(
-        cell.station.GetMyContextFromRoot(context))[0]
-    return (fused.valid, fused.sources, fused.rejected_nonfinite,
-            StopReason(int(status[1])), float(np.max(np.abs(qdot))),
-            fused.rejected_outliers, watchdog)
+    def output(system, name):
+        return system.GetOutputPort(name).Eval(
+            system.GetMyContextFromRoot(context))
+    fused = output(cell.fusion, "fused")
+    return Poll(fused.valid, fused.sources, fused.rejected_nonfinite,
+                fused.rejected_outliers,
+                StopReason(int(output(cell.controller, "status")[1])),
+                float(np.max(np.abs(output(cell.station, "qdot")))),
+                output(cell.station, "watchdog_trips")[0])
 
 
 def _detection(baseline, now):
     """What the fault changed at one control instant, against the same
     instant of the fault-free run (same seed: everything else is equal):
-    the controller failing closed, the skeleton invalid, joints rejected
-    as non-finite, a sensor excluded, or joints rejected as outliers; ""
-    when nothing differs."""
-    valid, sources, rejected, reason, _, outliers, watchdog = now
-    if watchdog > baseline[6]:
+    the station's watchdog, the controller failing closed, the skeleton
+    invalid, joints rejected as non-finite, a sensor excluded, or joints
+    rejected as outliers; "" when nothing differs."""
+    if now.watchdog_trips > baseline.watchdog_trips:
         return "station (speedj watchdog)"
-    if reason in _FAIL_CLOSED and baseline[3] not in _FAIL_CLOSED:
-        return f"controller ({reason.name.lower()})"
-    if not valid and baseline[0]:
+    if now.reason in _FAIL_CLOSED and baseline.reason not in _FAIL_CLOSED:
+        return f"controller ({now.reason.name.lower()})"
+    if not now.valid and baseline.valid:
         return "fusion (skeleton invalid)"
-    if rejected > baseline[2]:
+    if now.rejected_nonfinite > baseline.rejected_nonfinite:
         return "fusion (non-finite joints rejected)"
-    if sources < baseline[1]:
-        return f"fusion ({sources} sensor{'s' * (sources != 1)})"
-    if outliers > baseline[5]:
+    if now.sources < baseline.sources:
+        return f"fusion ({now.sources} sensor" \
+            f"{'s' * (now.sources != 1)})"
+    if now.rejected_outliers > baseline.rejected_outliers:
         return "fusion (outlier joints rejected)"
     return ""
 
@@ -156,6 +166,7 @@ def run_fault(scenario, fault, window=None, baseline=None):
     reaction, stopped_at, standstill_at = "none", math.nan, math.nan
     moved_after = False
     log = cell.monitor.log(context)
+    trips_before = baseline[0].watchdog_trips if baseline else 0
     t, k = fault.time, 0
     while t < stop_at - 1e-9:
         t = min(t + CONTROL_PERIOD, stop_at)
@@ -167,17 +178,18 @@ def run_fault(scenario, fault, window=None, baseline=None):
                 detected_at = t
         k += 1
         if reaction == "none" and t <= end + 0.5:
-            if now[6] > baseline[min(k - 1, len(baseline) - 1)][6]:
+            if now.watchdog_trips > trips_before:
                 reaction, stopped_at = "speedj watchdog", t
-            elif now[3] != StopReason.NONE:
-                reaction, stopped_at = now[3].name.lower(), t
+            elif now.reason != StopReason.NONE:
+                reaction, stopped_at = now.reason.name.lower(), t
         if not math.isnan(stopped_at) and math.isnan(standstill_at) and \
-                now[4] < standstill:
+                now.max_joint_speed < standstill:
             standstill_at = t
-        if t > end + 0.5 and now[4] > 2 * standstill:
+        if t > end + 0.5 and now.max_joint_speed > 2 * standstill:
             moved_after = True
-        if window is None and t > end + 1.0 and moved_after and \
-                completed_cycles(log) >= 1:
+        # The cycle count reads the whole log: once a simulated second.
+        if window is None and k % 63 == 0 and t > end + 1.0 and \
+                moved_after and completed_cycles(log) >= 1:
             break
     data = log.array()
     after = data[data[:, _C["time"]] >= fault.time]

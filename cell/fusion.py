@@ -98,10 +98,12 @@ class FusionState(ImmutableValue):
     # per-axis variance of a two-sensor mean that the sensors' measured
     # disagreement implies.
     disagreement: np.ndarray = None
-    # Each sensor's last new positions, and how many new frames in a row
-    # repeated them exactly (a frozen stream: real noise never repeats).
+    # Each sensor's last new positions; whether its newest frame repeated
+    # them exactly (a frozen stream: real noise never repeats) and whether
+    # it was stamped in the future (its clock ahead). Both: not used.
     last_positions: tuple = ()
-    repeats: tuple = ()
+    frozen: tuple = ()
+    clock_ahead: tuple = ()
 
 
 class SkeletonFusion(LeafSystem):
@@ -128,7 +130,6 @@ class SkeletonFusion(LeafSystem):
                               np.zeros(len(_BONES)), np.zeros(len(_BONES)),
                               (-np.inf,) * len(self._extrinsics),
                               np.zeros(_N))
-        self._future_logged = -np.inf
         self._sigma_tracked = np.full(_N, config.sigma_torso)
         self._sigma_tracked[_ELBOWS] = config.sigma_limbs
         self._sigma_tracked[_HANDS] = config.sigma_hands
@@ -160,17 +161,19 @@ class SkeletonFusion(LeafSystem):
         last_samples = list(previous.last_samples)
         last_positions = list(previous.last_positions or
                               (None,) * len(frames))
-        repeats = list(previous.repeats or (0,) * len(frames))
+        frozen = list(previous.frozen or (False,) * len(frames))
+        ahead = list(previous.clock_ahead or (False,) * len(frames))
         for s, frame in enumerate(frames):
             if not frame.body_tracked or \
                     time - frame.sample_time > config.max_age:
                 continue
-            if frame.sample_time > time + _CLOCK_TOLERANCE:
-                # Stamped after the fusion instant: the sensor's clock is
-                # ahead of the master's (a skew larger than its latency),
-                # so its age means nothing. Not used; logged once a second.
-                if time - self._future_logged >= 1.0:
-                    self._future_logged = time
+            # Stamped after the fusion instant: the sensor's clock is ahead
+            # of the master's (a skew larger than its latency), so its age
+            # means nothing. Not used; logged when it starts.
+            was_ahead = ahead[s]
+            ahead[s] = frame.sample_time > time + _CLOCK_TOLERANCE
+            if ahead[s]:
+                if not was_ahead:
                     _log.warning("fusion: %s frame stamped %.3f s in the "
                                  "future (t = %.3f s): its clock is ahead; "
                                  "not used", frame.sensor,
@@ -184,13 +187,13 @@ class SkeletonFusion(LeafSystem):
                 last_samples[s] = frame.sample_time
                 same = last_positions[s] is not None and np.array_equal(
                     frame.positions, last_positions[s], equal_nan=True)
-                if same and not repeats[s]:
+                if same and not frozen[s]:
                     _log.warning("fusion: %s repeats its last body exactly "
                                  "with a new timestamp (t = %.3f s): frozen "
                                  "stream, not used", frame.sensor, time)
-                repeats[s] = repeats[s] + 1 if same else 0
+                frozen[s] = same
                 last_positions[s] = frame.positions
-            if repeats[s]:
+            if frozen[s]:
                 continue
             tracking[~finite] = TrackingState.NotTracked
             p_C[~finite] = 0.0
@@ -211,7 +214,7 @@ class SkeletonFusion(LeafSystem):
                                       previous.fused.rejected_outliers),
                 previous.bone_sums, previous.bone_counts,
                 tuple(last_samples), previous.disagreement,
-                tuple(last_positions), tuple(repeats))
+                tuple(last_positions), tuple(frozen), tuple(ahead))
         positions = np.array(positions)
         weights = np.array(weights)
         outliers = previous.fused.rejected_outliers + self._gate_outliers(
@@ -238,7 +241,7 @@ class SkeletonFusion(LeafSystem):
                               rejected, uncertainty, outliers)
         return FusionState(fused, bone_sums, bone_counts,
                            tuple(last_samples), disagreement,
-                           tuple(last_positions), tuple(repeats))
+                           tuple(last_positions), tuple(frozen), tuple(ahead))
 
     def _gate_outliers(self, previous, positions, weights):
         """Where two sensors see a joint more than outlier_gate apart, one
@@ -253,10 +256,9 @@ class SkeletonFusion(LeafSystem):
         if not np.any(wrong):
             return 0
         jump = np.linalg.norm(positions - previous.positions[None], axis=2)
-        farther = np.argmax(jump, axis=0)
-        for joint in np.flatnonzero(wrong):
-            weights[farther[joint], joint] = 0.0
-        return int(np.count_nonzero(wrong))
+        joints = np.flatnonzero(wrong)
+        weights[np.argmax(jump[:, joints], axis=0), joints] = 0.0
+        return len(joints)
 
     def _uncertainty(self, disagreement, positions, sigmas, seen):
         """Each joint's per-axis standard deviation: the larger of the

@@ -134,9 +134,9 @@ class KinectSensor(LeafSystem):
         # State: the latest samples, oldest first (the latency_frames not
         # yet delivered, and as many more as a latency-spike fault may
         # hold back), then the delivered frame.
-        self._history = config.latency_frames + self._faults.extra_frames
+        history = config.latency_frames + self._faults.extra_frames
         self._frames = self.DeclareAbstractState(AbstractValue.Make(
-            (empty,) * (self._history + 1)))
+            (empty,) * (history + 1)))
         self.DeclareAbstractOutputPort(
             "body_frame", lambda: AbstractValue.Make(empty),
             self._CalcDelivered,

@@ -95,6 +95,8 @@ _RANGES = {
     "robot.kp[*]": _POSITIVE,
     "robot.kd[*]": _POSITIVE,
     "robot.speedj_acceleration": _POSITIVE,
+    # More than two control periods, or the watchdog trips in normal use.
+    "robot.command_timeout": (0.032, 10.0),
     "robot.gripper_speed": _POSITIVE,
     "robot.gripper_open_width": _POSITIVE,
     # A person: ISO 7250 statures run from about 1.4 to 2.0 m.
