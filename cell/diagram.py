@@ -21,7 +21,7 @@ from cell.operator import OperatorModel
 from cell.recording import McapRecorder
 from cell.replay import RecordedKinect, RecordedOperator
 from cell.scenario import sensor_extrinsics
-from cell.sequencer import TaskSequencer, make_task_plan, tool_down
+from cell.sequencer import TaskSequencer, tool_down
 from cell.ur3_station import (
     make_control_plant,
     make_ur3_station,
@@ -137,8 +137,12 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
     builder.AddNamedSystem("control_plant_keep_alive",
                            SharedPointerSystem(control_plant))
     layout = station_layout(control_plant)
+    # The task first: its plan is what must be reachable before the
+    # station is built at home.
+    task = TaskSequencer(scenario.task, layout, scenario.collaboration,
+                         scenario.robot.gripper_open_width)
     q_home = _check_reachable(scenario, ArmKinematics(control_plant),
-                              make_task_plan(layout, scenario.task))
+                              task.plan)
 
     station = builder.AddNamedSystem(
         "ur3_station", make_ur3_station(scenario.robot, directives, q_home,
@@ -173,9 +177,7 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
             scenario.faults))
     builder.Connect(human.GetOutputPort("human"),
                     controller.GetInputPort("human"))
-    sequencer = builder.AddNamedSystem("task", TaskSequencer(
-        scenario.task, layout, scenario.collaboration,
-        scenario.robot.gripper_open_width))
+    sequencer = builder.AddNamedSystem("task", task)
     monitor = builder.AddNamedSystem(
         "monitor", CycleMonitor(sequencer.plan, scenario.monitor.period))
     clearance = builder.AddNamedSystem("clearance", HumanRobotClearance())
