@@ -11,7 +11,7 @@ from pathlib import Path
 import sys
 import time
 
-from cell.errors import CellInputError
+from cell.core.errors import CellInputError
 
 ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
@@ -107,7 +107,7 @@ def format_summary(summary):
 
 
 def _load(path, args):
-    from cell.scenario import load_scenario
+    from cell.runs.scenario import load_scenario
     overrides = list(getattr(args, "set", None) or [])
     if getattr(args, "seed", None) is not None:
         overrides.append(f"seed={args.seed}")
@@ -117,7 +117,7 @@ def _load(path, args):
 
 
 def _run(scenario, quiet, **options):
-    from cell.simulation import simulate
+    from cell.runs.simulation import simulate
     progress = Progress(scenario.name, quiet)
     try:
         return simulate(scenario, progress=progress, **options)
@@ -168,7 +168,7 @@ def command_simulate(args):
                                    "\n")
         print(f"\nsummary written to {args.json}")
     if args.records:
-        from cell.monitor import COLUMNS
+        from cell.task.monitor import COLUMNS
         with open(args.records, "w", newline="") as f:
             writer = csv.writer(f)
             writer.writerow(COLUMNS)
@@ -243,13 +243,13 @@ def command_compare(args):
 
 def dumps_strict(data):
     """JSON with non-finite numbers as null (JSON has no NaN)."""
-    from cell.recording import finite_json
+    from cell.logs.recording import finite_json
     return json.dumps(finite_json(data), indent=2, allow_nan=False)
 
 
 def command_stopping(args):
-    from cell.diagram import build_cell
-    from cell.stopping import format_stopping_table, stopping_table
+    from cell.robot.stopping import format_stopping_table, stopping_table
+    from cell.runs.diagram import build_cell
     scenario = _load(args.scenario, args)
     rows = stopping_table(scenario, build_cell(scenario).q_home)
     print(f"speedj stops of the simulated UR3 (acceleration "
@@ -264,7 +264,7 @@ def command_stopping(args):
 def command_faults(args):
     import dataclasses
 
-    from cell.fault_campaign import (
+    from cell.runs.fault_campaign import (
         CAMPAIGN,
         DEFAULT_TIME,
         fault_name,
@@ -296,8 +296,8 @@ def command_faults(args):
 
 
 def command_graph(args):
-    from cell.diagram import build_cell
-    from cell.graph import write_graph
+    from cell.logs.graph import write_graph
+    from cell.runs.diagram import build_cell
     scenario = _load(args.scenario, args)
     out = Path(args.out) if args.out else Path(args.scenario).parent
     name = Path(args.scenario).stem
@@ -309,7 +309,7 @@ def command_graph(args):
 def command_calibrate(args):
     from pydrake.common.yaml import yaml_dump_typed
 
-    from cell.calibration import calibrate, to_extrinsics_file
+    from cell.perception.calibration import calibrate, to_extrinsics_file
     scenario = _load(args.scenario, args)
     results = calibrate(scenario, args.duration)
     print(f"{'sensor':8s} {'samples':>8s} {'residual':>9s} "
@@ -326,17 +326,18 @@ def command_calibrate(args):
 
 
 def command_plot(args):
-    from cell.plots import (
+    from cell.logs.plots import (
         plot_distances,
         plot_repulsive_speed,
         plot_tcp_path,
         plot_workflow,
     )
-    from cell.replay import load_recording, replay_scenario
+    from cell.logs.replay import load_recording
+    from cell.runs.scenario import recorded_scenario
     logs, scenario = {}, None
     for path in args.logs:
         recording = load_recording(path)
-        scenario = replay_scenario(recording, path)
+        scenario = recorded_scenario(recording, path)
         logs[f"{scenario.name} ({Path(path).name})"] = recording.messages
     first = next(iter(logs.values()))
     out = Path(args.out)
@@ -353,11 +354,11 @@ def command_plot(args):
 
 
 def command_replay(args):
-    from cell.replay import compare_tcp, load_recording, replay_scenario
-    from cell.scenario import load_scenario
+    from cell.logs.replay import compare_tcp, load_recording
+    from cell.runs.scenario import load_scenario, recorded_scenario
     recording = load_recording(args.log_file)
     scenario = (load_scenario(args.scenario) if args.scenario
-                else replay_scenario(recording, args.log_file))
+                else recorded_scenario(recording, args.log_file))
     run = _run(scenario, args.quiet, recording=recording,
                duration=recording.duration, log_path=args.log,
                cycles=scenario.cycles)
@@ -386,14 +387,14 @@ def command_replay(args):
 
 
 def command_bench(args):
-    from cell.bench import (
+    from cell.runs.bench import (
         format_table,
         machine,
         peak_memory_mb,
         profile_cell,
         run_benchmarks,
     )
-    from cell.profiling import format_profile
+    from cell.runs.profiling import format_profile
     scenario = _load(args.scenario, args)
     rows = run_benchmarks(scenario, repeats=args.repeats)
     if args.memory_cycles > 0:

@@ -69,9 +69,9 @@ avoidance:
   v_max: 0.3                  # paper
   rho: 0.4                    # paper
   alpha: 5.0                  # paper
-  gain_position: 4.0          # K of eq. (3), see cell/controller.py
+  gain_position: 4.0          # K of eq. (3), see cell/control/controller.py
   gain_orientation: 4.0
-  rho_min: 0.15               # not in the paper; see cell/controller.py
+  rho_min: 0.15               # not in the paper; see cell/control/controller.py
   resume_hysteresis: 0.03
   max_skeleton_age: 0.25
 

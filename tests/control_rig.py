@@ -8,22 +8,22 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from cell.controller import (
+from cell.control.controller import (
     REFERENCE_SIZE,
     AvoidanceConfig,
     PotentialFieldController,
     make_reference,
 )
-from cell.kinematics import ArmKinematics, solve_tcp_ik
-from cell.models import DEFAULT_DIRECTIVES
-from cell.sequencer import tool_down
-from cell.skeleton import UPPER_BODY, FusedSkeleton, JointType
-from cell.ur3_station import (
+from cell.core.skeleton import UPPER_BODY, FusedSkeleton, JointType
+from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
+from cell.robot.models import DEFAULT_DIRECTIVES
+from cell.robot.ur3_station import (
     RobotConfig,
     make_control_plant,
     make_ur3_station,
     set_station_configuration,
 )
+from cell.task.sequencer import tool_down
 
 FAR = np.array([3.0, 0.0, 0.5])
 RIGHT_HAND = UPPER_BODY.index(JointType.HandRight)

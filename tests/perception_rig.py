@@ -7,20 +7,20 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from cell.fusion import SkeletonFusion
-from cell.kinect import KINECT_PERIOD, KinectSensor
-from cell.kinematics import ArmKinematics, solve_tcp_ik
-from cell.models import DEFAULT_DIRECTIVES, station_layout
-from cell.operator import OperatorModel
-from cell.scenario import load_scenario
-from cell.sequencer import tool_down
-from cell.skeleton import UPPER_BODY_INDICES, Capsules
-from cell.ur3_station import (
+from cell.core.skeleton import UPPER_BODY_INDICES, Capsules
+from cell.human.operator import OperatorModel
+from cell.perception.fusion import SkeletonFusion
+from cell.perception.kinect import KINECT_PERIOD, KinectSensor
+from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
+from cell.robot.models import DEFAULT_DIRECTIVES, station_layout
+from cell.robot.ur3_station import (
     RobotConfig,
     make_control_plant,
     make_ur3_station,
     set_station_configuration,
 )
+from cell.runs.scenario import load_scenario
+from cell.task.sequencer import tool_down
 
 SCENARIO = "diagrams/responsive.yaml"
 

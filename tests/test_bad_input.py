@@ -15,10 +15,10 @@ import unittest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cell.diagram import build_cell
-from cell.errors import CellInputError
-from cell.scenario import load_scenario, validate
-from cell.simulation import simulate
+from cell.core.errors import CellInputError
+from cell.runs.diagram import build_cell
+from cell.runs.scenario import load_scenario, validate
+from cell.runs.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 RESPONSIVE = ROOT / "diagrams" / "responsive.yaml"

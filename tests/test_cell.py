@@ -8,13 +8,13 @@ import unittest
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from cell.diagram import build_cell
-from cell.graph import system_graph
-from cell.monitor import COLUMNS
-from cell.operator import HUMAN_PHASES
-from cell.scenario import load_scenario
-from cell.sequencer import ROBOT_OPERATIONS
-from cell.simulation import simulate
+from cell.human.operator import HUMAN_PHASES
+from cell.logs.graph import system_graph
+from cell.runs.diagram import build_cell
+from cell.runs.scenario import load_scenario
+from cell.runs.simulation import simulate
+from cell.task.monitor import COLUMNS
+from cell.task.sequencer import ROBOT_OPERATIONS
 
 ROOT = Path(__file__).resolve().parents[1]
 C = {name: i for i, name in enumerate(COLUMNS)}

@@ -8,7 +8,7 @@ import unittest
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
-from cell.controller import (
+from cell.control.controller import (
     CONTROL_PERIOD,
     AvoidanceConfig,
     PotentialFieldController,
@@ -18,16 +18,16 @@ from cell.controller import (
     reference_pose_error,
     repulsive_speed,
 )
-from cell.kinematics import (
+from cell.core.skeleton import FusedSkeleton
+from cell.robot.kinematics import (
     VELOCITY_LIMITS,
     ArmKinematics,
     pose_error,
     solve_tcp_ik,
 )
-from cell.models import DEFAULT_DIRECTIVES
-from cell.sequencer import tool_down
-from cell.skeleton import FusedSkeleton
-from cell.ur3_station import make_control_plant
+from cell.robot.models import DEFAULT_DIRECTIVES
+from cell.robot.ur3_station import make_control_plant
+from cell.task.sequencer import tool_down
 from tests.control_rig import closed_loop, line_distance, skeleton_with_hand
 
 START, END = [0.3, -0.12, 0.3], [0.3, 0.12, 0.3]

@@ -15,10 +15,8 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
-from cell.faults import Fault, walk_away
-from cell.fusion import FusionConfig, SkeletonFusion
-from cell.kinect import KINECT_PERIOD, KinectConfig, KinectSensor
-from cell.skeleton import (
+from cell.core.faults import Fault, walk_away
+from cell.core.skeleton import (
     UPPER_BODY,
     UPPER_BODY_INDICES,
     BodyFrame,
@@ -28,6 +26,8 @@ from cell.skeleton import (
     TrackingState,
     body_capsules,
 )
+from cell.perception.fusion import FusionConfig, SkeletonFusion
+from cell.perception.kinect import KINECT_PERIOD, KinectConfig, KinectSensor
 
 ROOT = Path(__file__).resolve().parents[1]
 # A standing operator 2 m in front of the sensor, arms down.

@@ -4,13 +4,13 @@ import unittest
 
 import numpy as np
 
-from cell.geometry import (
+from cell.core.geometry import (
     capsule_clearance,
     point_capsule_distances,
     segment_distances,
     sight_blocked,
 )
-from cell.skeleton import Capsules
+from cell.core.skeleton import Capsules
 
 
 class TestSegmentDistances(unittest.TestCase):

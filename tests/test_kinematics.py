@@ -11,15 +11,19 @@ from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from cell.kinematics import (
+from cell.robot.kinematics import (
     ArmKinematics,
     flange_pose_dh,
     pose_error,
     rotation_vector,
     solve_tcp_ik,
 )
-from cell.models import DEFAULT_DIRECTIVES
-from cell.ur3_station import RobotConfig, make_control_plant, make_ur3_station
+from cell.robot.models import DEFAULT_DIRECTIVES
+from cell.robot.ur3_station import (
+    RobotConfig,
+    make_control_plant,
+    make_ur3_station,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 

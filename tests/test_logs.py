@@ -15,9 +15,8 @@ from mcap.reader import make_reader
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from cell.monitor import COLUMNS
-from cell.operator import HUMAN_PHASES
-from cell.plots import (
+from cell.human.operator import HUMAN_PHASES
+from cell.logs.plots import (
     distance_data,
     plot_distances,
     plot_repulsive_speed,
@@ -26,10 +25,11 @@ from cell.plots import (
     tcp_path_data,
     workflow_data,
 )
-from cell.recording import SCHEMAS, TOPICS, read_log
-from cell.replay import compare_tcp, load_recording
-from cell.scenario import load_scenario
-from cell.simulation import simulate
+from cell.logs.recording import SCHEMAS, TOPICS, read_log
+from cell.logs.replay import compare_tcp, load_recording
+from cell.runs.scenario import load_scenario
+from cell.runs.simulation import simulate
+from cell.task.monitor import COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 C = {name: i for i, name in enumerate(COLUMNS)}

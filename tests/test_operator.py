@@ -8,8 +8,8 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
-from cell.models import DEFAULT_DIRECTIVES, station_layout
-from cell.operator import (
+from cell.core.skeleton import UPPER_BODY_BONES, UPPER_BODY_INDICES, JointType
+from cell.human.operator import (
     HUMAN_PHASES,
     Intrusion,
     OperatorConfig,
@@ -17,10 +17,10 @@ from cell.operator import (
     RandomIntrusions,
     minimum_jerk,
 )
-from cell.scenario import TaskConfig
-from cell.sequencer import collaborative_zone
-from cell.skeleton import UPPER_BODY_BONES, UPPER_BODY_INDICES, JointType
-from cell.ur3_station import make_control_plant
+from cell.robot.models import DEFAULT_DIRECTIVES, station_layout
+from cell.robot.ur3_station import make_control_plant
+from cell.runs.scenario import TaskConfig
+from cell.task.sequencer import collaborative_zone
 
 LAYOUT = station_layout(make_control_plant(DEFAULT_DIRECTIVES))
 ZONE = collaborative_zone(LAYOUT, TaskConfig())

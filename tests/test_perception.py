@@ -7,11 +7,7 @@ import unittest
 
 import numpy as np
 
-from cell.calibration import calibrate, estimate_pose
-from cell.fusion import SkeletonFusion
-from cell.kinect import KINECT_PERIOD, KinectConfig, KinectSensor
-from cell.scenario import load_scenario
-from cell.skeleton import (
+from cell.core.skeleton import (
     UPPER_BODY,
     UPPER_BODY_INDICES,
     BodyFrame,
@@ -20,6 +16,10 @@ from cell.skeleton import (
     TrackingState,
     body_capsules,
 )
+from cell.perception.calibration import calibrate, estimate_pose
+from cell.perception.fusion import SkeletonFusion
+from cell.perception.kinect import KINECT_PERIOD, KinectConfig, KinectSensor
+from cell.runs.scenario import load_scenario
 from tests.perception_rig import (
     SCENARIO,
     PerceptionRig,

@@ -6,7 +6,7 @@ import unittest
 
 from pydrake.systems.framework import LeafSystem
 
-from cell.profiling import SystemProfile, profiled_systems
+from cell.runs.profiling import SystemProfile, profiled_systems
 
 
 class FakeClock:
@@ -52,7 +52,7 @@ class TestSystemProfile(unittest.TestCase):
             rows["Drake (C++ stepping and dispatch)"][1], 0.4)
 
     def test_classes_are_restored(self):
-        from cell.controller import PotentialFieldController
+        from cell.control.controller import PotentialFieldController
         original = PotentialFieldController._Update
         with profiled_systems(SystemProfile()):
             self.assertIsNot(PotentialFieldController._Update, original)
@@ -64,8 +64,8 @@ class TestCellProfile(unittest.TestCase):
     def test_call_rates_are_the_declared_rates(self):
         from pathlib import Path
 
-        from cell.bench import profile_cell
-        from cell.scenario import load_scenario
+        from cell.runs.bench import profile_cell
+        from cell.runs.scenario import load_scenario
         root = Path(__file__).resolve().parents[1]
         scenario = load_scenario(root / "diagrams" / "responsive.yaml")
         rows = {row[0]: row for row in profile_cell(scenario, 2.0)}

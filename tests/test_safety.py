@@ -9,8 +9,7 @@ import unittest
 
 import numpy as np
 
-from cell.human_motion import FilterState, HumanState, kalman_step
-from cell.safety import (
+from cell.control.safety import (
     BODY_REGIONS,
     SafetyConfig,
     SeparationMonitor,
@@ -18,8 +17,14 @@ from cell.safety import (
     largest_scale,
     permissible_contact_speed,
 )
-from cell.skeleton import BODY_CAPSULES, UPPER_BODY, FusedSkeleton, JointType
-from cell.stopping import measure_stop, model_stop
+from cell.core.skeleton import (
+    BODY_CAPSULES,
+    UPPER_BODY,
+    FusedSkeleton,
+    JointType,
+)
+from cell.perception.human_motion import FilterState, HumanState, kalman_step
+from cell.robot.stopping import measure_stop, model_stop
 
 J = JointType
 U = {joint: i for i, joint in enumerate(UPPER_BODY)}
@@ -240,11 +245,11 @@ class TestHumanMotion(unittest.TestCase):
 
 class TestStoppingModel(unittest.TestCase):
     def test_model_bounds_the_simulated_stop(self):
-        from cell.diagram import build_cell
-        from cell.kinematics import ArmKinematics
-        from cell.models import DEFAULT_DIRECTIVES
-        from cell.scenario import Scenario
-        from cell.ur3_station import make_control_plant, make_ur3_station
+        from cell.robot.kinematics import ArmKinematics
+        from cell.robot.models import DEFAULT_DIRECTIVES
+        from cell.robot.ur3_station import make_control_plant, make_ur3_station
+        from cell.runs.diagram import build_cell
+        from cell.runs.scenario import Scenario
         scenario = Scenario()
         q0 = build_cell(scenario).q_home
         station = make_ur3_station(scenario.robot, DEFAULT_DIRECTIVES, q0)

@@ -7,8 +7,10 @@ import unittest
 import numpy as np
 from pydrake.math import RigidTransform
 
-from cell.models import DEFAULT_DIRECTIVES, station_layout
-from cell.sequencer import (
+from cell.core.skeleton import UPPER_BODY, FusedSkeleton, JointType
+from cell.robot.models import DEFAULT_DIRECTIVES, station_layout
+from cell.robot.ur3_station import make_control_plant
+from cell.task.sequencer import (
     ROBOT_OPERATIONS,
     TaskConfig,
     TaskSequencer,
@@ -16,8 +18,6 @@ from cell.sequencer import (
     make_task_plan,
     tool_down,
 )
-from cell.skeleton import UPPER_BODY, FusedSkeleton, JointType
-from cell.ur3_station import make_control_plant
 
 LAYOUT = station_layout(make_control_plant(DEFAULT_DIRECTIVES))
 RIGHT_HAND = UPPER_BODY.index(JointType.HandRight)

@@ -5,7 +5,7 @@ import unittest
 
 import numpy as np
 
-from cell.skeleton import (
+from cell.core.skeleton import (
     BONES,
     NUM_KINECT_JOINTS,
     UPPER_BODY,

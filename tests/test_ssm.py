@@ -11,10 +11,10 @@ import unittest
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from cell.diagram import build_cell
-from cell.monitor import COLUMNS
-from cell.scenario import load_scenario
-from cell.simulation import simulate
+from cell.runs.diagram import build_cell
+from cell.runs.scenario import load_scenario
+from cell.runs.simulation import simulate
+from cell.task.monitor import COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 C = {name: i for i, name in enumerate(COLUMNS)}

@@ -9,10 +9,10 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 
-from cell.errors import CellInputError
-from cell.kinematics import VELOCITY_LIMITS, flange_pose_dh
-from cell.models import DEFAULT_DIRECTIVES, add_cell_models
-from cell.ur3_station import (
+from cell.core.errors import CellInputError
+from cell.robot.kinematics import VELOCITY_LIMITS, flange_pose_dh
+from cell.robot.models import DEFAULT_DIRECTIVES, add_cell_models
+from cell.robot.ur3_station import (
     RobotConfig,
     SpeedjServo,
     make_ur3_station,

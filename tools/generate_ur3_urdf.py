@@ -18,7 +18,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from cell.kinematics import UR3_DH as DH  # noqa: E402  (the one DH table)
+from cell.robot.kinematics import UR3_DH as DH  # noqa: E402  (the one DH table)
 
 JOINTS = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2",
           "wrist_3"]

@@ -12,9 +12,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from cell.controller import CONTROL_PERIOD, REFERENCE_SIZE, make_reference
-from cell.operator import TAKE_STATIONS
-from cell.skeleton import HAND_JOINTS_UPPER, FusedSkeleton
+from cell.control.controller import (
+    CONTROL_PERIOD,
+    REFERENCE_SIZE,
+    make_reference,
+)
+from cell.core.skeleton import HAND_JOINTS_UPPER, FusedSkeleton
+from cell.human.operator import TAKE_STATIONS
 
 ROBOT_OPERATIONS = ("pick_a", "place_a_A", "pick_b", "place_b_B", "pick_c",
                     "place_c_C", "home")

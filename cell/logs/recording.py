@@ -16,14 +16,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from cell.controller import ControllerDiagnostics
-from cell.errors import CellInputError
-from cell.kinect import KINECT_PERIOD
-from cell.kinematics import JOINT_NAMES
-from cell.operator import HUMAN_PHASES
-from cell.safety import BODY_REGIONS, TERMS
-from cell.sequencer import ROBOT_OPERATIONS
-from cell.skeleton import (
+from cell.control.controller import ControllerDiagnostics
+from cell.control.safety import BODY_REGIONS, TERMS
+from cell.core.errors import CellInputError
+from cell.core.skeleton import (
     BONES,
     NUM_KINECT_JOINTS,
     UPPER_BODY_BONES,
@@ -33,6 +29,10 @@ from cell.skeleton import (
     JointType,
     Skeleton,
 )
+from cell.human.operator import HUMAN_PHASES
+from cell.perception.kinect import KINECT_PERIOD
+from cell.robot.kinematics import JOINT_NAMES
+from cell.task.sequencer import ROBOT_OPERATIONS
 
 _VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3,
          "maxItems": 3}

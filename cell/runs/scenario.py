@@ -13,20 +13,20 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 from yaml import safe_load
 
-from cell.controller import AvoidanceConfig
-from cell.errors import CellInputError
-from cell.faults import Fault, validate_faults
-from cell.fusion import FusionConfig
-from cell.kinect import KinectConfig
-from cell.models import DEFAULT_DIRECTIVES
-from cell.operator import (
+from cell.control.controller import AvoidanceConfig
+from cell.control.safety import SafetyConfig, validate_safety
+from cell.core.errors import CellInputError
+from cell.core.faults import Fault, validate_faults
+from cell.human.operator import (
     COLLABORATION_MODES,
     INTRUSION_KINDS,
     OperatorConfig,
 )
-from cell.safety import SafetyConfig, validate_safety
-from cell.sequencer import TaskConfig
-from cell.ur3_station import RobotConfig
+from cell.perception.fusion import FusionConfig
+from cell.perception.kinect import KinectConfig
+from cell.robot.models import DEFAULT_DIRECTIVES
+from cell.robot.ur3_station import RobotConfig
+from cell.task.sequencer import TaskConfig
 
 
 def _default_kinects():
@@ -71,7 +71,7 @@ class Scenario:
     task: TaskConfig = dataclasses.field(default_factory=TaskConfig)
     safety: SafetyConfig = dataclasses.field(default_factory=SafetyConfig)
     monitor: MonitorConfig = dataclasses.field(default_factory=MonitorConfig)
-    # Sensor faults injected at given times (cell/faults.py).
+    # Sensor faults injected at given times (cell/core/faults.py).
     faults: list[Fault] = dataclasses.field(default_factory=list)
     # Where the file came from (set by load_scenario, not read from YAML).
     source: str = ""
@@ -341,6 +341,15 @@ def load_scenario(path, overrides=()):
         scenario = apply_override(scenario, override, path)
     validate(scenario, path)
     return scenario
+
+
+def recorded_scenario(recording, path):
+    """The scenario stored in a log (a logs.replay.Recording)."""
+    if not recording.scenario_yaml:
+        raise CellInputError(path, "the log holds no scenario; give one with "
+                             "--scenario")
+    return yaml_load_typed(schema=Scenario, data=recording.scenario_yaml,
+                           defaults=Scenario())
 
 
 def apply_override(scenario, override, path="<command line>"):

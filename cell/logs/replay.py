@@ -12,18 +12,17 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from cell.errors import CellInputError
-from cell.monitor import COLUMNS
-from cell.operator import HUMAN_PHASES
-from cell.recording import log_is_complete, read_log
-from cell.scenario import Scenario
-from cell.skeleton import (
+from cell.core.errors import CellInputError
+from cell.core.skeleton import (
     NUM_KINECT_JOINTS,
     BodyFrame,
     Capsules,
     Skeleton,
     body_capsules,
 )
+from cell.human.operator import HUMAN_PHASES
+from cell.logs.recording import log_is_complete, read_log
+from cell.task.monitor import COLUMNS
 
 _log = logging.getLogger(__name__)
 
@@ -168,16 +167,6 @@ def load_recording(path):
                      "what it holds", path, truncated)
     return Recording(messages, metadata.get("scenario", {}).get("yaml", ""),
                      duration, truncated)
-
-
-def replay_scenario(recording, path):
-    """The scenario stored in the log."""
-    from pydrake.common.yaml import yaml_load_typed
-    if not recording.scenario_yaml:
-        raise CellInputError(path, "the log holds no scenario; give one with "
-                             "--scenario")
-    return yaml_load_typed(schema=Scenario, data=recording.scenario_yaml,
-                           defaults=Scenario())
 
 
 def compare_tcp(recording, monitor_log):

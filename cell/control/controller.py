@@ -9,8 +9,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from cell.human_motion import HumanState
-from cell.kinematics import (
+from cell.control.safety import SafetyConfig, SeparationMonitor, SsmResult
+from cell.core.skeleton import FusedSkeleton, ImmutableValue
+from cell.perception.human_motion import HumanState
+from cell.robot.kinematics import (
     DEFAULT_CONTROL_POINTS,
     NUM_JOINTS,
     VELOCITY_LIMITS,
@@ -18,8 +20,6 @@ from cell.kinematics import (
     ControlPoint,
     rotation_vector,
 )
-from cell.safety import SafetyConfig, SeparationMonitor, SsmResult
-from cell.skeleton import FusedSkeleton, ImmutableValue
 
 CONTROL_PERIOD = 0.016        # 62.5 Hz = two CB3 controller cycles of 8 ms
 NUM_CLUSTERS = 5
@@ -165,7 +165,7 @@ class ControllerDiagnostics(ImmutableValue):
 
 class PotentialFieldController(LeafSystem):
     """Equations (1)-(4) at 62.5 Hz (LeafSystem), with speed and separation
-    monitoring (cell/safety.py) against the robot's capsules.
+    monitoring (cell/control/safety.py) against the robot's capsules.
 
     Inputs: fused (FusedSkeleton), human (HumanState, for the SSM), q (6),
     qdot (6), reference (13, see make_reference). Outputs: qdot_command
@@ -179,7 +179,7 @@ class PotentialFieldController(LeafSystem):
     speedj_acceleration [rad/s^2] and sensor_latency [s] enter T_s and T_r.
     Output command_stamp (1): the time of the update that made the command
     (the station's speedj watchdog reads it); controller_overrun faults
-    (cell/faults.py) make the updates in their window miss their deadline.
+    (cell/core/faults.py) make the updates in their window miss their deadline.
     """
 
     def __init__(self, config, control_plant, safety=None,

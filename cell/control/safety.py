@@ -12,8 +12,8 @@ import dataclasses
 
 import numpy as np
 
-from cell.geometry import closest_points
-from cell.skeleton import BODY_CAPSULES, UPPER_BODY, ImmutableValue
+from cell.core.geometry import closest_points
+from cell.core.skeleton import BODY_CAPSULES, UPPER_BODY, ImmutableValue
 
 SAFETY_MODES = ("paper", "ssm")
 SPEED_POLICIES = ("iso", "measured")

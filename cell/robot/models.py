@@ -10,9 +10,9 @@ from pydrake.multibody.parsing import (
     ProcessModelDirectives,
 )
 
-from cell.errors import CellInputError
+from cell.core.errors import CellInputError
 
-MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 PACKAGE_NAME = "hrc_cell"
 DEFAULT_DIRECTIVES = f"package://{PACKAGE_NAME}/cell.dmd.yaml"
 STATION_NAMES = ("a", "b", "c", "A", "B", "C")

@@ -21,15 +21,15 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import Demultiplexer, SharedPointerSystem
 
-from cell.kinematics import (
+from cell.core.skeleton import Capsules
+from cell.robot.kinematics import (
     JOINT_NAMES,
     NUM_JOINTS,
     VELOCITY_LIMITS,
     ArmKinematics,
     RobotCapsule,
 )
-from cell.models import add_cell_models
-from cell.skeleton import Capsules
+from cell.robot.models import add_cell_models
 
 _log = logging.getLogger(__name__)
 
@@ -75,7 +75,7 @@ class SpeedjServo(LeafSystem):
     optional command_stamp input (the sender's time of its latest command)
     is connected and no new stamp has arrived for `command_timeout`, the
     command is taken as zero, the arm ramps to a stop, and the trip is
-    counted and logged. `faults` (cell/faults.py): command_loss faults
+    counted and logged. `faults` (cell/core/faults.py): command_loss faults
     hide the sender's new commands from the servo.
     """
 

@@ -5,8 +5,8 @@ model of it that the SSM layer uses for T_s and S_s."""
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from cell.kinematics import ArmKinematics
-from cell.ur3_station import (
+from cell.robot.kinematics import ArmKinematics
+from cell.robot.ur3_station import (
     make_control_plant,
     make_ur3_station,
     set_station_configuration,

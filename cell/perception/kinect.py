@@ -10,9 +10,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from cell.faults import SensorFaults
-from cell.geometry import point_capsule_distances, sight_blocked
-from cell.skeleton import (
+from cell.core.faults import SensorFaults
+from cell.core.geometry import point_capsule_distances, sight_blocked
+from cell.core.skeleton import (
     BODY_CAPSULES,
     NUM_KINECT_JOINTS,
     BodyFrame,

@@ -15,21 +15,21 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from scipy.spatial import cKDTree
 
-from cell.controller import CONTROL_PERIOD, PotentialFieldController
-from cell.diagram import build_cell
-from cell.fusion import SkeletonFusion
-from cell.human_motion import FilterState, HumanState, kalman_step
-from cell.kinect import KINECT_PERIOD, KinectSensor
-from cell.kinematics import ArmKinematics
-from cell.models import station_layout
-from cell.operator import OperatorModel
-from cell.profiling import SystemProfile, profiled_systems
-from cell.skeleton import body_capsules
-from cell.ur3_station import (
+from cell.control.controller import CONTROL_PERIOD, PotentialFieldController
+from cell.core.skeleton import body_capsules
+from cell.human.operator import OperatorModel
+from cell.perception.fusion import SkeletonFusion
+from cell.perception.human_motion import FilterState, HumanState, kalman_step
+from cell.perception.kinect import KINECT_PERIOD, KinectSensor
+from cell.robot.kinematics import ArmKinematics
+from cell.robot.models import station_layout
+from cell.robot.ur3_station import (
     make_control_plant,
     make_ur3_station,
     set_station_configuration,
 )
+from cell.runs.diagram import build_cell
+from cell.runs.profiling import SystemProfile, profiled_systems
 
 
 def _time_calls(function, repeats):
@@ -183,7 +183,7 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
 
 def profile_cell(scenario, seconds):
     """The full cell's wall time per system over `seconds` of simulated
-    time (cell/profiling.py): rows (system, share, us per simulated
+    time (cell/runs/profiling.py): rows (system, share, us per simulated
     second, calls per simulated second)."""
     profile = SystemProfile()
     with profiled_systems(profile):

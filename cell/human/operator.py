@@ -11,8 +11,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from cell.faults import walk_away
-from cell.skeleton import (
+from cell.core.faults import walk_away
+from cell.core.skeleton import (
     NUM_KINECT_JOINTS,
     Capsules,
     JointType,

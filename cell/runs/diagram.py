@@ -9,25 +9,25 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import SharedPointerSystem
 
-from cell.controller import PotentialFieldController
-from cell.errors import CellInputError
-from cell.fusion import SkeletonFusion
-from cell.human_motion import HumanMotionEstimator
-from cell.kinect import KINECT_PERIOD, KinectSensor
-from cell.kinematics import ArmKinematics, solve_tcp_ik
-from cell.models import station_layout
-from cell.monitor import CycleMonitor, HumanRobotClearance
-from cell.operator import OperatorModel
-from cell.recording import McapRecorder
-from cell.replay import RecordedKinect, RecordedOperator
-from cell.scenario import sensor_extrinsics
-from cell.sequencer import TaskSequencer, tool_down
-from cell.ur3_station import (
+from cell.control.controller import PotentialFieldController
+from cell.core.errors import CellInputError
+from cell.human.operator import OperatorModel
+from cell.logs.recording import McapRecorder
+from cell.logs.replay import RecordedKinect, RecordedOperator
+from cell.logs.visualization import add_cell_visualization
+from cell.perception.fusion import SkeletonFusion
+from cell.perception.human_motion import HumanMotionEstimator
+from cell.perception.kinect import KINECT_PERIOD, KinectSensor
+from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
+from cell.robot.models import station_layout
+from cell.robot.ur3_station import (
     make_control_plant,
     make_ur3_station,
     set_station_configuration,
 )
-from cell.visualization import add_cell_visualization
+from cell.runs.scenario import sensor_extrinsics
+from cell.task.monitor import CycleMonitor, HumanRobotClearance
+from cell.task.sequencer import TaskSequencer, tool_down
 
 
 @dataclasses.dataclass

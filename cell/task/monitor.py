@@ -9,12 +9,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from cell.controller import ControllerDiagnostics, StopReason
-from cell.geometry import capsule_witness, segment_distances
-from cell.operator import HUMAN_PHASES, TAKE_STATIONS
-from cell.safety import BODY_REGIONS, permissible_contact_speed
-from cell.sequencer import ROBOT_OPERATIONS
-from cell.skeleton import Capsules
+from cell.control.controller import ControllerDiagnostics, StopReason
+from cell.control.safety import BODY_REGIONS, permissible_contact_speed
+from cell.core.geometry import capsule_witness, segment_distances
+from cell.core.skeleton import Capsules
+from cell.human.operator import HUMAN_PHASES, TAKE_STATIONS
+from cell.task.sequencer import ROBOT_OPERATIONS
 
 # Columns of a record row.
 COLUMNS = ("time", "human_cycle", "human_phase", "human_waiting",

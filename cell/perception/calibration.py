@@ -8,12 +8,12 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 
-from cell.kinect import KINECT_PERIOD, KinectSensor
-from cell.models import station_layout
-from cell.operator import OperatorModel
-from cell.scenario import ExtrinsicsFile, SensorExtrinsics
-from cell.skeleton import Capsules, TrackingState, body_capsules
-from cell.ur3_station import make_control_plant
+from cell.core.skeleton import Capsules, TrackingState, body_capsules
+from cell.human.operator import OperatorModel
+from cell.perception.kinect import KINECT_PERIOD, KinectSensor
+from cell.robot.models import station_layout
+from cell.robot.ur3_station import make_control_plant
+from cell.runs.scenario import ExtrinsicsFile, SensorExtrinsics
 
 
 def estimate_pose(points_camera, points_world):

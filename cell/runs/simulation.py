@@ -7,10 +7,10 @@ import time
 
 from pydrake.systems.analysis import Simulator
 
-from cell.diagram import build_cell
-from cell.monitor import completed_cycles, summarize
-from cell.recording import McapLog
-from cell.scenario import dump_scenario
+from cell.logs.recording import McapLog
+from cell.runs.diagram import build_cell
+from cell.runs.scenario import dump_scenario
+from cell.task.monitor import completed_cycles, summarize
 
 
 class RunTimeout(RuntimeError):

@@ -20,10 +20,8 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from cell.controller import ControllerDiagnostics
-from cell.kinect import KINECT_PERIOD
-from cell.sequencer import Zone
-from cell.skeleton import (
+from cell.control.controller import ControllerDiagnostics
+from cell.core.skeleton import (
     BODY_CAPSULES,
     BONES,
     NUM_KINECT_JOINTS,
@@ -31,6 +29,8 @@ from cell.skeleton import (
     FusedSkeleton,
     Skeleton,
 )
+from cell.perception.kinect import KINECT_PERIOD
+from cell.task.sequencer import Zone
 
 HUMAN = Rgba(0.9, 0.35, 0.2, 1.0)
 BODY = Rgba(0.9, 0.55, 0.4, 0.35)

@@ -15,8 +15,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from cell.kinect import KINECT_PERIOD
-from cell.skeleton import (
+from cell.core.skeleton import (
     UPPER_BODY,
     UPPER_BODY_BONES,
     UPPER_BODY_INDICES,
@@ -26,6 +25,7 @@ from cell.skeleton import (
     JointType,
     TrackingState,
 )
+from cell.perception.kinect import KINECT_PERIOD
 
 _log = logging.getLogger(__name__)
 # A frame may be stamped at most this much after the fusion instant (the

@@ -12,10 +12,10 @@ import typing
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from cell.controller import CONTROL_PERIOD, StopReason
-from cell.diagram import build_cell
-from cell.faults import Fault
-from cell.monitor import COLUMNS, completed_cycles, safety_figures
+from cell.control.controller import CONTROL_PERIOD, StopReason
+from cell.core.faults import Fault
+from cell.runs.diagram import build_cell
+from cell.task.monitor import COLUMNS, completed_cycles, safety_figures
 
 _C = {name: i for i, name in enumerate(COLUMNS)}
 # The robot carries cube a to p_A across p_B while the operator takes B

@@ -9,7 +9,7 @@ import math
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from cell.skeleton import JointType
+from cell.core.skeleton import JointType
 
 # Each fault kind and what it does to the sensor's stream.
 FAULT_KINDS = {

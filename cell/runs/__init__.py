@@ -1,0 +1,2 @@
+"""What a user runs: the scenario file, the cell Diagram built from it,
+simulations, the fault campaign, benchmarks and profiles."""
