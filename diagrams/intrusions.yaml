@@ -60,12 +60,15 @@ kinects:
 - name: master
   position: [-0.25, 0.9, 0.8]
   look_at: [0.55, 0.0, 0.2]
+  sync: free_running          # no sync input; phase drawn from the seed
   latency_frames: 2
   drop_probability: 0.02
 - name: slave
   position: [-0.25, -0.9, 0.8]
   look_at: [0.55, 0.0, 0.2]
-  trigger_delay: 0.001
+  sync: free_running          # hands over its newest frame on request
+  clock_drift_ppm: 100        # its clock against the master's
+  trigger_delay: 0.001        # the master's request over Ethernet
   latency_frames: 2
   drop_probability: 0.02
 

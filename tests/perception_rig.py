@@ -1,8 +1,9 @@
 """A test rig: the operator, both Kinects and the fusion of a scenario,
 with the robot frozen at one configuration (its capsules fixed), stepped
-frame by frame so that each frame can be compared with the truth at its
-sample time."""
+from sample instant to sample instant so that each frame can be compared
+with the truth at the instant its sensor sampled it."""
 
+import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -10,7 +11,11 @@ from pydrake.systems.framework import DiagramBuilder
 from cell.core.skeleton import UPPER_BODY_INDICES, Capsules
 from cell.human.operator import OperatorModel
 from cell.perception.fusion import SkeletonFusion
-from cell.perception.kinect import KINECT_PERIOD, KinectSensor
+from cell.perception.kinect import (
+    FrameClock,
+    KinectSensor,
+    slave_handover_delay,
+)
 from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
 from cell.robot.models import DEFAULT_DIRECTIVES, station_layout
 from cell.robot.ur3_station import (
@@ -46,13 +51,18 @@ class PerceptionRig:
         builder = DiagramBuilder()
         self.operator = builder.AddSystem(OperatorModel(
             scenario.operator, layout, collaboration, scenario.seed))
+        self.clock = FrameClock.of(scenario.kinects[0], 0, scenario.seed)
         self.kinects = [builder.AddSystem(KinectSensor(
-            config, i, scenario.seed, master=(i == 0)))
+            config, i, scenario.seed, master=(i == 0),
+            master_clock=self.clock))
             for i, config in enumerate(scenario.kinects)]
+        self.fusion_delay = scenario.kinects[1].trigger_delay + \
+            scenario.fusion.processing_delay
+        self.handover_delay = slave_handover_delay(scenario.kinects[1])
         self.fusion = builder.AddSystem(SkeletonFusion(
             scenario.fusion, [k.X_WC for k in self.kinects],
-            offset=scenario.kinects[1].trigger_delay +
-            scenario.fusion.processing_delay))
+            offset=self.clock.phase + self.fusion_delay,
+            period=self.clock.period))
         for i, kinect in enumerate(self.kinects):
             builder.Connect(self.operator.GetOutputPort("skeleton"),
                             kinect.GetInputPort("skeleton"))
@@ -73,22 +83,31 @@ class PerceptionRig:
         for kinect in self.kinects:
             kinect.GetInputPort("robot_geometry").FixValue(self._sub[kinect],
                                                            robot)
-        self.truth = {}
-
-    def frame_number(self, time):
-        return int(round(time / KINECT_PERIOD))
+        self._times, self._truth = [], []
 
     def run(self, duration, on_frame=None):
-        """Steps to every 30 Hz tick; records the truth each sensor will
-        sample there; calls on_frame(rig, time) after the tick's updates
-        were applied."""
-        for k in range(int(duration / KINECT_PERIOD) + 1):
-            t = k * KINECT_PERIOD
+        """Steps through every sample instant of both sensors, recording
+        the truth each samples there, and calls on_frame(rig, time) just
+        after each fusion step (the master's ticks plus the fusion's
+        delay)."""
+        instants = {}
+        for kinect in self.kinects:
+            clock = kinect.clock
+            for k in range(clock.frame_number(duration) + 1):
+                instants[round(clock.phase + k * clock.period, 9)] = False
+        clock = self.clock
+        for k in range(clock.frame_number(duration - self.fusion_delay)):
+            instants[round(clock.phase + k * clock.period +
+                           self.fusion_delay + 1e-4, 9)] = True
+        for t in sorted(instants):
             self.simulator.AdvanceTo(t)
-            self.truth[k] = self.operator.GetOutputPort("skeleton").Eval(
-                self._sub[self.operator]).positions
-            if on_frame and k > 0:
-                on_frame(self, t)
+            if instants[t]:
+                if on_frame:
+                    on_frame(self, t)
+            else:
+                self._times.append(t)
+                self._truth.append(self.operator.GetOutputPort(
+                    "skeleton").Eval(self._sub[self.operator]).positions)
 
     def frame(self, i):
         return self.kinects[i].GetOutputPort("body_frame").Eval(
@@ -98,11 +117,22 @@ class PerceptionRig:
         return self.fusion.GetOutputPort("fused").Eval(self._sub[self.fusion])
 
     def truth_at(self, time):
-        """The 25 true joints at a sample time (a 30 Hz tick)."""
-        return self.truth[self.frame_number(time)]
+        """The 25 true joints at `time`, interpolated between the recorded
+        sample instants."""
+        times = np.array(self._times)
+        k = int(np.clip(np.searchsorted(times, time), 1, len(times) - 1))
+        s = float(np.clip((time - times[k - 1]) / (times[k] - times[k - 1]),
+                          0.0, 1.0))
+        return (1 - s) * self._truth[k - 1] + s * self._truth[k]
 
     def upper_truth_at(self, time):
         return self.truth_at(time)[UPPER_BODY_INDICES]
+
+    def sampled_at(self, i, frame):
+        """The instant sensor i really sampled a frame (its stamp carries
+        the PC's timestamp error)."""
+        clock = self.kinects[i].clock
+        return clock.tick(frame.sample_time + clock.period / 2)
 
     def world(self, i, frame):
         """A frame's 25 joints mapped into W with the true pose."""
@@ -111,11 +141,16 @@ class PerceptionRig:
 
 def exact_tick_scenario(**kinect_changes):
     """The paper's scenario with the slave triggered without delay, so that
-    both sensors sample on the same 30 Hz ticks."""
+    both sensors sample on the same 30 Hz ticks from t = 0, with exact
+    timestamps."""
     scenario = load_scenario(SCENARIO)
     for kinect in scenario.kinects:
         kinect.trigger_delay = 0.0
+        kinect.phase = 0.0
+        kinect.clock_drift_ppm = 0.0
+        kinect.stamp_jitter = 0.0
         for key, value in kinect_changes.items():
             setattr(kinect, key, value)
+    scenario.kinects[1].sync = "triggered"
     return scenario
 

@@ -42,7 +42,9 @@ def noise_free(**overrides):
     config = KinectConfig(position=[0.0, 0.0, 1.0], look_at=[2.0, 0.0, 0.5],
                           noise_torso=0.0, noise_limbs=0.0, noise_hands=0.0,
                           noise_inferred=0.0, drop_probability=0.0,
-                          latency_frames=2, min_tracked_joints=0)
+                          latency_frames=2, min_tracked_joints=0, phase=0.0,
+                          stamp_jitter=0.0, confusion_rate=0.0,
+                          reacquire_rate=0.0)
     return dataclasses.replace(config, **overrides)
 
 
@@ -226,9 +228,12 @@ class TestCampaign(unittest.TestCase):
         self.assertEqual(blind["reaction"], "skeleton_invalid")
         self.assertLess(blind["standstill_after"], 0.5)
         self.assertTrue(blind["recovered"])
-        # One sensor lost: the fusion goes on with the other.
-        self.assertEqual(rows["sensor_dead (master)"]["detected_by"],
-                         "fusion (1 sensor)")
+        # One sensor lost: the fusion goes on with the other. Its last
+        # frame, predicted ever further, first disagrees with the other
+        # sensor's beyond the outlier gate; at max_age it is dropped.
+        self.assertIn(rows["sensor_dead (master)"]["detected_by"],
+                      ("fusion (1 sensor)",
+                       "fusion (outlier joints rejected)"))
         self.assertEqual(rows["frozen_frames (master)"]["detected_by"],
                          "fusion (1 sensor)")
         self.assertEqual(rows["outlier_joint (master)"]["detected_by"],

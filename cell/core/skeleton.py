@@ -121,8 +121,9 @@ class BodyFrame(ImmutableValue):
     positions: (25, 3) [m], +z out of the lens, +y up, +x to the sensor's
         left. tracking: (25,) TrackingState values.
     sample_time: when the sensor sampled the body [s]; trigger_time: the
-    master's trigger it answered; body_tracked: False when the SDK reports
-    no body (then every joint is NotTracked).
+    master's request it answered; body_tracked: False when the SDK reports
+    no body (then every joint is NotTracked); body_id: the SDK's tracking
+    id of the body (a new one each time the tracker finds it again).
     """
 
     sensor: str
@@ -131,6 +132,7 @@ class BodyFrame(ImmutableValue):
     sample_time: float
     trigger_time: float
     body_tracked: bool
+    body_id: int = 0
 
     def __post_init__(self):
         object.__setattr__(self, "positions", _frozen_array(
@@ -151,7 +153,8 @@ class BodyFrame(ImmutableValue):
                 "tracking": self.tracking.tolist(),
                 "sample_time": float(self.sample_time),
                 "trigger_time": float(self.trigger_time),
-                "body_tracked": bool(self.body_tracked)}
+                "body_tracked": bool(self.body_tracked),
+                "body_id": int(self.body_id)}
 
     @staticmethod
     def from_dict(data):
@@ -186,8 +189,11 @@ class BodyFrame(ImmutableValue):
                              f"or null, not {times}")
         if not isinstance(data["body_tracked"], bool):
             raise ValueError("body_tracked must be true or false")
+        body_id = data.get("body_id", 0)
+        if isinstance(body_id, bool) or not isinstance(body_id, int):
+            raise ValueError(f"body_id must be an integer, not {body_id!r}")
         return BodyFrame(str(data["sensor"]), positions, tracking, *times,
-                         data["body_tracked"])
+                         data["body_tracked"], body_id)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -200,9 +206,12 @@ class FusedSkeleton(ImmutableValue):
     sources: how many sensors contributed; rejected_nonfinite and
     rejected_outliers: how many non-finite joints, and joints two sensors
     placed too far apart, the fusion has thrown away so far; uncertainty:
-    each joint's position error, one standard deviation per axis [m] (0
-    for a joint no sensor sees: its confidence is 0 and its position the
-    last estimate).
+    each joint's position error, one standard deviation per axis [m]; a
+    joint no sensor sees has confidence 0, its last estimate as position
+    and an uncertainty that grows at the human's top speed. ages: how old
+    each sensor's frame was at the fusion instant [s] (inf: no frame);
+    swapped: how many sensor frames had their left and right swapped back
+    so far (a tracker's left/right confusion).
     """
 
     positions: np.ndarray
@@ -213,6 +222,8 @@ class FusedSkeleton(ImmutableValue):
     rejected_nonfinite: int = 0
     uncertainty: np.ndarray = None
     rejected_outliers: int = 0
+    ages: tuple = ()
+    swapped: int = 0
 
     def __post_init__(self):
         n = len(UPPER_BODY)
@@ -225,10 +236,12 @@ class FusedSkeleton(ImmutableValue):
             shape=(n,)))
 
     @staticmethod
-    def invalid(stamp=-np.inf, rejected_nonfinite=0, rejected_outliers=0):
+    def invalid(stamp=-np.inf, rejected_nonfinite=0, rejected_outliers=0,
+                ages=(), swapped=0):
         n = len(UPPER_BODY)
         return FusedSkeleton(np.zeros((n, 3)), np.zeros(n), stamp, False, 0,
-                             rejected_nonfinite, None, rejected_outliers)
+                             rejected_nonfinite, None, rejected_outliers,
+                             ages, swapped)
 
     def age(self, time):
         """How old the newest data is at `time` [s]."""
@@ -241,7 +254,9 @@ class FusedSkeleton(ImmutableValue):
                 "sources": int(self.sources),
                 "rejected_nonfinite": int(self.rejected_nonfinite),
                 "uncertainty": self.uncertainty.tolist(),
-                "rejected_outliers": int(self.rejected_outliers)}
+                "rejected_outliers": int(self.rejected_outliers),
+                "ages": [float(a) for a in self.ages],
+                "swapped": int(self.swapped)}
 
     @staticmethod
     def from_dict(data):
@@ -249,7 +264,9 @@ class FusedSkeleton(ImmutableValue):
                              data["stamp"], data["valid"], data["sources"],
                              data["rejected_nonfinite"],
                              data.get("uncertainty"),
-                             data.get("rejected_outliers", 0))
+                             data.get("rejected_outliers", 0),
+                             tuple(data.get("ages", ())),
+                             data.get("swapped", 0))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

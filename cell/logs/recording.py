@@ -30,7 +30,6 @@ from cell.core.skeleton import (
     Skeleton,
 )
 from cell.human.operator import HUMAN_PHASES
-from cell.perception.kinect import KINECT_PERIOD
 from cell.robot.kinematics import JOINT_NAMES
 from cell.task.sequencer import ROBOT_OPERATIONS
 
@@ -61,18 +60,23 @@ SCHEMAS = {
                                                  "maximum": 2}},
         "sample_time": {"type": "number"},
         "trigger_time": {"type": "number"},
-        "body_tracked": {"type": "boolean"}},
+        "body_tracked": {"type": "boolean"},
+        "body_id": {"type": "integer"}},
         "One body-tracker frame in the sensor's camera frame (+z out of "
         "the lens, +y up): 25 joints in Kinect v2 JointType order, "
-        "TrackingState 0 NotTracked, 1 Inferred, 2 Tracked."),
+        "TrackingState 0 NotTracked, 1 Inferred, 2 Tracked; the slave's "
+        "as handed over at the master's request (trigger_time)."),
     "hrc_cell.FusedSkeleton": _object("hrc_cell.FusedSkeleton", {
         "positions": _JOINTS, "confidence": _NUMBERS,
         "stamp": {"type": "number"}, "valid": {"type": "boolean"},
         "sources": {"type": "integer"},
         "rejected_nonfinite": {"type": "integer"},
-        "uncertainty": _NUMBERS, "rejected_outliers": {"type": "integer"}},
+        "uncertainty": _NUMBERS, "rejected_outliers": {"type": "integer"},
+        "ages": {"type": "array", "items": {"type": ["number", "null"]}},
+        "swapped": {"type": "integer"}},
         "The optimized 15-joint skeleton in W, with each joint's "
-        "uncertainty (one standard deviation per axis, m)."),
+        "uncertainty (one standard deviation per axis, m) and each "
+        "sensor's frame age at the fusion instant (s; null: no frame)."),
     "hrc_cell.RobotJoints": _object("hrc_cell.RobotJoints", {
         "names": {"type": "array", "items": {"type": "string"}},
         "position": _NUMBERS, "velocity": _NUMBERS, "command": _NUMBERS,
@@ -297,14 +301,15 @@ class McapRecorder(LeafSystem):
     the fusion, 62.5 Hz at the control instants, where the cycle monitor
     samples too)."""
 
-    def __init__(self, log, plan, fusion_offset, slave_delay, safety_mode,
-                 robot_parts):
+    def __init__(self, log, plan, clock, fusion_delay, slave_delay,
+                 safety_mode, robot_parts):
         super().__init__()
         self._log = log
         self._safety_mode = safety_mode
         self._robot_parts = tuple(robot_parts)
         self._plan = plan
-        self._fusion_offset = fusion_offset
+        self._clock = clock
+        self._fusion_delay = fusion_delay
         self._slave_delay = slave_delay
 
         def abstract(name, model):
@@ -330,15 +335,15 @@ class McapRecorder(LeafSystem):
         self._last = {}
         margin = 0.0005
         self.DeclarePeriodicPublishEvent(
-            period_sec=KINECT_PERIOD, offset_sec=fusion_offset + margin,
+            period_sec=clock.period,
+            offset_sec=clock.phase + fusion_delay + margin,
             publish=self._RecordPerception)
         self.DeclarePeriodicPublishEvent(
             period_sec=0.016, offset_sec=0.0, publish=self._RecordControl)
 
     def _RecordPerception(self, context):
         log = self._log
-        tick = math.floor(context.get_time() / KINECT_PERIOD + 1e-6) * \
-            KINECT_PERIOD
+        tick = self._clock.tick(context.get_time() - self._fusion_delay)
         skeleton = self._skeleton.Eval(context)
         log.write("/operator/skeleton", tick, {
             "time": skeleton.time,
@@ -350,7 +355,7 @@ class McapRecorder(LeafSystem):
                  tick + self._slave_delay)):
             log.write(topic, delivered, port.Eval(context).to_dict())
         fused = self._fused.Eval(context)
-        log.write("/fusion/skeleton", tick + self._fusion_offset,
+        log.write("/fusion/skeleton", tick + self._fusion_delay,
                   fused.to_dict())
         log.write("/scene", tick, self._scene(context, skeleton, fused))
         log.flush()

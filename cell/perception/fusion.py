@@ -1,11 +1,16 @@
-"""Skeleton fusion: the two Kinect skeletons mapped into the world frame and
-combined by an optimization into the paper's 15-joint optimized skeleton.
+"""Skeleton fusion: the two Kinect skeletons mapped into the world frame,
+aligned in time, and combined by an optimization into the paper's
+15-joint optimized skeleton.
 
-The cost, after Yeung, Kwok & Wang 2013 (duplex Kinects), is
+The sensors sample on their own clocks, so each frame is first predicted
+to the newest frame's sample instant with the fused skeleton's velocity
+(its uncertainty grown by how far it was predicted). The cost, after
+Yeung, Kwok & Wang 2013 (duplex Kinects), is
     sum_s sum_j w_sj |x_j - p_sj|^2 + lambda sum_b (|x_a - x_b| - L_b)^2
-with weights w_sj from the tracking state and from how squarely the
-operator faces sensor s, and bone lengths L_b learnt from well-tracked
-frames; it is solved by a few Gauss-Newton steps from the weighted mean.
+with weights w_sj from the tracking state, the frame's age and how
+squarely the operator faces sensor s, and bone lengths L_b learnt from
+well-tracked frames; it is solved by Gauss-Newton steps from the weighted
+mean until a step moves no joint by more than the tolerance.
 """
 
 import dataclasses
@@ -26,11 +31,17 @@ from cell.core.skeleton import (
     TrackingState,
 )
 from cell.perception.kinect import KINECT_PERIOD
+from cell.perception.kinect_errors import MIRROR
 
 _log = logging.getLogger(__name__)
 # A frame may be stamped at most this much after the fusion instant (the
 # PCs' clocks are synchronized to well under a millisecond) [s].
 _CLOCK_TOLERANCE = 0.002
+# Fused joint velocities used for the time alignment are capped here [m/s]
+# (a hand's peak speed in reaching is about 2 m/s).
+_MAX_SPEED = 3.0
+# The data weight that holds an unseen joint in the bone-length solve.
+_PINNED = 1e3
 _N = len(UPPER_BODY)
 _BONES = np.array(UPPER_BODY_BONES)
 _SHOULDER_LEFT = UPPER_BODY.index(JointType.ShoulderLeft)
@@ -39,6 +50,9 @@ _SPINE_BASE = UPPER_BODY.index(JointType.SpineBase)
 _SPINE_SHOULDER = UPPER_BODY.index(JointType.SpineShoulder)
 _ELBOWS = [UPPER_BODY.index(j) for j in (JointType.ElbowLeft,
                                          JointType.ElbowRight)]
+# Each upper-body joint's left/right counterpart (UPPER_BODY indices).
+_MIRROR = np.array([UPPER_BODY.index(JointType(int(MIRROR[j])))
+                    for j in UPPER_BODY])
 _HANDS = [UPPER_BODY.index(j) for j in (
     JointType.WristLeft, JointType.HandLeft, JointType.HandTipLeft,
     JointType.WristRight, JointType.HandRight, JointType.HandTipRight)]
@@ -59,8 +73,20 @@ class FusionConfig:
     min_view_weight: float = 0.2
     # lambda of the bone-length term (relative to a Tracked joint).
     bone_weight: float = 4.0
-    # Gauss-Newton steps per frame.
-    iterations: int = 3
+    # Gauss-Newton: at most this many steps per frame, stopping once a
+    # step moves no joint by more than tolerance [m].
+    iterations: int = 10
+    tolerance: float = 1e-4
+    # Time alignment: a frame sampled dt before the newest one is moved
+    # by the fused velocity times dt, and its per-axis uncertainty grows
+    # by alignment_speed_sigma x dt (the velocity estimate's error) [m/s];
+    # its weight falls with the variance. velocity_smoothing: the weight
+    # of the newest finite difference in the fused velocity.
+    alignment_speed_sigma: float = 0.5
+    velocity_smoothing: float = 0.5
+    # A joint no sensor sees keeps its last estimate, and its uncertainty
+    # grows at this speed [m/s] (ISO 13855's hand speed) until it is seen.
+    unseen_speed: float = 2.0
     # What the fusion believes of each sensor's error, one standard
     # deviation per axis [m]: Tracked joints by group (torso, elbows,
     # wrists and hands) and Inferred joints (the defaults of the Kinect
@@ -76,6 +102,12 @@ class FusionConfig:
     # joint's about 8 cm): the one farther from the last estimate is
     # dropped for that frame.
     outlier_gate: float = 0.3
+    # A sensor's body whose left and right fit the last fused skeleton
+    # better swapped (mean joint distance below this fraction of the
+    # unswapped one, which is at least swap_distance [m]) is a tracker's
+    # left/right confusion: it is swapped back.
+    swap_ratio: float = 0.5
+    swap_distance: float = 0.08
     # Weight of a new frame in the running mean of the disagreement.
     disagreement_smoothing: float = 0.1
     # Fusion runs this long after the master's trigger [s], once the
@@ -104,6 +136,10 @@ class FusionState(ImmutableValue):
     last_positions: tuple = ()
     frozen: tuple = ()
     clock_ahead: tuple = ()
+    # The fused joints' velocity (15, 3) [m/s] for the time alignment, and
+    # each sensor's last body id.
+    velocities: np.ndarray = None
+    body_ids: tuple = ()
 
 
 class SkeletonFusion(LeafSystem):
@@ -112,10 +148,11 @@ class SkeletonFusion(LeafSystem):
     Inputs: body_frame_0 ... body_frame_{N-1} (BodyFrame).
     Output: fused (FusedSkeleton in W). It is invalid when no sensor has
     fresh data (both lost, or older than max_age); with one sensor it is
-    that sensor alone, with a lower confidence.
+    that sensor alone, with a lower confidence. It runs every `period`
+    [s] (the master's frame clock), `offset` after its ticks.
     """
 
-    def __init__(self, config, extrinsics, offset=None):
+    def __init__(self, config, extrinsics, offset=None, period=None):
         super().__init__()
         self._config = config
         self._extrinsics = list(extrinsics)
@@ -141,7 +178,8 @@ class SkeletonFusion(LeafSystem):
         if offset is None:
             offset = config.processing_delay
         self.DeclarePeriodicUnrestrictedUpdateEvent(
-            period_sec=KINECT_PERIOD, offset_sec=offset, update=self._Update)
+            period_sec=period or KINECT_PERIOD, offset_sec=offset,
+            update=self._Update)
 
     def _CalcFused(self, context, output):
         output.set_value(context.get_abstract_state(self._state)
@@ -158,11 +196,14 @@ class SkeletonFusion(LeafSystem):
         config = self._config
         rejected = previous.fused.rejected_nonfinite
         positions, weights, stamps, used, sigmas = [], [], [], [], []
+        n = len(frames)
         last_samples = list(previous.last_samples)
-        last_positions = list(previous.last_positions or
-                              (None,) * len(frames))
-        frozen = list(previous.frozen or (False,) * len(frames))
-        ahead = list(previous.clock_ahead or (False,) * len(frames))
+        last_positions = list(previous.last_positions or (None,) * n)
+        frozen = list(previous.frozen or (False,) * n)
+        ahead = list(previous.clock_ahead or (False,) * n)
+        body_ids = list(previous.body_ids or (None,) * n)
+        swapped = previous.fused.swapped
+        ages = tuple(float(time - f.sample_time) for f in frames)
         for s, frame in enumerate(frames):
             if not frame.body_tracked or \
                     time - frame.sample_time > config.max_age:
@@ -179,6 +220,11 @@ class SkeletonFusion(LeafSystem):
                                  "not used", frame.sensor,
                                  frame.sample_time - time, time)
                 continue
+            if body_ids[s] is not None and frame.body_id != body_ids[s]:
+                _log.info("fusion: %s tracks a new body id %d (was %d) at "
+                          "t = %.3f s", frame.sensor, frame.body_id,
+                          body_ids[s], time)
+            body_ids[s] = frame.body_id
             p_C = np.array(frame.positions[UPPER_BODY_INDICES])
             tracking = np.array(frame.tracking[UPPER_BODY_INDICES])
             finite = np.all(np.isfinite(p_C), axis=1)
@@ -197,7 +243,11 @@ class SkeletonFusion(LeafSystem):
                 continue
             tracking[~finite] = TrackingState.NotTracked
             p_C[~finite] = 0.0
-            positions.append(p_C @ self._R[s].T + self._p[s])
+            p_W = p_C @ self._R[s].T + self._p[s]
+            if self._confused(previous.fused, p_W, tracking):
+                p_W, tracking = p_W[_MIRROR], tracking[_MIRROR]
+                swapped += 1
+            positions.append(p_W)
             weights.append(np.select(
                 [tracking == TrackingState.Tracked,
                  tracking == TrackingState.Inferred],
@@ -208,15 +258,21 @@ class SkeletonFusion(LeafSystem):
                 [self._sigma_tracked, config.sigma_inferred], np.inf))
             stamps.append(frame.sample_time)
             used.append(s)
+        memory = (tuple(last_samples), tuple(last_positions), tuple(frozen),
+                  tuple(ahead), tuple(body_ids))
         if not positions or not np.any(np.sum(weights, axis=0) > 0):
             return FusionState(
                 FusedSkeleton.invalid(previous.fused.stamp, rejected,
-                                      previous.fused.rejected_outliers),
-                previous.bone_sums, previous.bone_counts,
-                tuple(last_samples), previous.disagreement,
-                tuple(last_positions), tuple(frozen), tuple(ahead))
-        positions = np.array(positions)
-        weights = np.array(weights)
+                                      previous.fused.rejected_outliers,
+                                      ages, swapped),
+                previous.bone_sums, previous.bone_counts, memory[0],
+                previous.disagreement, *memory[1:4], previous.velocities,
+                memory[4])
+        stamp = max(stamps)
+        velocities = self._velocities(previous, stamp)
+        positions, weights, sigmas = self._align(
+            np.array(positions), np.array(weights), np.array(sigmas),
+            stamp - np.array(stamps), velocities)
         outliers = previous.fused.rejected_outliers + self._gate_outliers(
             previous.fused, positions, weights)
         weights = weights * self._view_weights(positions, weights,
@@ -236,12 +292,78 @@ class SkeletonFusion(LeafSystem):
         x = self._optimize(mean, total, bone_sums, bone_counts)
         confidence = total / (total + 0.5)
         disagreement, uncertainty = self._uncertainty(
-            previous.disagreement, positions, np.array(sigmas), seen)
-        fused = FusedSkeleton(x, confidence, max(stamps), True, len(used),
-                              rejected, uncertainty, outliers)
-        return FusionState(fused, bone_sums, bone_counts,
-                           tuple(last_samples), disagreement,
-                           tuple(last_positions), tuple(frozen), tuple(ahead))
+            previous.disagreement, positions, sigmas, seen)
+        uncertainty = np.where(seen, uncertainty,
+                               self._unseen_uncertainty(previous.fused,
+                                                        stamp))
+        fused = FusedSkeleton(x, confidence, stamp, True, len(used),
+                              rejected, uncertainty, outliers, ages, swapped)
+        return FusionState(fused, bone_sums, bone_counts, memory[0],
+                           disagreement, *memory[1:4],
+                           self._update_velocities(previous, velocities, x,
+                                                   seen, stamp), memory[4])
+
+    def _confused(self, previous, p_W, tracking):
+        """Whether a sensor's body has its left and right swapped, judged
+        against the last fused skeleton on the joints it tracks."""
+        if not previous.valid:
+            return False
+        tracked = tracking == TrackingState.Tracked
+        both = tracked & tracked[_MIRROR]
+        if np.count_nonzero(both) < 4:
+            return False
+        straight = np.linalg.norm(p_W - previous.positions, axis=1)[both]
+        crossed = np.linalg.norm(p_W[_MIRROR] - previous.positions,
+                                 axis=1)[both]
+        config = self._config
+        return straight.mean() >= config.swap_distance and \
+            crossed.mean() < config.swap_ratio * straight.mean()
+
+    def _velocities(self, previous, stamp):
+        """The fused joints' velocity to align frames with (zero without a
+        recent fused skeleton)."""
+        recent = previous.fused.valid and \
+            0.0 <= stamp - previous.fused.stamp <= self._config.max_age
+        if previous.velocities is None or not recent:
+            return np.zeros((_N, 3))
+        return previous.velocities
+
+    def _update_velocities(self, previous, velocities, x, seen, stamp):
+        """The smoothed finite difference of the fused joints (zero for a
+        joint no sensor sees: it is held), at most _MAX_SPEED."""
+        dt = stamp - previous.fused.stamp
+        if not previous.fused.valid or not 0.0 < dt <= self._config.max_age:
+            return np.zeros((_N, 3))
+        beta = self._config.velocity_smoothing
+        new = (1 - beta) * velocities + beta * (
+            x - previous.fused.positions) / dt
+        speed = np.linalg.norm(new, axis=1, keepdims=True)
+        new = new * np.minimum(1.0, _MAX_SPEED / np.maximum(speed, 1e-9))
+        return np.where(seen[:, None], new, 0.0)
+
+    def _align(self, positions, weights, sigmas, lags, velocities):
+        """Each sensor's joints predicted over its lag behind the newest
+        frame [s]; their uncertainty grown with the velocity's error and
+        their weight scaled down by the variance ratio."""
+        grown = np.sqrt(np.square(sigmas) + np.square(
+            lags[:, None] * self._config.alignment_speed_sigma))
+        finite = np.isfinite(sigmas)
+        ratio = np.where(finite, np.square(np.where(finite, sigmas, 1.0) /
+                                           np.where(finite, grown, 1.0)),
+                         0.0)
+        moved = positions + lags[:, None, None] * velocities[None]
+        return moved, weights * ratio, grown
+
+    def _unseen_uncertainty(self, previous, stamp):
+        """Where no sensor sees a joint: the uncertainty it had, grown at
+        unseen_speed since the last fused skeleton (at least an Inferred
+        joint's)."""
+        config = self._config
+        if not previous.valid:
+            return np.full(_N, config.sigma_inferred)
+        grown = previous.uncertainty + config.unseen_speed * max(
+            stamp - previous.stamp, 0.0)
+        return np.maximum(grown, config.sigma_inferred)
 
     def _gate_outliers(self, previous, positions, weights):
         """Where two sensors see a joint more than outlier_gate apart, one
@@ -324,7 +446,9 @@ class SkeletonFusion(LeafSystem):
         rows = np.arange(len(bones))[:, None]
         columns_a = 3 * a[:, None] + np.arange(3)
         columns_b = 3 * b[:, None] + np.arange(3)
-        data = np.repeat(total, 3) + 1e-6
+        # A joint no sensor sees is held where it was: pinned, so that the
+        # bone terms alone cannot slide it around.
+        data = np.repeat(np.where(total > 0, total, _PINNED), 3) + 1e-6
         x = mean.copy()
         for _ in range(self._config.iterations):
             delta = x[a] - x[b]
@@ -338,5 +462,8 @@ class SkeletonFusion(LeafSystem):
             H[np.diag_indices_from(H)] += data
             gradient = data * (x - mean).ravel() + lam * jacobian.T @ (
                 length - lengths)
-            x = x - np.linalg.solve(H, gradient).reshape(_N, 3)
+            step = np.linalg.solve(H, gradient).reshape(_N, 3)
+            x = x - step
+            if np.max(np.abs(step)) <= self._config.tolerance:
+                break
         return x

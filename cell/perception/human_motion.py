@@ -119,7 +119,7 @@ class HumanMotionEstimator(LeafSystem):
     """
 
     def __init__(self, acceleration_noise=10.0, initial_speed_sigma=1.0,
-                 restart_after=0.5, offset=0.0):
+                 restart_after=0.5, offset=0.0, period=KINECT_PERIOD):
         super().__init__()
         self._parameters = (acceleration_noise, initial_speed_sigma,
                             restart_after)
@@ -134,7 +134,7 @@ class HumanMotionEstimator(LeafSystem):
                 context.get_abstract_state(self._state).get_value().human),
             prerequisites_of_calc={self.abstract_state_ticket(self._state)})
         self.DeclarePeriodicUnrestrictedUpdateEvent(
-            period_sec=KINECT_PERIOD, offset_sec=offset, update=self._Update)
+            period_sec=period, offset_sec=offset, update=self._Update)
 
     def _Update(self, context, state):
         previous = context.get_abstract_state(self._state).get_value()

@@ -1,6 +1,8 @@
-"""A simulated Kinect v2 body tracker at 30 Hz: field of view and range,
-occlusion by the robot and by the operator's own body, per-joint noise,
-whole-frame latency, frame drops, and the master-slave trigger."""
+"""A simulated Kinect v2 body tracker at 30 Hz: its own free-running
+frame clock, field of view and range, occlusion by the robot and by the
+operator's own body, the tracker's errors (kinect_errors.py), whole-frame
+latency, frame drops, and the master PC's request for the slave's newest
+frame."""
 
 import dataclasses
 import math
@@ -17,19 +19,13 @@ from cell.core.skeleton import (
     NUM_KINECT_JOINTS,
     BodyFrame,
     Capsules,
-    JointType,
     Skeleton,
     TrackingState,
 )
+from cell.perception.kinect_errors import TrackerErrors, TrackerMemory
 
-J = JointType
 KINECT_PERIOD = 1.0 / 30.0
-# Joint groups for the noise model: the SDK is steadiest on the torso and
-# noisiest on the extremities (Wang et al. 2015; Otte et al. 2016).
-_HANDS = [J.WristLeft, J.HandLeft, J.HandTipLeft, J.ThumbLeft, J.WristRight,
-          J.HandRight, J.HandTipRight, J.ThumbRight]
-_LIMBS = [J.ElbowLeft, J.ElbowRight, J.KneeLeft, J.KneeRight, J.AnkleLeft,
-          J.AnkleRight, J.FootLeft, J.FootRight]
+SYNC_MODES = ("free_running", "triggered")
 
 
 @dataclasses.dataclass
@@ -47,18 +43,75 @@ class KinectConfig:
     vertical_fov_deg: float = 60.0
     min_range: float = 0.5
     max_range: float = 4.5
-    # White noise per axis [m] on Tracked joints, by group.
+    # Timing. "free_running": the sensor's own 30 Hz clock (a Kinect v2
+    # has no sync input; the paper's master PC asks the slave PC for its
+    # newest frame): the first frame at `phase` [s, 0 <= phase < 1/30;
+    # negative: drawn from the seed], the clock fast by clock_drift_ppm
+    # (a quartz clock's tolerance is of the order of 10-100 ppm).
+    # "triggered" (slave only): hardware-synchronized sampling,
+    # trigger_delay after the master (an Azure Kinect's sync cable).
+    sync: str = "free_running"
+    phase: float = -1.0
+    clock_drift_ppm: float = 0.0
+    # Error of the sample time the PC stamps on a frame (its arrival time
+    # less the nominal latency; the PCs' clocks synchronized over the LAN)
+    # [s, one standard deviation].
+    stamp_jitter: float = 0.001
+    # Random noise per axis [m] on Tracked joints at noise_reference_depth,
+    # by group: a few mm on the torso to a few cm on the hands (Wang et
+    # al. 2015; Otte et al. 2016; shared/reference/ur3-kinect-facts.md
+    # 4.3). It grows as (depth / reference)^noise_depth_exponent: the
+    # Kinect v2's depth noise grows about quadratically with distance
+    # (Fankhauser et al. 2015).
     noise_torso: float = 0.008
     noise_limbs: float = 0.015
     noise_hands: float = 0.03
-    # Inferred joints (occluded): the SDK guesses; this is their error [m].
+    noise_reference_depth: float = 1.5
+    noise_depth_exponent: float = 2.0
+    # The noise is correlated from frame to frame (an AR(1) with this
+    # time constant [s]; 0: white): the tracker's per-frame body fit
+    # wanders rather than flickers (the SDK's smoothing white paper, Azimi
+    # 2012, separates jitter from slower drift).
+    jitter_correlation_time: float = 0.1
+    # Systematic offset of each joint from its true centre, drawn once
+    # per sensor in the body's frame, one standard deviation per axis [m]
+    # by group: Kinect v2 joint centres are offset by several cm from
+    # optical-mocap joint centres, largely systematically (Wang et al.
+    # 2015; Xu & McGorry 2015). bias_view_gain: how much they grow from a
+    # frontal view to a side or back view (Wang et al. 2015: accuracy
+    # drops for non-frontal views). Off by default: with the published
+    # magnitudes (0.015 / 0.02 / 0.025) the SSM layer's margins stop the
+    # robot in the ssm scenario (README, "Perception as the sensors
+    # behave"); a study or a scenario turns them on.
+    bias_torso: float = 0.0
+    bias_limbs: float = 0.0
+    bias_hands: float = 0.0
+    bias_view_gain: float = 1.0
+    # Inferred joints (hidden): the SDK guesses. Weights of its guesses
+    # (kinect_errors.GUESSES): near the truth with noise_inferred [m],
+    # held where last seen, snapped onto the parent joint (a hand onto
+    # its wrist), or mirrored from the other side of the body (facts 4.3:
+    # "often snapped to the body or held").
     noise_inferred: float = 0.08
+    inferred_guesses: list[float] = dataclasses.field(
+        default_factory=lambda: [0.4, 0.3, 0.2, 0.1])
+    # Left/right confusions: episodes per second for a body seen from the
+    # side (scaled by sin^2 of the view angle; none when it faces the
+    # sensor), each confusion_duration long [s].
+    confusion_rate: float = 0.05
+    confusion_duration: float = 0.3
+    # The body lost and found again under a new tracking id: times per
+    # second, and how long it stays lost [s].
+    reacquire_rate: float = 0.005
+    reacquire_time: float = 0.3
     # Whole frames between sampling and delivery (2 frames = 67 ms, within
     # the 50-100 ms measured end to end).
     latency_frames: int = 2
     # Probability that a frame is lost (the last one is held).
     drop_probability: float = 0.02
-    # Slave only: delay between the master's trigger and the sample [s].
+    # Slave only: the master PC's request over Ethernet [s]. A triggered
+    # slave samples this long after the master's trigger; a free-running
+    # one answers with the newest frame it had delivered by then.
     trigger_delay: float = 0.0
     # Fewer Tracked upper-body joints than this: the SDK drops the body.
     min_tracked_joints: int = 4
@@ -78,11 +131,37 @@ class KinectConfig:
             RotationMatrix(np.column_stack([x, y, z])), position)
 
 
-def _noise_scale(config):
-    sigma = np.full(NUM_KINECT_JOINTS, config.noise_torso)
-    sigma[[int(j) for j in _LIMBS]] = config.noise_limbs
-    sigma[[int(j) for j in _HANDS]] = config.noise_hands
-    return sigma
+@dataclasses.dataclass(frozen=True)
+class FrameClock:
+    """A sensor's frame instants in world time: phase + k period."""
+
+    period: float
+    phase: float
+
+    @staticmethod
+    def of(config, index, seed):
+        """The free-running clock of a sensor (the phase drawn from the
+        seed when the config's is negative)."""
+        phase = config.phase
+        if phase < 0:
+            phase = float(np.random.default_rng([seed, 320, index])
+                          .uniform(0.0, KINECT_PERIOD))
+        return FrameClock(KINECT_PERIOD / (1.0 + 1e-6 *
+                                           config.clock_drift_ppm), phase)
+
+    def tick(self, time):
+        """The latest frame instant at or before `time`."""
+        return self.phase + self.frame_number(time) * self.period
+
+    def frame_number(self, time):
+        return math.floor((time - self.phase) / self.period + 1e-9)
+
+
+def slave_handover_delay(config):
+    """When, after the master's trigger, the slave's frame is available
+    to the master PC's fusion [s]: a triggered slave's after its sample,
+    a free-running slave's (an older frame) at once."""
+    return config.trigger_delay if config.sync == "triggered" else 0.0
 
 
 # For each joint, the body capsules that end at it (they cannot hide it).
@@ -92,21 +171,26 @@ for _k, (_name, _a, _b, _r) in enumerate(BODY_CAPSULES):
 
 
 class KinectSensor(LeafSystem):
-    """A Kinect v2 body tracker (LeafSystem, 30 Hz).
+    """A Kinect v2 body tracker and the PC it is plugged into (LeafSystem,
+    30 Hz on its own clock).
 
     Inputs: skeleton (the true Skeleton), body (the operator's Capsules),
     robot_geometry (the robot's Capsules), and, for a slave, trigger (1):
-    the time of the master's latest trigger.
+    the time of the master PC's latest request.
     Outputs: body_frame (BodyFrame, in the camera frame, as delivered after
-    the latency), and, for the master, trigger (1).
+    the latency; a slave's is the frame it had delivered when the master's
+    request came), and, for the master, trigger (1).
 
-    A master samples on its own 30 Hz clock; a slave samples when the
-    master's trigger reaches it, trigger_delay later. Noise and drops are
-    drawn from (seed, sensor index, frame number), so a run repeats
-    exactly for a seed.
+    A master samples on its own clock; so does a free-running slave, which
+    answers the master's request with its newest frame (0-33 ms old on
+    top of the latency). A triggered slave samples when the master's
+    trigger reaches it, trigger_delay later (`master_clock` needed). Noise
+    and drops are drawn from (seed, sensor index, frame number), so a run
+    repeats exactly for a seed.
     """
 
-    def __init__(self, config, index, seed=0, master=True, faults=()):
+    def __init__(self, config, index, seed=0, master=True, faults=(),
+                 master_clock=None):
         super().__init__()
         self._faults = SensorFaults(faults, config.name, KINECT_PERIOD)
         self._config = config
@@ -115,14 +199,27 @@ class KinectSensor(LeafSystem):
         self._master = master
         self.X_WC = config.pose()
         self._X_CW = self.X_WC.inverse()
+        self._R_CW = self._X_CW.rotation().matrix()
         self._eye = self.X_WC.translation()
-        self._sigma = _noise_scale(config)
         self._tan_h = math.tan(math.radians(config.horizontal_fov_deg) / 2)
         self._tan_v = math.tan(math.radians(config.vertical_fov_deg) / 2)
         if config.latency_frames < 0:
             raise ValueError(f"{config.name}: latency_frames must be >= 0")
-        if not master and config.trigger_delay < 0:
-            raise ValueError(f"{config.name}: trigger_delay must be >= 0")
+        if config.sync not in SYNC_MODES:
+            raise ValueError(f"{config.name}: sync must be one of "
+                             f"{SYNC_MODES}, not {config.sync!r}")
+        self._triggered = not master and config.sync == "triggered"
+        if self._triggered:
+            if master_clock is None:
+                raise ValueError(f"{config.name}: a triggered slave needs "
+                                 "the master's clock")
+            if config.trigger_delay < 0:
+                raise ValueError(f"{config.name}: trigger_delay must be >= 0")
+            self.clock = FrameClock(master_clock.period,
+                                    master_clock.phase + config.trigger_delay)
+        else:
+            self.clock = FrameClock.of(config, index, seed)
+        self._errors = TrackerErrors(config, seed, index, self.clock.period)
         self._skeleton = self.DeclareAbstractInputPort(
             "skeleton", AbstractValue.Make(
                 Skeleton(np.zeros((NUM_KINECT_JOINTS, 3)))))
@@ -133,50 +230,64 @@ class KinectSensor(LeafSystem):
         empty = BodyFrame.empty(config.name)
         # State: the latest samples, oldest first (the latency_frames not
         # yet delivered, and as many more as a latency-spike fault may
-        # hold back), then the delivered frame.
+        # hold back), then the frame delivered before the newest one, and
+        # the newest delivered frame.
         history = config.latency_frames + self._faults.extra_frames
         self._frames = self.DeclareAbstractState(AbstractValue.Make(
-            (empty,) * (history + 1)))
-        self.DeclareAbstractOutputPort(
-            "body_frame", lambda: AbstractValue.Make(empty),
-            self._CalcDelivered,
-            prerequisites_of_calc={self.abstract_state_ticket(self._frames)})
+            (empty,) * (history + 2)))
+        self._memory = self.DeclareAbstractState(AbstractValue.Make(
+            TrackerMemory.initial()))
+        frames_ticket = {self.abstract_state_ticket(self._frames)}
         if master:
             self.DeclareVectorOutputPort(
                 "trigger", 1, self._CalcTrigger,
                 prerequisites_of_calc={self.time_ticket()})
-            offset = 0.0
         else:
             self._trigger = self.DeclareVectorInputPort("trigger", 1)
-            offset = config.trigger_delay
+        if master or self._triggered:
+            self.DeclareAbstractOutputPort(
+                "body_frame", lambda: AbstractValue.Make(empty),
+                self._CalcDelivered, prerequisites_of_calc=frames_ticket)
+        else:
+            self.DeclareAbstractOutputPort(
+                "body_frame", lambda: AbstractValue.Make(empty),
+                self._CalcHandedOver, prerequisites_of_calc=frames_ticket |
+                {self._trigger.ticket()})
         self.DeclarePeriodicUnrestrictedUpdateEvent(
-            period_sec=KINECT_PERIOD, offset_sec=offset, update=self._Update)
+            period_sec=self.clock.period, offset_sec=self.clock.phase,
+            update=self._Update)
 
     @property
     def config(self):
         return self._config
 
-    @staticmethod
-    def trigger_time(time):
-        """The master's latest trigger at `time`: its 30 Hz tick."""
-        return math.floor(time / KINECT_PERIOD + 1e-9) * KINECT_PERIOD
-
     def _CalcTrigger(self, context, output):
-        output.SetAtIndex(0, self.trigger_time(context.get_time()))
+        output.SetAtIndex(0, self.clock.tick(context.get_time()))
 
     def _CalcDelivered(self, context, output):
         output.set_value(context.get_abstract_state(self._frames)
                          .get_value()[-1])
 
+    def _CalcHandedOver(self, context, output):
+        """The frame the slave had delivered when the request came (the
+        newest one, unless it was delivered after the request)."""
+        frames = context.get_abstract_state(self._frames).get_value()
+        request = self._trigger.Eval(context)[0]
+        newest = self.clock.tick(context.get_time())
+        answered = request + self._config.trigger_delay
+        frame = frames[-1] if newest <= answered + 1e-9 else frames[-2]
+        output.set_value(dataclasses.replace(frame, trigger_time=request))
+
     def _Update(self, context, state):
         t = context.get_time()
-        trigger = t if self._master else self._trigger.Eval(context)[0]
-        frame_number = int(round(trigger / KINECT_PERIOD))
+        trigger = self._trigger.Eval(context)[0] if self._triggered else t
+        frame_number = max(self.clock.frame_number(t), 0)
         rng = np.random.default_rng([self._seed, 300, self._index,
                                      frame_number])
         frames = context.get_abstract_state(self._frames).get_value()
-        history = frames[:-1]
+        history = frames[:-2]
         newest = history[-1] if history else frames[-1]
+        memory = context.get_abstract_state(self._memory).get_value()
         faults = self._faults
         lost = rng.uniform() < self._config.drop_probability
         if lost or faults.silent(t):
@@ -189,17 +300,19 @@ class KinectSensor(LeafSystem):
                 newest, sample_time=t + faults.sample_time_offset(t),
                 trigger_time=trigger)
         else:
-            sampled = self.measure(
+            sampled, memory = self.measure(
                 self._skeleton.Eval(context).positions,
                 self._body.Eval(context), self._robot.Eval(context), rng, t,
-                trigger)
+                trigger, memory)
+            state.get_mutable_abstract_state(self._memory).set_value(memory)
         # The pipeline moves one frame: the sample latency_frames old (more
         # during a latency spike) is delivered.
         samples = history + (sampled,)
         delivered = samples[-1 - self._config.latency_frames -
                             faults.lag_frames(t)]
         state.get_mutable_abstract_state(self._frames).set_value(
-            samples[1:] + (delivered,) if history else (delivered,))
+            samples[1:] + (frames[-1], delivered) if history
+            else (frames[-1], delivered))
 
     def tracking_states(self, p_C, p_W, body, robot):
         """TrackingState of each joint: NotTracked outside the field of view
@@ -222,10 +335,31 @@ class KinectSensor(LeafSystem):
                                           TrackingState.Tracked),
                         TrackingState.NotTracked).astype(np.int8)
 
-    def measure(self, p_W, body, robot, rng, time, trigger):
-        """One frame of the true joints p_W (25, 3), with noise from rng."""
+    def observe_marker(self, p_W, robot, rng, sigma, samples):
+        """A calibration marker at p_W (3,) located in the depth image,
+        averaged over `samples` frames of noise `sigma` per axis at
+        noise_reference_depth (growing with depth like the joints'); None
+        when it is out of view or a robot capsule it is not on hides it."""
+        p_C = self._X_CW.multiply(p_W)
+        depth = p_C[2]
+        if not (self._config.min_range <= depth <= self._config.max_range
+                and abs(p_C[0]) <= self._tan_h * depth
+                and abs(p_C[1]) <= self._tan_v * depth):
+            return None
+        on = point_capsule_distances(p_W[None], robot)[0] < 0.0
+        if sight_blocked(self._eye, p_W[None], robot, skip=on[None])[0]:
+            return None
+        scale = (depth / self._config.noise_reference_depth) ** \
+            self._config.noise_depth_exponent
+        return p_C + rng.standard_normal(3) * sigma * scale / \
+            np.sqrt(samples)
+
+    def measure(self, p_W, body, robot, rng, time, trigger, memory=None):
+        """One frame of the true joints p_W (25, 3), with the tracker's
+        errors drawn from rng; returns (BodyFrame, TrackerMemory)."""
         config = self._config
         faults = self._faults
+        memory = memory or TrackerMemory.initial()
         p_C = self._X_CW.multiply(p_W.T).T
         tracking = self.tracking_states(p_C, p_W, body, robot)
         if faults:
@@ -235,17 +369,13 @@ class KinectSensor(LeafSystem):
         if any(a <= time < b for a, b in config.blackouts) or \
                 faults.blind(time):
             tracking[:] = TrackingState.NotTracked
-        noise = rng.standard_normal((NUM_KINECT_JOINTS, 3))
-        sigma = np.where(tracking == TrackingState.Tracked, self._sigma,
-                         config.noise_inferred)
-        measured = p_C + noise * sigma[:, None]
+        positions, tracking, body_tracked, memory = self._errors.apply(
+            p_C, p_W, tracking, self._eye, self._R_CW, rng, time, memory)
         if faults:
-            measured = faults.corrupt(measured, time)
-        upper_tracked = np.count_nonzero(
-            tracking[:21] == TrackingState.Tracked)
-        body_tracked = upper_tracked >= config.min_tracked_joints
+            positions = faults.corrupt(positions, time)
         if not body_tracked:
-            tracking[:] = TrackingState.NotTracked
-        return BodyFrame(config.name, measured, tracking,
-                         time + faults.sample_time_offset(time), trigger,
-                         body_tracked)
+            tracking = np.full_like(tracking, TrackingState.NotTracked)
+        stamp = time + faults.sample_time_offset(time) + \
+            config.stamp_jitter * rng.standard_normal()
+        return BodyFrame(config.name, positions, tracking, stamp, trigger,
+                         body_tracked, memory.body_id), memory

@@ -88,9 +88,9 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
         cell.station.GetMyContextFromRoot(cell.diagram.CreateDefaultContext()))
     sensor = KinectSensor(scenario.kinects[0], 0, scenario.seed)
     frames = [KinectSensor(k, i, scenario.seed).measure(
-        truth, body, robot, np.random.default_rng(i), 0.0, 0.0)
+        truth, body, robot, np.random.default_rng(i), 0.0, 0.0)[0]
         for i, k in enumerate(scenario.kinects)]
-    rows.append(dict(name="Kinect step (noise, FOV, occlusion)",
+    rows.append(dict(name="Kinect step (errors, FOV, occlusion)",
                      budget_us=KINECT_PERIOD * 1e6, **dict(zip(
                          ("median_us", "p99_us"), _time_calls(
                              lambda i: sensor.measure(

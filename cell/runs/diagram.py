@@ -17,7 +17,12 @@ from cell.logs.replay import RecordedKinect, RecordedOperator
 from cell.logs.visualization import add_cell_visualization
 from cell.perception.fusion import SkeletonFusion
 from cell.perception.human_motion import HumanMotionEstimator
-from cell.perception.kinect import KINECT_PERIOD, KinectSensor
+from cell.perception.kinect import (
+    KINECT_PERIOD,
+    FrameClock,
+    KinectSensor,
+    slave_handover_delay,
+)
 from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
 from cell.robot.models import station_layout
 from cell.robot.ur3_station import (
@@ -58,11 +63,12 @@ def _add_perception(builder, scenario, layout, station):
         scenario.operator, layout, scenario.collaboration, scenario.seed,
         scenario.faults))
     kinects = []
+    clock = FrameClock.of(scenario.kinects[0], 0, scenario.seed)
     for i, config in enumerate(scenario.kinects):
         kinect = builder.AddNamedSystem(
             f"kinect_{config.name}",
             KinectSensor(config, i, scenario.seed, master=(i == 0),
-                         faults=scenario.faults))
+                         faults=scenario.faults, master_clock=clock))
         builder.Connect(operator.GetOutputPort("skeleton"),
                         kinect.GetInputPort("skeleton"))
         builder.Connect(operator.GetOutputPort("body"),
@@ -152,11 +158,15 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
                                             station)
     else:
         operator, kinects = _add_playback(builder, scenario, recording)
-    # Fusion runs once the slave's frame has reached the master PC.
-    fusion_offset = scenario.kinects[1].trigger_delay + \
+    # Fusion runs on the master's frame clock, once the slave's frame has
+    # reached the master PC.
+    clock = FrameClock.of(scenario.kinects[0], 0, scenario.seed)
+    fusion_delay = scenario.kinects[1].trigger_delay + \
         scenario.fusion.processing_delay
+    fusion_offset = clock.phase + fusion_delay
     fusion = builder.AddNamedSystem("fusion", SkeletonFusion(
-        scenario.fusion, sensor_extrinsics(scenario), offset=fusion_offset))
+        scenario.fusion, sensor_extrinsics(scenario), offset=fusion_offset,
+        period=clock.period))
     for i, kinect in enumerate(kinects):
         builder.Connect(kinect.GetOutputPort("body_frame"),
                         fusion.get_input_port(i))
@@ -164,7 +174,7 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
     # The human-motion filter runs just after each fusion step.
     human = builder.AddNamedSystem("human_motion", HumanMotionEstimator(
         scenario.safety.kalman_acceleration_noise,
-        offset=fusion_offset + 0.0005))
+        offset=fusion_offset + 0.0005, period=clock.period))
     builder.Connect(fusion.GetOutputPort("fused"),
                     human.GetInputPort("fused"))
     sensor_latency = min(k.latency_frames for k in scenario.kinects) * \
@@ -229,8 +239,8 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
 
     if log is not None:
         recorder = builder.AddNamedSystem("recorder", McapRecorder(
-            log, sequencer.plan, fusion_offset,
-            scenario.kinects[1].trigger_delay, scenario.safety.mode,
+            log, sequencer.plan, clock, fusion_delay,
+            slave_handover_delay(scenario.kinects[1]), scenario.safety.mode,
             [c.name for c in controller.kinematics.capsules]))
         sources = {
             "skeleton": operator.GetOutputPort("skeleton"),

@@ -23,7 +23,8 @@ from cell.human.operator import (
     OperatorConfig,
 )
 from cell.perception.fusion import FusionConfig
-from cell.perception.kinect import KinectConfig
+from cell.perception.kinect import KINECT_PERIOD, SYNC_MODES, KinectConfig
+from cell.perception.kinect_errors import GUESSES
 from cell.robot.models import DEFAULT_DIRECTIVES
 from cell.robot.ur3_station import RobotConfig
 from cell.task.sequencer import TaskConfig
@@ -105,6 +106,11 @@ _RANGES = {
     "kinects[*].horizontal_fov_deg": (0.0, 180.0),
     "kinects[*].vertical_fov_deg": (0.0, 180.0),
     "kinects[*].max_range": _POSITIVE,
+    "kinects[*].noise_reference_depth": _POSITIVE,
+    "kinects[*].confusion_duration": _POSITIVE,
+    "kinects[*].reacquire_time": _POSITIVE,
+    # A crystal clock is off by ppm, not percent.
+    "kinects[*].clock_drift_ppm": (-10000.0, 10000.0),
     "fusion.max_age": _POSITIVE,
     "fusion.weight_tracked": _POSITIVE,
     "fusion.outlier_gate": _POSITIVE,
@@ -127,6 +133,8 @@ _AT_MOST = {
     "kinects[*].latency_frames": 30,            # 1 s of frames
     "kinects[*].min_tracked_joints": 21,        # the upper body's joints
     "fusion.iterations": 100,
+    "kinects[*].noise_depth_exponent": 4.0,
+    "kinects[*].jitter_correlation_time": 10.0,
     "operator.random_intrusions.rate_per_minute": 120.0,
     "task.stock": 10000,
 }
@@ -137,6 +145,12 @@ _NON_NEGATIVE = (
     "operator.target_jitter", "kinects[*].min_range",
     "kinects[*].noise_torso", "kinects[*].noise_limbs",
     "kinects[*].noise_hands", "kinects[*].noise_inferred",
+    "kinects[*].stamp_jitter", "kinects[*].noise_depth_exponent",
+    "kinects[*].jitter_correlation_time", "kinects[*].bias_torso",
+    "kinects[*].bias_limbs", "kinects[*].bias_hands",
+    "kinects[*].bias_view_gain", "kinects[*].inferred_guesses[*]",
+    "kinects[*].confusion_rate", "kinects[*].reacquire_rate",
+    "fusion.alignment_speed_sigma", "fusion.unseen_speed",
     "kinects[*].latency_frames", "kinects[*].trigger_delay",
     "kinects[*].min_tracked_joints", "fusion.weight_inferred",
     "fusion.min_view_weight", "fusion.bone_weight", "fusion.iterations",
@@ -150,6 +164,8 @@ _NON_NEGATIVE = (
 _BELOW_ONE = ("operator.stature_jitter", "operator.duration_jitter",
               "operator.hand_speed_jitter", "fusion.min_view_weight",
               "fusion.disagreement_smoothing")
+# Fractions in (0, 1].
+_FRACTIONS = ("fusion.velocity_smoothing",)
 
 
 def _numbers(value, where):
@@ -188,6 +204,8 @@ def _check_physical_sense(scenario, fail):
             fail(field, f"must be zero or positive, not {value:g}")
         if pattern in _BELOW_ONE and not value < 1:
             fail(field, f"must be below 1, not {value:g}")
+        if pattern in _FRACTIONS and not 0 < value <= 1:
+            fail(field, f"must be in (0, 1], not {value:g}")
     for i, kinect in enumerate(scenario.kinects):
         if not kinect.min_range < kinect.max_range:
             fail(f"kinects[{i}].min_range", "must be below max_range")
@@ -218,6 +236,21 @@ def validate(scenario, path="<scenario>"):
                 fail(f"kinects[{i}].{field}", "needs 3 numbers")
         if not 0 <= kinect.drop_probability < 1:
             fail(f"kinects[{i}].drop_probability", "must be in [0, 1)")
+        where = f"kinects[{i}]"
+        if kinect.sync not in SYNC_MODES:
+            fail(f"{where}.sync", f"must be one of {SYNC_MODES}, not "
+                 f"{kinect.sync!r}")
+        if i == 0 and kinect.sync != "free_running":
+            fail(f"{where}.sync", "the master runs on its own clock "
+                 "(free_running); only the slave can be triggered")
+        if not kinect.phase < KINECT_PERIOD:
+            fail(f"{where}.phase", f"must be below one frame period "
+                 f"({KINECT_PERIOD:.4f} s), or negative to draw it from "
+                 "the seed")
+        if len(kinect.inferred_guesses) != len(GUESSES) or \
+                not sum(kinect.inferred_guesses) > 0:
+            fail(f"{where}.inferred_guesses", f"needs {len(GUESSES)} "
+                 f"weights {GUESSES}, not all zero")
     durations = dataclasses.asdict(scenario.operator.durations)
     for name, value in durations.items():
         if not value > 0:

@@ -1,0 +1,209 @@
+"""How a Kinect v2's body tracker errs, beyond white noise: per-joint
+systematic offsets that grow when the body is seen from the side, random
+noise that grows with depth and is correlated from frame to frame, the
+SDK's guesses for hidden joints, left/right confusions, and losing the
+body and finding it again under a new tracking id.
+
+Each default is in KinectConfig, with its source; the draws come from the
+sensor's seeded generators, so a run repeats exactly for a seed.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+
+from cell.core.skeleton import (
+    BONES,
+    NUM_KINECT_JOINTS,
+    ImmutableValue,
+    JointType,
+    TrackingState,
+)
+
+J = JointType
+# Joint groups: the SDK is steadiest on the torso and noisiest on the
+# extremities (Wang et al. 2015; Otte et al. 2016).
+HANDS = (J.WristLeft, J.HandLeft, J.HandTipLeft, J.ThumbLeft, J.WristRight,
+         J.HandRight, J.HandTipRight, J.ThumbRight)
+LIMBS = (J.ElbowLeft, J.ElbowRight, J.KneeLeft, J.KneeRight, J.AnkleLeft,
+         J.AnkleRight, J.FootLeft, J.FootRight)
+# Each joint's left/right counterpart (itself on the spine).
+MIRROR = np.arange(NUM_KINECT_JOINTS)
+for _joint in JointType:
+    if _joint.name.endswith("Left"):
+        _other = J[_joint.name[:-4] + "Right"]
+        MIRROR[int(_joint)], MIRROR[int(_other)] = int(_other), int(_joint)
+# Each joint's parent in the SDK's bone tree (the spine base is its own).
+PARENT = np.arange(NUM_KINECT_JOINTS)
+for _parent, _child in BONES:
+    PARENT[int(_child)] = int(_parent)
+# The joints, parents before children (BONES runs down the tree).
+_TREE_ORDER = [int(child) for _, child in BONES]
+# Joints whose hidden position the SDK may hold, snap or mirror (the
+# limbs'; a hidden torso joint is guessed from the body's shape).
+_GUESSABLE = np.zeros(NUM_KINECT_JOINTS, dtype=bool)
+_GUESSABLE[[int(j) for j in HANDS + LIMBS]] = True
+# The SDK's guesses for a hidden joint, in KinectConfig.inferred_guesses.
+GUESSES = ("near", "hold", "snap", "mirror")
+
+
+def group_values(torso, limbs, hands):
+    """A (25,) array of one value per joint group."""
+    values = np.full(NUM_KINECT_JOINTS, float(torso))
+    values[[int(j) for j in LIMBS]] = limbs
+    values[[int(j) for j in HANDS]] = hands
+    return values
+
+
+def body_axes(p_W):
+    """The body's frame in W from its true joints: columns forward (where
+    the chest faces), left and up."""
+    left = p_W[J.ShoulderLeft] - p_W[J.ShoulderRight]
+    up = p_W[J.SpineShoulder] - p_W[J.SpineBase]
+    forward = np.cross(left, up)
+    forward /= max(np.linalg.norm(forward), 1e-9)
+    up = up / max(np.linalg.norm(up), 1e-9)
+    left = np.cross(up, forward)
+    return np.column_stack([forward, left, up])
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TrackerMemory(ImmutableValue):
+    """What a sensor's tracker carries from frame to frame.
+
+    jitter (25, 3): the unit-variance correlated noise of the last frame;
+    reported (25, 3): the positions last reported, before any left/right
+    swap (camera frame; NaN before the first frame);
+    tracking (25,): the last tracking states; guess (25,): the index into
+    GUESSES of each hidden joint's guess; confused_until and lost_until:
+    when a left/right confusion and a lost body end [s]; body_id: the
+    tracking id of the body (a new one after each loss).
+    """
+
+    jitter: np.ndarray
+    reported: np.ndarray
+    tracking: np.ndarray
+    guess: np.ndarray
+    confused_until: float = -math.inf
+    lost_until: float = -math.inf
+    body_id: int = 1
+
+    @staticmethod
+    def initial():
+        return TrackerMemory(np.zeros((NUM_KINECT_JOINTS, 3)),
+                             np.full((NUM_KINECT_JOINTS, 3), np.nan),
+                             np.zeros(NUM_KINECT_JOINTS, dtype=np.int8),
+                             np.zeros(NUM_KINECT_JOINTS, dtype=np.int8))
+
+
+class TrackerErrors:
+    """One sensor's error model (built from its KinectConfig)."""
+
+    def __init__(self, config, seed, index, period):
+        self._config = config
+        self._period = period
+        self._sigma = group_values(config.noise_torso, config.noise_limbs,
+                                   config.noise_hands)
+        # Each joint's systematic offset in the body frame, drawn once per
+        # sensor: the body model's joint centres are not the anatomical
+        # ones, and each sensor sees a different side of the body.
+        bias = group_values(config.bias_torso, config.bias_limbs,
+                            config.bias_hands)
+        self._bias_B = np.random.default_rng([seed, 310, index]) \
+            .standard_normal((NUM_KINECT_JOINTS, 3)) * bias[:, None]
+        tau = config.jitter_correlation_time
+        self._keep = math.exp(-period / tau) if tau > 0 else 0.0
+        weights = np.array(config.inferred_guesses, dtype=float)
+        self._guess_cdf = np.cumsum(weights / weights.sum())
+
+    def offsets(self, p_W, eye, R_CW):
+        """Each joint's systematic offset in the camera frame (25, 3): the
+        per-joint body-frame offsets, grown by bias_view_gain from a
+        frontal view to a view from the side or the back."""
+        axes = body_axes(p_W)
+        to_eye = eye - p_W[J.SpineShoulder]
+        facing = float(axes[:, 0] @ to_eye) / max(np.linalg.norm(to_eye),
+                                                  1e-9)
+        scale = 1.0 + self._config.bias_view_gain * (1.0 - max(facing, 0.0))
+        return (self._bias_B @ axes.T @ R_CW.T) * scale, facing
+
+    def noise_scale(self, depth):
+        """Per-joint standard deviation at each joint's depth [m]."""
+        config = self._config
+        factor = np.clip(np.maximum(depth, 0.1) / config.noise_reference_depth,
+                         0.5, 4.0) ** config.noise_depth_exponent
+        return self._sigma * factor
+
+    def apply(self, p_C, p_W, tracking, eye, R_CW, rng, time, memory):
+        """The reported positions and tracking states of one frame and the
+        new TrackerMemory: p_C (25, 3) the true joints in the camera frame,
+        tracking the visibility states (NotTracked outside the view,
+        Inferred when hidden). Returns (positions, tracking, tracked body,
+        memory)."""
+        config = self._config
+        offsets, facing = self.offsets(p_W, eye, R_CW)
+        truth = p_C + offsets
+        # Correlated jitter: an AR(1) of unit variance, scaled by depth.
+        jitter = self._keep * memory.jitter + math.sqrt(
+            1.0 - self._keep ** 2) * rng.standard_normal((NUM_KINECT_JOINTS,
+                                                          3))
+        measured = truth + jitter * self.noise_scale(p_C[:, 2])[:, None]
+        # Hidden joints: the SDK's guesses, one per hiding episode.
+        hidden = tracking == TrackingState.Inferred
+        starts = hidden & (memory.tracking != TrackingState.Inferred)
+        guess = np.where(starts, np.searchsorted(
+            self._guess_cdf, rng.uniform(size=NUM_KINECT_JOINTS)),
+            memory.guess).astype(np.int8)
+        guess[~_GUESSABLE] = 0
+        near = truth + rng.standard_normal((NUM_KINECT_JOINTS, 3)) * \
+            config.noise_inferred
+        # Held where it was last reported (near the truth before the
+        # first report).
+        held = np.where(np.isnan(memory.reported), near, memory.reported)
+        mirrored = self._mirrored(measured, p_W, R_CW)
+        guessed = np.choose(guess[:, None], [near, held, measured, mirrored])
+        positions = np.where(hidden[:, None], guessed, measured)
+        # Snapped onto the parent as reported (itself perhaps a guess).
+        snap = hidden & (guess == GUESSES.index("snap"))
+        for joint in _TREE_ORDER:
+            if snap[joint]:
+                positions[joint] = positions[PARENT[joint]]
+        # Joints outside the view: the last reported position, held.
+        outside = tracking == TrackingState.NotTracked
+        positions[outside] = held[outside]
+        reported = positions
+        confused_until, lost_until, body_id = (
+            memory.confused_until, memory.lost_until, memory.body_id)
+        # A body seen from the side or the back: now and then its left and
+        # right are swapped (the tracker assumes a person facing it).
+        side = 1.0 - max(facing, 0.0) ** 2
+        if time >= confused_until and rng.uniform() < \
+                config.confusion_rate * side * self._period:
+            confused_until = time + config.confusion_duration
+        memory_tracking = tracking
+        if time < confused_until:
+            positions = positions[MIRROR]
+            tracking = tracking[MIRROR]
+        # Now and then the body is lost and found again with a new id.
+        if time >= lost_until and rng.uniform() < \
+                config.reacquire_rate * self._period:
+            lost_until = time + config.reacquire_time
+            body_id += 1
+        upper_tracked = np.count_nonzero(
+            tracking[:21] == TrackingState.Tracked)
+        body_tracked = time >= lost_until and \
+            upper_tracked >= config.min_tracked_joints
+        memory = TrackerMemory(jitter, reported, memory_tracking, guess,
+                               confused_until, lost_until, body_id)
+        return positions, tracking, body_tracked, memory
+
+    @staticmethod
+    def _mirrored(measured, p_W, R_CW):
+        """Each joint as its counterpart reflected through the body's
+        sagittal plane (the SDK puts a hidden arm where the other is)."""
+        left_C = R_CW @ body_axes(p_W)[:, 1]
+        centre = measured[J.SpineMid]
+        other = measured[MIRROR]
+        distance = (other - centre) @ left_C
+        return other - 2.0 * distance[:, None] * left_C[None, :]
