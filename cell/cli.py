@@ -309,13 +309,19 @@ def command_graph(args):
 def command_calibrate(args):
     from pydrake.common.yaml import yaml_dump_typed
 
-    from cell.perception.calibration import calibrate, to_extrinsics_file
+    from cell.runs.calibration import calibrate, to_extrinsics_file
     scenario = _load(args.scenario, args)
-    results = calibrate(scenario, args.duration)
-    print(f"{'sensor':8s} {'samples':>8s} {'residual':>9s} "
-          f"{'vs true: position':>18s} {'angle':>8s}")
+    results, pairing = calibrate(scenario, args.duration)
+    print(f"skeleton pairing (slave in the master's frame): "
+          f"{pairing.samples} joint pairs, residual "
+          f"{pairing.residual_rms * 1000:.1f} mm; vs true "
+          f"{pairing.position_error * 1000:.1f} mm / "
+          f"{pairing.angle_error_deg:.2f} deg")
+    print(f"{'sensor':8s} {'placed by':15s} {'samples':>8s} "
+          f"{'residual':>9s} {'vs true: position':>18s} {'angle':>8s}")
     for r in results:
-        print(f"{r.name:8s} {r.samples:8d} {r.residual_rms * 1000:7.1f}mm "
+        print(f"{r.name:8s} {r.method:15s} {r.samples:8d} "
+              f"{r.residual_rms * 1000:7.1f}mm "
               f"{r.position_error * 1000:16.1f}mm {r.angle_error_deg:7.2f}d")
     Path(args.out).write_text(
         "# Kinect extrinsics X_WC estimated by `hrc-cell calibrate`.\n" +
@@ -556,9 +562,14 @@ def make_parser():
 
     p = commands.add_parser(
         "calibrate", help="estimate the Kinects' extrinsics",
-        description="Lets the operator work in front of the sensors, fits "
-                    "each camera's pose to the observed joints (Umeyama) "
-                    "and writes the extrinsics file the fusion reads.")
+        description="Calibrates as a lab would, without ground truth: the "
+                    "slave's pose relative to the master from both "
+                    "sensors' skeletons of the operator at work, and each "
+                    "sensor's pose in the robot base from a marker on the "
+                    "gripper moved to known poses (Umeyama fits). Prints "
+                    "the residuals and, since the simulator knows them, "
+                    "the errors against the true poses; writes the "
+                    "extrinsics file the fusion reads.")
     p.add_argument("scenario")
     p.add_argument("--out", default="extrinsics.yaml", metavar="FILE",
                    help="where to write the extrinsics (default: "

@@ -1,105 +1,93 @@
-"""Extrinsic calibration of the Kinects: each camera's pose in the world
-frame from corresponding 3-D points (Kabsch / Umeyama without scale),
-gathered while the operator moves in front of the sensors."""
-
-import dataclasses
+"""Extrinsic calibration of the Kinects without ground truth: rigid fits
+of corresponding 3-D points (Umeyama 1991 without scale), from what a lab
+has. The sensors' relative pose comes from their skeletons of the same
+person, paired in time; each sensor's pose in the robot base comes from a
+marker on the gripper, which the robot moves to known poses."""
 
 import numpy as np
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.systems.analysis import Simulator
+from pydrake.math import RigidTransform, RotationMatrix
 
-from cell.core.skeleton import Capsules, TrackingState, body_capsules
-from cell.human.operator import OperatorModel
-from cell.perception.kinect import KINECT_PERIOD, KinectSensor
-from cell.robot.models import station_layout
-from cell.robot.ur3_station import make_control_plant
-from cell.runs.scenario import ExtrinsicsFile, SensorExtrinsics
+from cell.core.skeleton import UPPER_BODY_INDICES, TrackingState
+from cell.perception.kinect_errors import group_values
+
+# The skeleton joints paired between the sensors: the upper body's, whose
+# systematic offsets are smallest on the torso (they are weighted by the
+# inverse of each group's variance).
+_PAIRED = UPPER_BODY_INDICES
 
 
-def estimate_pose(points_camera, points_world):
-    """X_WC minimizing sum |X_WC p_C - p_W|^2 over corresponding points
-    (n, 3) (Umeyama 1991 with unit scale); returns (X_WC, residual RMS)."""
+def estimate_pose(points_camera, points_world, weights=None):
+    """X_WC minimizing sum w |X_WC p_C - p_W|^2 over corresponding points
+    (n, 3) (Umeyama 1991 with unit scale); returns (X_WC, weighted
+    residual RMS)."""
     p_C = np.asarray(points_camera, dtype=float)
     p_W = np.asarray(points_world, dtype=float)
     if p_C.shape != p_W.shape or len(p_C) < 3:
         raise ValueError("need at least 3 corresponding points")
-    mean_C, mean_W = p_C.mean(axis=0), p_W.mean(axis=0)
-    covariance = (p_W - mean_W).T @ (p_C - mean_C)
+    w = np.ones(len(p_C)) if weights is None else np.asarray(weights, float)
+    w = w / w.sum()
+    mean_C, mean_W = w @ p_C, w @ p_W
+    covariance = (p_W - mean_W).T @ ((p_C - mean_C) * w[:, None])
     U, _, Vt = np.linalg.svd(covariance)
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
     R = U @ D @ Vt
     t = mean_W - R @ mean_C
     residual = p_C @ R.T + t - p_W
     return (RigidTransform(RotationMatrix(R), t),
-            float(np.sqrt(np.mean(np.sum(residual**2, axis=1)))))
+            float(np.sqrt(w @ np.sum(residual**2, axis=1))))
 
 
-@dataclasses.dataclass
-class CalibrationResult:
-    """One sensor's calibration, with its error against the simulated
-    sensor's true pose (known here, unknown on a real cell)."""
-
-    name: str
-    X_WC: object
-    residual_rms: float
-    samples: int
-    position_error: float
-    angle_error_deg: float
+def pose_error(X_estimated, X_true):
+    """(position error [m], angle error [deg]) between two poses."""
+    angle = RotationMatrix(X_true.rotation().inverse() @
+                           X_estimated.rotation()).ToAngleAxis().angle()
+    return (float(np.linalg.norm(X_estimated.translation() -
+                                 X_true.translation())),
+            float(np.degrees(angle)))
 
 
-def calibrate(scenario, duration=20.0):
-    """Calibrates every Kinect of a scenario.
+def paired_skeleton_points(frames_a, frames_b, config_a, config_b,
+                           period):
+    """Corresponding joints of two sensors' frames of the same person.
 
-    The operator does its work cycle for `duration` seconds; each sensor
-    measures it (noise, field of view, self-occlusion) and its Tracked
-    joints are paired with the world-frame joints of the reference. On a
-    real cell the reference is a tracked marker (e.g. held at the robot's
-    TCP); here it is the simulator's ground truth.
+    Each frame of b is paired with a's two frames around its sample time
+    (at most one period apart), a's joints interpolated to b's instant;
+    a joint counts when both sensors track it in all three frames.
+    Returns (points in a's camera frame, points in b's, weights), the
+    weights the inverse variance of the two sensors' joint errors.
     """
-    control_plant = make_control_plant(
-        scenario.resolve(scenario.model_directives))
-    layout = station_layout(control_plant)
-    operator = OperatorModel(scenario.operator, layout, "responsive",
-                             scenario.seed)
-    simulator = Simulator(operator)
-    context = simulator.get_mutable_context()
-    operator.GetInputPort("robot_in_zone").FixValue(context, [0.0])
-    sensors = [KinectSensor(config, i, scenario.seed, master=(i == 0))
-               for i, config in enumerate(scenario.kinects)]
-    pairs = [([], []) for _ in sensors]
-    no_robot = Capsules.none()
-    for k in range(int(duration / KINECT_PERIOD)):
-        t = k * KINECT_PERIOD
-        simulator.AdvanceTo(t)
-        truth = operator.GetOutputPort("skeleton").Eval(context).positions
-        body = body_capsules(truth)
-        for i, sensor in enumerate(sensors):
-            rng = np.random.default_rng([scenario.seed, 400, i, k])
-            frame = sensor.measure(truth, body, no_robot, rng, t, t)
-            tracked = frame.tracking == TrackingState.Tracked
-            pairs[i][0].append(frame.positions[tracked])
-            pairs[i][1].append(truth[tracked])
-    results = []
-    for sensor, (camera, world) in zip(sensors, pairs):
-        camera, world = np.vstack(camera), np.vstack(world)
-        X_WC, residual = estimate_pose(camera, world)
-        true = sensor.X_WC
-        angle = RotationMatrix(true.rotation().inverse() @ X_WC.rotation()
-                               ).ToAngleAxis().angle()
-        results.append(CalibrationResult(
-            sensor.config.name, X_WC, residual, len(camera),
-            float(np.linalg.norm(X_WC.translation() - true.translation())),
-            float(np.degrees(angle))))
-    return results
-
-
-def to_extrinsics_file(results):
-    """The ExtrinsicsFile (what the fusion reads) of calibration results."""
-    return ExtrinsicsFile(sensors=[
-        SensorExtrinsics(
-            name=r.name,
-            translation=r.X_WC.translation().tolist(),
-            rpy_deg=np.degrees(RollPitchYaw(r.X_WC.rotation()).vector())
-            .tolist(),
-            residual_rms=r.residual_rms, samples=r.samples)
-        for r in results])
+    stamps = np.array([f.sample_time for f in frames_a])
+    sigma = np.hypot(
+        group_values(config_a.noise_torso, config_a.noise_limbs,
+                     config_a.noise_hands),
+        group_values(config_b.noise_torso, config_b.noise_limbs,
+                     config_b.noise_hands))
+    bias = np.hypot(
+        group_values(config_a.bias_torso, config_a.bias_limbs,
+                     config_a.bias_hands),
+        group_values(config_b.bias_torso, config_b.bias_limbs,
+                     config_b.bias_hands))
+    weight = 1.0 / (np.square(sigma) + np.square(bias))
+    points_a, points_b, weights = [], [], []
+    tracked = TrackingState.Tracked
+    for frame in frames_b:
+        k = int(np.searchsorted(stamps, frame.sample_time))
+        if not 0 < k < len(stamps) or stamps[k] - stamps[k - 1] > \
+                1.5 * period:
+            continue
+        before, after = frames_a[k - 1], frames_a[k]
+        s = (frame.sample_time - before.sample_time) / (
+            after.sample_time - before.sample_time)
+        both = ((frame.tracking == tracked) & (before.tracking == tracked) &
+                (after.tracking == tracked))
+        joints = _PAIRED[both[_PAIRED]]
+        if len(joints) == 0:
+            continue
+        points_a.append((1 - s) * before.positions[joints] +
+                        s * after.positions[joints])
+        points_b.append(frame.positions[joints])
+        weights.append(weight[joints])
+    if not points_a:
+        raise ValueError("the sensors never tracked the same joints at "
+                         "the same time")
+    return np.vstack(points_a), np.vstack(points_b), np.concatenate(weights)
