@@ -81,6 +81,27 @@ class TestRunArtifacts(unittest.TestCase):
         self.assertEqual(len(frame["positions"]), 25)
         self.assertTrue(set(frame["tracking"]) <= {0, 1, 2})
 
+    def test_frame_ages_at_the_fusion_match_the_body_frames(self):
+        # Each fused message's ages are its time minus the sample time of
+        # the frame each sensor had handed over at that fusion tick (the
+        # body channels, logged at the tick).
+        delay = self.scenario.kinects[1].trigger_delay + \
+            self.scenario.fusion.processing_delay
+        checked = 0
+        for i, role in enumerate(("master", "slave")):
+            frames = self.messages[f"/kinect/{role}/body"]
+            times = np.array([t for t, _ in frames])
+            for t, message in self.messages["/fusion/skeleton"]:
+                k = int(np.argmin(np.abs(times - (t - delay))))
+                frame = frames[k][1]
+                if abs(times[k] - (t - delay)) > 1e-6 or \
+                        frame["sample_time"] is None:
+                    continue
+                self.assertAlmostEqual(message["ages"][i],
+                                       t - frame["sample_time"], places=6)
+                checked += 1
+        self.assertGreater(checked, SECONDS * 30)
+
     def test_html_replay_renders_in_headless_chromium(self):
         browser = shutil.which("chromium") or shutil.which("chromium-browser")
         if not browser:
