@@ -1,0 +1,262 @@
+"""A study: many randomized trials of a scenario. The study file names the
+base scenario, the number of trials, a seed, distributions over any
+scenario fields, an optional grid, and how long each trial runs. A trial
+is a pure function of (study, trial number): its grid cell, its draws and
+its scenario seed all come from them, so it gives the same result on any
+engine and any number of workers."""
+
+import dataclasses
+import hashlib
+import itertools
+import math
+from pathlib import Path
+import time
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+
+from cell.core.errors import CellInputError
+from cell.runs.scenario import (
+    Scenario,
+    apply_override,
+    dump_scenario,
+    load_scenario,
+    validate,
+)
+from cell.runs.simulation import simulate
+
+DISTRIBUTIONS = ("normal", "uniform", "choice")
+# What every trial reports, beside its number, seed and drawn values.
+METRICS = {
+    "cycles_completed": "int64", "mean_cycle_time": "float64",
+    "min_clearance": "float64", "min_separation": "float64",
+    "contacts_while_moving": "int64", "ssm_violations": "int64",
+    "protective_stops": "int64", "protective_stop_time": "float64",
+    "fail_closed_time": "float64", "max_path_deviation": "float64",
+    "wall_time": "float64", "error": "string",
+}
+
+
+@dataclasses.dataclass
+class Distribution:
+    """One randomized scenario field (an entry of `randomize:`)."""
+
+    # The dotted scenario field, e.g. operator.stature.
+    field: str = ""
+    distribution: str = "uniform"
+    # normal: mean and std; uniform: low and high; normal within bounds:
+    # redrawn until it falls in [low, high] (both needed).
+    mean: float = 0.0
+    std: float = 0.0
+    low: float = -math.inf
+    high: float = math.inf
+    # choice: the values as YAML text, drawn with equal probability.
+    values: list[str] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
+class GridAxis:
+    """One grid axis (an entry of `grid:`): a field and its values (YAML
+    text); every trial runs in one cell of the grid, in turn."""
+
+    field: str = ""
+    values: list[str] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
+class Study:
+    """A study file."""
+
+    # The base scenario, relative to the study file.
+    scenario: str = ""
+    trials: int = 100
+    seed: int = 0
+    # Each trial runs this many cycles; duration > 0 [s] ends it after
+    # that much simulated time even if they are not done (SSM trials that
+    # crawl, short test studies).
+    cycles: int = 1
+    duration: float = 0.0
+    randomize: list[Distribution] = dataclasses.field(default_factory=list)
+    grid: list[GridAxis] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
+class LoadedStudy:
+    """A study with its base scenario's text (what a worker needs; no file
+    is read on the worker) and a fingerprint of both."""
+
+    study: Study
+    scenario_yaml: str
+    scenario_source: str
+    fingerprint: str
+    path: str
+
+    def cells(self):
+        """The grid's cells: tuples of (field, value text)."""
+        axes = [[(axis.field, v) for v in axis.values]
+                for axis in self.study.grid]
+        return list(itertools.product(*axes)) or [()]
+
+    def columns(self):
+        """The drawn and grid columns, in file order."""
+        return [d.field for d in self.study.randomize] + \
+            [axis.field for axis in self.study.grid]
+
+
+def _check_study(study, path):
+    def fail(field, problem):
+        raise CellInputError(path, f"{field}: {problem}")
+    if not study.scenario:
+        fail("scenario", "names no base scenario")
+    if study.trials < 1:
+        fail("trials", "must be at least 1")
+    if study.cycles < 1:
+        fail("cycles", "must be at least 1")
+    if not study.duration >= 0:
+        fail("duration", "must be zero (run the cycles) or positive")
+    seen = set()
+    entries = [(f"randomize[{i}]", d) for i, d in enumerate(study.randomize)]
+    entries += [(f"grid[{i}]", g) for i, g in enumerate(study.grid)]
+    for where, entry in entries:
+        if not entry.field:
+            fail(f"{where}.field", "is empty")
+        if entry.field in seen:
+            fail(f"{where}.field", f"{entry.field} is randomized twice")
+        seen.add(entry.field)
+    for i, d in enumerate(study.randomize):
+        where = f"randomize[{i}]"
+        if d.distribution not in DISTRIBUTIONS:
+            fail(f"{where}.distribution", f"must be one of {DISTRIBUTIONS}"
+                 f", not {d.distribution!r}")
+        if d.distribution == "uniform" and not (
+                math.isfinite(d.low) and math.isfinite(d.high) and
+                d.low < d.high):
+            fail(where, "a uniform distribution needs finite low < high")
+        if d.distribution == "normal" and not (
+                math.isfinite(d.mean) and d.std > 0 and d.low < d.high and
+                d.low <= d.mean <= d.high):
+            fail(where, "a normal distribution needs a finite mean, std > 0"
+                 " and low <= mean <= high")
+        if d.distribution == "choice" and not d.values:
+            fail(f"{where}.values", "a choice needs values")
+    for i, axis in enumerate(study.grid):
+        if not axis.values:
+            fail(f"grid[{i}].values", "a grid axis needs values")
+
+
+def load_study(path):
+    """Loads and checks a study file and its base scenario; raises
+    CellInputError naming the file and the field."""
+    path = Path(path)
+    if not path.is_file():
+        raise CellInputError(path, "study file not found")
+    try:
+        study = yaml_load_typed(schema=Study, filename=str(path),
+                                defaults=Study())
+    except Exception as e:  # yaml_load_typed raises several types.
+        raise CellInputError(path, f"cannot load the study: {e}") from None
+    _check_study(study, path)
+    scenario_path = (path.parent / study.scenario).resolve()
+    scenario = load_scenario(scenario_path)
+    text = dump_scenario(scenario)
+    loaded = LoadedStudy(study, text, str(scenario_path), "", str(path))
+    # Every field and value must apply to the scenario: checked here,
+    # once, with the value the study would draw first.
+    for field, value in _first_values(loaded):
+        try:
+            apply_override(scenario, f"{field}={value}", path)
+        except CellInputError as e:
+            raise CellInputError(path, f"{field}: {e.problem}") from None
+    digest = hashlib.sha256(path.read_bytes() + text.encode()).hexdigest()
+    return dataclasses.replace(loaded, fingerprint=digest)
+
+
+def _first_values(loaded):
+    for d in loaded.study.randomize:
+        if d.distribution == "choice":
+            yield d.field, d.values[0]
+        elif d.distribution == "uniform":
+            yield d.field, repr((d.low + d.high) / 2)
+        else:
+            yield d.field, repr(d.mean)
+    for field, value in loaded.cells()[0]:
+        yield field, value
+
+
+def _draw(distribution, rng):
+    """One value of a distribution: a float, or the YAML text of a
+    choice."""
+    d = distribution
+    if d.distribution == "choice":
+        return d.values[int(rng.integers(len(d.values)))]
+    if d.distribution == "uniform":
+        return float(rng.uniform(d.low, d.high))
+    for _ in range(1000):
+        value = float(rng.normal(d.mean, d.std))
+        if d.low <= value <= d.high:
+            return value
+    return float(np.clip(d.mean, d.low, d.high))
+
+
+def trial_values(loaded, trial):
+    """The trial's scenario seed and its values {field: value} (drawn
+    values as floats or YAML text, grid values as YAML text)."""
+    rng = np.random.default_rng([loaded.study.seed, 500, trial])
+    seed = int(rng.integers(2**31))
+    values = {d.field: _draw(d, rng) for d in loaded.study.randomize}
+    cells = loaded.cells()
+    values.update(dict(cells[trial % len(cells)]))
+    return seed, values
+
+
+def trial_scenario(loaded, trial):
+    """The trial's Scenario (validated)."""
+    seed, values = trial_values(loaded, trial)
+    scenario = yaml_load_typed(schema=Scenario, data=loaded.scenario_yaml,
+                               defaults=Scenario())
+    scenario.source = loaded.scenario_source
+    scenario.seed = seed
+    scenario.cycles = loaded.study.cycles
+    for field, value in values.items():
+        text = value if isinstance(value, str) else repr(value)
+        scenario = apply_override(scenario, f"{field}={text}", loaded.path)
+    validate(scenario, f"{loaded.path} (trial {trial})")
+    return scenario
+
+
+def run_trial(loaded, trial, log_path=None):
+    """Runs one trial; returns its row (a dict of plain values). A trial
+    that fails is recorded with its error message, never raised."""
+    seed, values = trial_values(loaded, trial)
+    row = {"trial": int(trial), "seed": seed}
+    row.update({k: (v if isinstance(v, float) else str(v))
+                for k, v in values.items()})
+    start = time.perf_counter()
+    try:
+        scenario = trial_scenario(loaded, trial)
+        duration = loaded.study.duration or None
+        summary = simulate(scenario, duration=duration,
+                           log_path=log_path).summary
+        row.update(_metrics(summary))
+        row["error"] = None
+    except Exception as e:  # Every failure is a result of the study.
+        row.update({k: (0 if kind == "int64" else math.nan)
+                    for k, kind in METRICS.items()})
+        row["error"] = f"{type(e).__name__}: {e}"
+    row["wall_time"] = time.perf_counter() - start
+    return row
+
+
+def _metrics(summary):
+    return {
+        "cycles_completed": len(summary.cycles),
+        "mean_cycle_time": float(summary.mean_cycle_time),
+        "min_clearance": float(summary.min_clearance),
+        "min_separation": float(summary.min_separation),
+        "contacts_while_moving": int(summary.contacts_while_moving["count"]),
+        "ssm_violations": int(summary.ssm_violations["count"]),
+        "protective_stops": int(summary.protective_stops),
+        "protective_stop_time": float(summary.protective_stop_time),
+        "fail_closed_time": float(summary.fail_closed_time),
+        "max_path_deviation": float(summary.max_path_deviation),
+    }

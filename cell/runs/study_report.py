@@ -1,0 +1,138 @@
+"""A study's report: a table per grid cell (cycle time, contacts while
+moving with a 95 % upper bound on their rate, S_p violations, stops) and
+figures beside the results (cycle-time distributions, clearance and
+separation histograms, the Pareto front of cycle time against safety
+margin across the grid)."""
+
+from pathlib import Path
+
+import numpy as np
+
+from cell.runs.study_runner import clopper_pearson_upper
+
+
+def _groups(table, loaded):
+    """(label, rows as a dict of numpy columns) per grid cell."""
+    data = {name: np.array(table.column(name).to_pylist(), dtype=object)
+            for name in table.column_names}
+    grid = [axis.field for axis in loaded.study.grid]
+    if not grid:
+        return [("all", data)]
+    keys = list(zip(*(data[g] for g in grid)))
+    groups = []
+    for cell in loaded.cells():
+        values = tuple(v for _, v in cell)
+        mask = np.array([k == values for k in keys], dtype=bool)
+        label = ", ".join(f"{f}={v}" for f, v in cell)
+        groups.append((label, {n: c[mask] for n, c in data.items()}))
+    return groups
+
+
+def group_figures(rows):
+    """The figures of one group: trials, failed, cycle time mean and 5-95 %
+    range, contacts while moving (events, trials with one, the 95 % upper
+    bound on the per-trial rate), S_p violations, protective stops, and
+    the 5th percentile of the minimum clearance."""
+    ok = np.array([e is None for e in rows["error"]], dtype=bool)
+    n = int(ok.sum())
+    cycle = np.array(rows["mean_cycle_time"][ok], dtype=float)
+    cycle = cycle[np.isfinite(cycle)]
+    contacts = np.array(rows["contacts_while_moving"][ok], dtype=int)
+    with_contact = int(np.count_nonzero(contacts))
+    clearance = np.array(rows["min_clearance"][ok], dtype=float)
+    return {
+        "trials": n, "failed": int((~ok).sum()),
+        "cycle_mean": float(cycle.mean()) if len(cycle) else np.nan,
+        "cycle_p5": float(np.percentile(cycle, 5)) if len(cycle) else np.nan,
+        "cycle_p95": float(np.percentile(cycle, 95)) if len(cycle)
+        else np.nan,
+        "contacts": int(contacts.sum()), "trials_with_contact": with_contact,
+        "contact_rate_upper95": clopper_pearson_upper(with_contact, n),
+        "violations": int(np.array(rows["ssm_violations"][ok],
+                                   dtype=int).sum()),
+        "stops": int(np.array(rows["protective_stops"][ok], dtype=int)
+                     .sum()),
+        "clearance_p5": float(np.percentile(clearance, 5)) if n else np.nan,
+    }
+
+
+def format_report(table, loaded):
+    """The printed summary, one line per grid cell."""
+    lines = [f"{'cell':40s} {'trials':>6s} {'failed':>6s} "
+             f"{'cycle mean [5-95 %] s':>24s} {'contacts':>8s} "
+             f"{'rate<=(95%)':>11s} {'S_p viol.':>9s} {'stops':>6s} "
+             f"{'clear. p5':>9s}"]
+    for label, rows in _groups(table, loaded):
+        f = group_figures(rows)
+        lines.append(
+            f"{label[:40]:40s} {f['trials']:6d} {f['failed']:6d} "
+            f"{f['cycle_mean']:8.1f} [{f['cycle_p5']:6.1f}-"
+            f"{f['cycle_p95']:6.1f}]   {f['contacts']:8d} "
+            f"{f['contact_rate_upper95']:11.3f} {f['violations']:9d} "
+            f"{f['stops']:6d} {f['clearance_p5']:9.3f}")
+    return "\n".join(lines)
+
+
+def write_figures(table, loaded, out):
+    """Cycle-time distributions, clearance and separation histograms and
+    the Pareto front, as PNG and SVG in `out`; returns the paths."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    out = Path(out)
+    groups = _groups(table, loaded)
+    written = []
+
+    def column(rows, name):
+        ok = np.array([e is None for e in rows["error"]], dtype=bool)
+        values = np.array(rows[name][ok], dtype=float)
+        return values[np.isfinite(values)]
+
+    def save(figure, name):
+        for suffix in (".png", ".svg"):
+            path = out / f"{name}{suffix}"
+            figure.savefig(path, dpi=120)
+            written.append(path)
+        plt.close(figure)
+
+    for name, title, unit in (
+            ("mean_cycle_time", "cycle time per trial", "s"),
+            ("min_clearance", "minimum true clearance per trial", "m"),
+            ("min_separation", "minimum separation S per trial", "m")):
+        figure, axes = plt.subplots(figsize=(7, 4))
+        for label, rows in groups:
+            values = column(rows, name)
+            if len(values):
+                axes.hist(values, bins=30, alpha=0.6, label=label)
+        axes.set_xlabel(f"{name} [{unit}]")
+        axes.set_ylabel("trials")
+        axes.set_title(title)
+        if axes.get_legend_handles_labels()[0]:
+            axes.legend(fontsize=7)
+        figure.tight_layout()
+        save(figure, name)
+    figure, axes = plt.subplots(figsize=(6, 5))
+    points = []
+    for label, rows in groups:
+        cycle, clearance = column(rows, "mean_cycle_time"), \
+            column(rows, "min_clearance")
+        if len(cycle) and len(clearance):
+            points.append((float(cycle.mean()),
+                           float(np.percentile(clearance, 5)), label))
+    front = [p for p in points if not any(
+        q[0] <= p[0] and q[1] >= p[1] and q != p for q in points)]
+    for x, y, label in points:
+        axes.plot(x, y, "o", color="tab:red" if (x, y, label) in front
+                  else "tab:gray")
+        axes.annotate(label, (x, y), fontsize=6)
+    front.sort()
+    if front:
+        axes.plot([p[0] for p in front], [p[1] for p in front], "--",
+                  color="tab:red", label="Pareto front")
+        axes.legend()
+    axes.set_xlabel("mean cycle time [s]")
+    axes.set_ylabel("5th percentile of the minimum clearance [m]")
+    axes.set_title("cycle time against safety margin")
+    figure.tight_layout()
+    save(figure, "pareto")
+    return written

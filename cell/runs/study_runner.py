@@ -1,0 +1,173 @@
+"""Runs a study's trials on dask.distributed (a LocalCluster of
+single-threaded worker processes by default, or a running cluster) and
+keeps their results as a Parquet dataset, one file per trial written as
+it finishes: a killed study loses only the trials in flight, and a rerun
+skips the finished ones."""
+
+import json
+import logging
+import math
+import os
+from pathlib import Path
+import shutil
+import time
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from cell.core.errors import CellInputError
+from cell.runs.study import METRICS, run_trial
+
+_TRIALS = "trials"
+_MANIFEST = "study.json"
+
+
+def result_schema(loaded):
+    """The results' Arrow schema: trial, seed, one column per drawn or
+    grid field (floats for normal and uniform draws, text otherwise),
+    then the metrics."""
+    numeric = {d.field for d in loaded.study.randomize
+               if d.distribution != "choice"}
+    fields = [pa.field("trial", pa.int64()), pa.field("seed", pa.int64())]
+    fields += [pa.field(c, pa.float64() if c in numeric else pa.string())
+               for c in loaded.columns()]
+    fields += [pa.field(name, getattr(pa, kind)())
+               for name, kind in METRICS.items()]
+    return pa.schema(fields)
+
+
+class ResultStore:
+    """The study's output folder: study.json (the study's fingerprint),
+    the study file's copy, and trials/trial-NNNNNN.parquet."""
+
+    def __init__(self, out, loaded, force=False):
+        self.out = Path(out)
+        self._loaded = loaded
+        self._schema = result_schema(loaded)
+        manifest = self.out / _MANIFEST
+        if manifest.is_file():
+            old = json.loads(manifest.read_text()).get("fingerprint")
+            if old != loaded.fingerprint:
+                if not force:
+                    raise CellInputError(
+                        self.out, "holds the results of a different study "
+                        "(or of this one before it changed); use another "
+                        "--out, or --force to start over")
+                shutil.rmtree(self.out / _TRIALS, ignore_errors=True)
+        (self.out / _TRIALS).mkdir(parents=True, exist_ok=True)
+        manifest.write_text(json.dumps(
+            {"fingerprint": loaded.fingerprint, "study": loaded.path,
+             "scenario": loaded.scenario_source}, indent=2))
+        shutil.copyfile(loaded.path, self.out / "study.yaml")
+
+    def _file(self, trial):
+        return self.out / _TRIALS / f"trial-{trial:06d}.parquet"
+
+    def finished(self):
+        """The trial numbers with a result on disk."""
+        return {int(p.stem.split("-")[1])
+                for p in (self.out / _TRIALS).glob("trial-*.parquet")}
+
+    def write(self, row):
+        """Writes one trial's row (to a temporary file, then renamed, so
+        that a kill never leaves half a file)."""
+        table = pa.Table.from_pylist([row], schema=self._schema)
+        final = self._file(row["trial"])
+        partial = final.with_suffix(".partial")
+        pq.write_table(table, partial)
+        os.replace(partial, final)
+
+    def table(self):
+        """Every finished trial, ordered by trial number."""
+        return read_results(self.out)
+
+
+def read_results(out):
+    """The results of a study folder as one Arrow table (by trial)."""
+    files = sorted((Path(out) / _TRIALS).glob("trial-*.parquet"))
+    if not files:
+        raise CellInputError(out, "holds no finished trial")
+    table = pa.concat_tables([pq.read_table(f) for f in files])
+    return table.sort_by("trial")
+
+
+class StudyProgress:
+    """One line on stderr per finished trial (or a bar on a terminal):
+    trials done, failures, and the time left at the rate so far."""
+
+    def __init__(self, total, quiet, stream):
+        self._total = total
+        self._quiet = quiet
+        self._stream = stream
+        self._start = time.perf_counter()
+        self.done = self.failed = 0
+
+    def __call__(self, row):
+        self.done += 1
+        self.failed += row["error"] is not None
+        if self._quiet:
+            return
+        wall = time.perf_counter() - self._start
+        left = wall / self.done * (self._total - self.done)
+        line = (f"study: {self.done}/{self._total} trials, {self.failed} "
+                f"failed, {self.done / wall * 3600:.0f} trials/h, "
+                f"{left / 60:.1f} min left")
+        if self._stream.isatty():
+            self._stream.write("\r" + line)
+            if self.done == self._total:
+                self._stream.write("\n")
+        else:
+            self._stream.write(line + "\n")
+        self._stream.flush()
+
+
+def run_study(loaded, out, trials=None, workers=None, scheduler=None,
+              force=False, quiet=False, stream=None):
+    """Runs the study's unfinished trials (all of 0 .. trials-1 that have
+    no result in `out`). workers: processes of the default LocalCluster
+    (default: one per core); scheduler: the address of a running Dask
+    scheduler instead. Returns (store, trials run now, wall time [s])."""
+    import sys
+
+    from distributed import Client, LocalCluster, as_completed
+    logging.getLogger("distributed").setLevel(logging.WARNING)
+    store = ResultStore(out, loaded, force)
+    wanted = trials or loaded.study.trials
+    todo = sorted(set(range(wanted)) - store.finished())
+    if not todo:
+        return store, 0, 0.0
+    progress = StudyProgress(len(todo), quiet, stream or sys.stderr)
+    start = time.perf_counter()
+    if scheduler:
+        client, cluster = Client(scheduler), None
+    else:
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                               threads_per_worker=1, processes=True,
+                               dashboard_address=None,
+                               silence_logs=logging.WARNING)
+        client = Client(cluster)
+    try:
+        futures = [client.submit(run_trial, loaded, trial, pure=False,
+                                 key=f"trial-{loaded.fingerprint[:12]}-"
+                                     f"{trial}")
+                   for trial in todo]
+        for future in as_completed(futures):
+            row = future.result()
+            store.write(row)
+            progress(row)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return store, len(todo), time.perf_counter() - start
+
+
+def clopper_pearson_upper(events, trials, confidence=0.95):
+    """The one-sided upper confidence bound on a rate from `events` in
+    `trials` (exact binomial, Clopper-Pearson)."""
+    from scipy.stats import beta
+    if trials == 0:
+        return math.nan
+    if events >= trials:
+        return 1.0
+    return float(beta.ppf(confidence, events + 1, trials - events))

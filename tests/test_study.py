@@ -1,0 +1,233 @@
+"""Studies: the study file and its errors, trials as pure functions of
+(study, trial number), the same results on a LocalCluster of 2 workers
+and on a `dask scheduler` + `dask worker` started as separate processes,
+resume without rerun, one trial rerun alone, a failing trial recorded,
+the result schema, and the report's confidence bound."""
+
+import dataclasses
+import math
+import os
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+
+import numpy as np
+
+from cell.core.errors import CellInputError
+from cell.runs.study import (
+    METRICS,
+    GridAxis,
+    load_study,
+    run_trial,
+    trial_values,
+)
+from cell.runs.study_report import format_report, group_figures
+from cell.runs.study_runner import (
+    clopper_pearson_upper,
+    read_results,
+    run_study,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ROOT / "tests" / "data" / "small_study.yaml"
+# Each Drake flavour runs the suite at the same time: its own port.
+PORT = 18700 + 10 * sys.version_info.minor
+
+
+def same(a, b):
+    """Equal, NaN equal to NaN."""
+    if isinstance(a, float) and isinstance(b, float):
+        return (math.isnan(a) and math.isnan(b)) or a == b
+    return a == b
+
+
+def rows(table):
+    return table.to_pylist()
+
+
+class TestStudyFile(unittest.TestCase):
+    def write(self, text):
+        folder = Path(tempfile.mkdtemp(prefix="hrc-study-"))
+        self.addCleanup(shutil.rmtree, folder, True)
+        path = folder / "study.yaml"
+        path.write_text(f"scenario: {ROOT / 'diagrams' / 'responsive.yaml'}"
+                        f"\n{text}")
+        return path
+
+    def test_errors_name_the_file_and_the_field(self):
+        cases = {
+            "trials: 0\n": "trials",
+            "randomize:\n- field: operator.stature\n  distribution: "
+            "gamma\n": "randomize[0].distribution",
+            "randomize:\n- field: operator.stature\n  distribution: "
+            "uniform\n  low: 2\n  high: 1\n": "randomize[0]",
+            "randomize:\n- field: operator.height\n  distribution: "
+            "uniform\n  low: 1\n  high: 2\n": "operator.height",
+            "grid:\n- field: safety.mode\n  values: []\n": "grid[0].values",
+            "colour: red\n": "colour",
+        }
+        for text, field in cases.items():
+            with self.subTest(field=field):
+                path = self.write(text)
+                with self.assertRaises(CellInputError) as caught:
+                    load_study(path)
+                self.assertIn(str(path), str(caught.exception))
+                self.assertIn(field, str(caught.exception))
+
+    def test_trials_are_pure_functions_of_the_study_and_their_number(self):
+        loaded = load_study(SMALL)
+        self.assertEqual(trial_values(loaded, 3), trial_values(loaded, 3))
+        self.assertNotEqual(trial_values(loaded, 3)[0],
+                            trial_values(loaded, 4)[0])
+        draws = [trial_values(loaded, k)[1] for k in range(2000)]
+        stature = np.array([d["operator.stature"] for d in draws])
+        speed = np.array([d["operator.peak_hand_speed"] for d in draws])
+        # The normal within its bounds; the uniform over [1, 2].
+        self.assertTrue(np.all((stature >= 1.6) & (stature <= 1.9)))
+        self.assertAlmostEqual(float(np.mean(stature)), 1.75, delta=0.01)
+        self.assertTrue(np.all((speed >= 1.0) & (speed <= 2.0)))
+        self.assertAlmostEqual(float(np.mean(speed)), 1.5, delta=0.02)
+        # The grid's cells in turn.
+        self.assertEqual([d["avoidance.rho"] for d in draws[:4]],
+                         ["0.4", "0.3", "0.4", "0.3"])
+
+    def test_upper_bound_of_a_rate(self):
+        # No event in n trials: the exact bound is 1 - 0.05^(1/n)
+        # (about 3/n, the rule of three).
+        for n in (10, 100, 1000):
+            self.assertAlmostEqual(clopper_pearson_upper(0, n),
+                                   1 - 0.05 ** (1 / n), places=9)
+        self.assertEqual(clopper_pearson_upper(5, 5), 1.0)
+        self.assertGreater(clopper_pearson_upper(3, 100), 0.03)
+
+
+class TestStudyOnDask(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.loaded = load_study(SMALL)
+        cls.out = Path(tempfile.mkdtemp(prefix="hrc-study-"))
+        cls.local, cls.local_ran, _ = run_study(
+            cls.loaded, cls.out / "local", workers=2, quiet=True)
+        cls.local_table = cls.local.table()
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.out, ignore_errors=True)
+
+    def test_result_schema(self):
+        table = self.local_table
+        self.assertEqual(table.num_rows, 4)
+        self.assertEqual(table.column_names, [
+            "trial", "seed", "operator.stature", "operator.peak_hand_speed",
+            "avoidance.rho", *METRICS])
+        types = {f.name: str(f.type) for f in table.schema}
+        for name in ("trial", "seed", "cycles_completed",
+                     "contacts_while_moving", "ssm_violations",
+                     "protective_stops"):
+            self.assertEqual(types[name], "int64", name)
+        self.assertEqual(types["operator.stature"], "double")
+        self.assertEqual(types["avoidance.rho"], "string")
+        self.assertEqual(table.column("trial").to_pylist(), [0, 1, 2, 3])
+        self.assertTrue(all(e is None for e in
+                            table.column("error").to_pylist()))
+        # Each trial ran its 4 s and measured a real clearance.
+        clearance = np.array(table.column("min_clearance").to_pylist())
+        self.assertTrue(np.all((clearance > 0) & (clearance < 1.0)))
+        report = format_report(table, self.loaded)
+        self.assertIn("avoidance.rho=0.4", report)
+
+    def test_separate_scheduler_and_worker_give_the_same_results(self):
+        dask = str(Path(sys.executable).parent / "dask")
+        address = f"tcp://127.0.0.1:{PORT}"
+        scheduler = subprocess.Popen(
+            [dask, "scheduler", "--host", "127.0.0.1", "--port", str(PORT),
+             "--no-dashboard"], stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL)
+        self.addCleanup(self._stop, scheduler)
+        worker = subprocess.Popen(
+            [dask, "worker", address, "--nworkers", "1", "--nthreads", "1",
+             "--no-dashboard"], stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL)
+        self.addCleanup(self._stop, worker)
+        self._wait_for_worker(address)
+        store, ran, _ = run_study(self.loaded, self.out / "remote",
+                                  scheduler=address, quiet=True)
+        self.assertEqual(ran, 4)
+        remote = rows(store.table())
+        for a, b in zip(rows(self.local_table), remote):
+            for key in a:
+                if key != "wall_time":
+                    self.assertTrue(same(a[key], b[key]), (key, a, b))
+        # A trial that raises is recorded, and the study goes on: a grid
+        # value the scenario refuses.
+        broken = dataclasses.replace(
+            self.loaded, fingerprint="broken", study=dataclasses.replace(
+                self.loaded.study, trials=2, grid=[GridAxis(
+                    "avoidance.rho", ["0.4"]), GridAxis(
+                    "operator.stature_jitter", ["0.0", "1.5"])]))
+        store, ran, _ = run_study(broken, self.out / "broken",
+                                  scheduler=address, quiet=True)
+        result = rows(store.table())
+        self.assertIsNone(result[0]["error"])
+        self.assertIn("operator.stature_jitter", result[1]["error"])
+        self.assertEqual(result[1]["contacts_while_moving"], 0)
+        self.assertTrue(math.isnan(result[1]["min_clearance"]))
+
+    @staticmethod
+    def _stop(process):
+        process.terminate()
+        try:
+            process.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+    @staticmethod
+    def _wait_for_worker(address):
+        from distributed import Client
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                with Client(address, timeout=10) as client:
+                    client.wait_for_workers(1, timeout=60)
+                    return
+            except (OSError, TimeoutError):
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.5)
+
+    def test_rerun_skips_finished_trials_and_refuses_a_changed_study(self):
+        files = sorted((self.out / "local" / "trials").glob("*.parquet"))
+        stamps = [os.stat(f).st_mtime_ns for f in files]
+        store, ran, _ = run_study(self.loaded, self.out / "local",
+                                  workers=1, quiet=True)
+        self.assertEqual(ran, 0)
+        self.assertEqual([os.stat(f).st_mtime_ns for f in files], stamps)
+        changed = dataclasses.replace(self.loaded, fingerprint="other")
+        with self.assertRaises(CellInputError) as caught:
+            run_study(changed, self.out / "local", workers=1, quiet=True)
+        self.assertIn("--force", str(caught.exception))
+        # A partial file (a kill mid-write) is not a result.
+        (self.out / "local" / "trials" / "trial-000009.partial").write_text(
+            "x")
+        self.assertEqual(read_results(self.out / "local").num_rows, 4)
+
+    def test_one_trial_alone_equals_its_row(self):
+        log = self.out / "trial2.mcap"
+        row = run_trial(self.loaded, 2, log_path=log)
+        expected = rows(self.local_table)[2]
+        for key in expected:
+            if key != "wall_time":
+                self.assertTrue(same(row[key], expected[key]), key)
+        self.assertGreater(log.stat().st_size, 10000)
+        figures = group_figures({k: np.array(v, dtype=object) for k, v in
+                                 self.local_table.to_pydict().items()})
+        self.assertEqual(figures["trials"], 4)
+
+
+if __name__ == "__main__":
+    unittest.main()
