@@ -295,6 +295,37 @@ def command_faults(args):
     return 0 if all(r.safe for r in results) else 1
 
 
+def command_study(args):
+    from cell.runs.study import load_study, run_trial
+    loaded = load_study(args.study)
+    if args.trial is not None:
+        if args.trial >= loaded.study.trials:
+            raise CellInputError(args.study, f"--trial {args.trial}: the "
+                                 f"study has {loaded.study.trials} trials")
+        row = run_trial(loaded, args.trial, log_path=args.log)
+        for key, value in row.items():
+            print(f"{key:24s} {value}")
+        if args.json:
+            Path(args.json).write_text(dumps_strict(row) + "\n")
+        if args.log:
+            print(f"wrote {args.log}")
+        return 0 if row["error"] is None else 1
+
+    from cell.runs.study_report import format_report, write_figures
+    from cell.runs.study_runner import run_study
+    out = Path(args.out or Path(args.study).with_suffix(""))
+    store, ran, wall = run_study(
+        loaded, out, args.trials, args.workers, args.scheduler, args.force,
+        args.quiet)
+    table = store.table()
+    print(f"{ran} trials run now in {wall:.0f} s, {table.num_rows} in "
+          f"{out}/trials")
+    print(format_report(table, loaded))
+    for path in write_figures(table, loaded, out):
+        print(f"wrote {path}")
+    return 0
+
+
 def command_graph(args):
     from cell.logs.graph import write_graph
     from cell.runs.diagram import build_cell
@@ -550,6 +581,41 @@ def make_parser():
     p.add_argument("--json", metavar="FILE", help="also write JSON")
     scenario_options(p, cycles=False)
     p.set_defaults(run=command_faults)
+
+    p = commands.add_parser(
+        "study", help="run a randomized study on Dask, results in Parquet",
+        description="Runs the study's trials (randomized scenarios, an "
+                    "optional grid) on dask.distributed: a LocalCluster "
+                    "of single-threaded worker processes, or a running "
+                    "cluster with --scheduler. Each finished trial is "
+                    "written to OUT/trials as Parquet; a rerun skips the "
+                    "finished ones. Prints a summary per grid cell and "
+                    "writes figures beside the results. --trial K reruns "
+                    "one trial in this process, with its log.")
+    p.add_argument("study")
+    p.add_argument("--trials", type=count(1), metavar="N",
+                   help="run trials 0 .. N-1 (default: the study's)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=count(1), metavar="N",
+                       help="worker processes of the local cluster "
+                            "(default: one per core)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="a running Dask scheduler, e.g. "
+                            "tcp://127.0.0.1:8786")
+    p.add_argument("--out", metavar="DIR", help="results folder (default: "
+                   "the study file's name without .yaml)")
+    p.add_argument("--force", action="store_true",
+                   help="start over in a folder that holds another "
+                        "study's results")
+    p.add_argument("--trial", type=count(0), metavar="K",
+                   help="run only trial K, here, and print its row")
+    p.add_argument("--json", metavar="FILE",
+                   help="with --trial: write its row as JSON")
+    p.add_argument("--log", metavar="FILE.mcap",
+                   help="with --trial: write its MCAP log")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress lines")
+    p.set_defaults(run=command_study)
 
     p = commands.add_parser(
         "graph", help="export the system graph (dot, SVG)",

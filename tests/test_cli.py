@@ -30,7 +30,8 @@ class TestCommandLine(unittest.TestCase):
         result = hrc_cell("--help")
         self.assertEqual(result.returncode, 0)
         for command in ("simulate", "compare", "graph", "calibrate",
-                        "bench", "plot", "replay", "stopping", "faults"):
+                        "bench", "plot", "replay", "stopping", "faults",
+                        "study"):
             self.assertIn(command, result.stdout)
             sub = hrc_cell(command, "--help")
             self.assertEqual(sub.returncode, 0, command)
