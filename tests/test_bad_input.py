@@ -1,7 +1,9 @@
 """Bad input never ends in a traceback: every number of a scenario, set to
 a value drawn by hypothesis (non-finite, negative, zero, huge), is either
 refused with a CellInputError naming its field, or builds a cell that
-simulates; and the command line refuses bad values with exit 2."""
+simulates; broken extrinsics files, control points on frames the robot
+does not have, and broken study files are refused naming the file and the
+field; and the command line refuses bad values with exit 2."""
 
 import copy
 import dataclasses
@@ -10,6 +12,7 @@ from pathlib import Path
 import re
 import subprocess
 import sys
+import tempfile
 import unittest
 
 from hypothesis import HealthCheck, given, settings
@@ -17,8 +20,9 @@ from hypothesis import strategies as st
 
 from cell.core.errors import CellInputError
 from cell.runs.diagram import build_cell
-from cell.runs.scenario import load_scenario, validate
+from cell.runs.scenario import load_scenario, sensor_extrinsics, validate
 from cell.runs.simulation import simulate
+from cell.runs.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 RESPONSIVE = ROOT / "diagrams" / "responsive.yaml"
@@ -126,6 +130,107 @@ class TestReachability(unittest.TestCase):
             build_cell(scenario)
         self.assertIn("task.home", str(caught.exception))
         self.assertIn("out of reach", str(caught.exception))
+
+
+class _TextFiles(unittest.TestCase):
+    def write(self, name, text):
+        folder = Path(tempfile.mkdtemp(prefix="hrc-bad-"))
+        self.addCleanup(lambda: [f.unlink() for f in folder.iterdir()] and
+                        folder.rmdir())
+        path = folder / name
+        path.write_text(text)
+        return path
+
+
+# Values of the wrong kind for a YAML field.
+_BAD_VALUES = st.sampled_from([
+    "nan", ".inf", "-1", "0", "1e12", "[]", "[1, 2]", "[1, .nan, 3]", "{}",
+    "hello", "''", "null", "[a, b, c]", "-.inf"])
+
+
+class TestExtrinsicsFiles(_TextFiles):
+    VALID = ("sensors:\n"
+             "- {name: master, translation: [-0.25, 0.9, 0.8], "
+             "rpy_deg: [0, 0, 0]}\n"
+             "- {name: slave, translation: [-0.25, -0.9, 0.8], "
+             "rpy_deg: [0, 0, 0]}\n")
+
+    @given(st.sampled_from(["name", "translation", "rpy_deg",
+                            "residual_rms", "samples"]), _BAD_VALUES,
+           st.sampled_from([0, 1]))
+    @settings(max_examples=60, deadline=None, derandomize=True)
+    def test_broken_files_are_refused_by_name(self, key, value, sensor):
+        lines = self.VALID.splitlines()
+        entry = lines[1 + sensor]
+        start = entry.index(f" {key}: ") if f" {key}: " in entry else None
+        if start is None:
+            entry = entry[:-1] + f", {key}: {value}}}"
+        else:
+            end = entry.find("]", start) + 1 if "[" in entry[start:start +
+                                                             20] \
+                else entry.find(",", start)
+            entry = entry[:start] + f" {key}: {value}" + entry[end:]
+        lines[1 + sensor] = entry
+        path = self.write("extrinsics.yaml", "\n".join(lines) + "\n")
+        scenario = copy.deepcopy(BASE)
+        scenario.fusion.extrinsics_file = str(path)
+        try:
+            poses = sensor_extrinsics(scenario)
+        except CellInputError as e:
+            self.assertIn(str(path), str(e))
+            return
+        # Accepted: then every pose is a finite rigid transform.
+        for pose in poses:
+            self.assertTrue(all(math.isfinite(v) for v in
+                                pose.GetAsMatrix4().ravel()))
+
+    def test_random_text_is_refused(self):
+        for text in ("", "sensors: 3\n", "\x00\x01", "sensors:\n- [1]\n",
+                     "{{{{"):
+            with self.subTest(text=text):
+                path = self.write("extrinsics.yaml", text)
+                scenario = copy.deepcopy(BASE)
+                scenario.fusion.extrinsics_file = str(path)
+                with self.assertRaises(CellInputError):
+                    sensor_extrinsics(scenario)
+
+
+class TestControlPointBodies(unittest.TestCase):
+    @given(st.text(alphabet="abcdefghijklmnopqrstuvwxyz_0123456789",
+                   min_size=1, max_size=12))
+    @settings(max_examples=20, deadline=None, derandomize=True)
+    def test_a_point_on_an_unknown_frame_is_named(self, name):
+        scenario = copy.deepcopy(BASE)
+        scenario.avoidance.control_points[3].body = name
+        try:
+            build_cell(scenario)
+        except CellInputError as e:
+            self.assertIn("avoidance.control_points[3].body", str(e))
+            self.assertIn(repr(name), str(e))
+
+
+class TestStudyFiles(_TextFiles):
+    VALID = (f"scenario: {RESPONSIVE}\n"
+             "trials: 4\nseed: 1\ncycles: 1\nduration: 2.0\n"
+             "randomize:\n- field: operator.stature\n"
+             "  distribution: uniform\n  low: 1.6\n  high: 1.9\n"
+             "grid:\n- field: safety.mode\n  values: [paper, ssm]\n")
+
+    @given(st.sampled_from(["trials", "seed", "cycles", "duration",
+                            "scenario", "  low", "  high", "  distribution",
+                            "- field", "  values", "randomize", "grid"]),
+           _BAD_VALUES)
+    @settings(max_examples=80, deadline=None, derandomize=True)
+    def test_broken_study_files_are_refused_naming_the_file(self, key,
+                                                            value):
+        lines = [f"{key}: {value}" if line.startswith(f"{key}:") else line
+                 for line in self.VALID.splitlines()]
+        path = self.write("study.yaml", "\n".join(lines) + "\n")
+        try:
+            load_study(path)
+        except CellInputError as e:
+            self.assertIn(str(path), str(e))
+            self.assertEqual(len(str(e).splitlines()), 1, str(e))
 
 
 if __name__ == "__main__":

@@ -132,6 +132,21 @@ def _check_reachable(scenario, kinematics, plan):
     return solved[tuple(np.round(home, 9))]
 
 
+def _check_control_points(scenario, control_plant):
+    """Every control point is on a frame of the robot model; raises
+    CellInputError naming the field otherwise."""
+    for i, point in enumerate(scenario.avoidance.control_points):
+        if not control_plant.HasFrameNamed(point.body):
+            robot = control_plant.GetModelInstanceByName("ur3")
+            frames = sorted(
+                control_plant.get_body(b).name()
+                for b in control_plant.GetBodyIndices(robot))
+            raise CellInputError(
+                scenario.source or "<scenario>",
+                f"avoidance.control_points[{i}].body: the robot model has "
+                f"no frame {point.body!r} (its links: {frames})")
+
+
 def build_cell(scenario, log=None, meshcat=None, recording=None):
     """The cell Diagram of a Scenario (see README.md, "How the cell is
     built"). `log`: an McapLog to record into; `meshcat`: a Meshcat to draw
@@ -143,6 +158,7 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
     builder.AddNamedSystem("control_plant_keep_alive",
                            SharedPointerSystem(control_plant))
     layout = station_layout(control_plant)
+    _check_control_points(scenario, control_plant)
     # The task first: its plan is what must be reachable before the
     # station is built at home.
     task = TaskSequencer(scenario.task, layout, scenario.collaboration,

@@ -25,6 +25,7 @@ from cell.human.operator import (
 from cell.perception.fusion import FusionConfig
 from cell.perception.kinect import KINECT_PERIOD, SYNC_MODES, KinectConfig
 from cell.perception.kinect_errors import GUESSES
+from cell.robot.kinematics import JOINT_NAMES
 from cell.robot.models import DEFAULT_DIRECTIVES
 from cell.robot.ur3_station import RobotConfig
 from cell.task.sequencer import TaskConfig
@@ -307,18 +308,19 @@ def validate(scenario, path="<scenario>"):
         fail("task.lag_start", "must be below task.lag_stop")
     validate_safety(scenario.safety, fail)
     validate_faults(scenario.faults, [k.name for k in scenario.kinects],
-                    fail)
+                    fail, JOINT_NAMES)
 
 
-def _explain(path, error):
+def explain_load_error(path, error, schema=None):
     """Drake's loader does not always say which field is wrong; find it by
-    walking the raw YAML against the schema."""
+    walking the raw YAML against the schema (default: Scenario). One
+    line."""
     try:
         data = safe_load(Path(path).read_text())
     except Exception as e:
-        return f"not valid YAML: {e}"
-    problem = _first_problem(Scenario, data, "")
-    return problem or str(error)
+        return " ".join(f"not valid YAML: {e}".split())
+    problem = _first_problem(schema or Scenario, data, "")
+    return " ".join((problem or str(error)).split())
 
 
 def _first_problem(schema, data, where):
@@ -368,7 +370,7 @@ def load_scenario(path, overrides=()):
                                    defaults=Scenario())
     except Exception as e:  # yaml_load_typed raises several types.
         raise CellInputError(path, f"cannot load the scenario: "
-                             f"{_explain(path, e)}") from None
+                             f"{explain_load_error(path, e)}") from None
     scenario.source = str(path.resolve())
     for override in overrides:
         scenario = apply_override(scenario, override, path)
@@ -456,5 +458,12 @@ def sensor_extrinsics(scenario):
         if kinect.name not in by_name:
             raise CellInputError(file, f"no extrinsics for sensor "
                                  f"{kinect.name!r}")
+        k = [s.name for s in loaded.sensors].index(kinect.name)
+        for field in ("translation", "rpy_deg"):
+            values = getattr(by_name[kinect.name], field)
+            if len(values) != 3 or not all(math.isfinite(v)
+                                           for v in values):
+                raise CellInputError(file, f"sensors[{k}].{field}: needs 3 "
+                                     f"finite numbers, not {values}")
         poses[i] = by_name[kinect.name].pose()
     return poses

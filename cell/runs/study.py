@@ -20,6 +20,7 @@ from cell.runs.scenario import (
     Scenario,
     apply_override,
     dump_scenario,
+    explain_load_error,
     load_scenario,
     validate,
 )
@@ -154,10 +155,14 @@ def load_study(path):
         study = yaml_load_typed(schema=Study, filename=str(path),
                                 defaults=Study())
     except Exception as e:  # yaml_load_typed raises several types.
-        raise CellInputError(path, f"cannot load the study: {e}") from None
+        raise CellInputError(path, "cannot load the study: " +
+                             explain_load_error(path, e, Study)) from None
     _check_study(study, path)
     scenario_path = (path.parent / study.scenario).resolve()
-    scenario = load_scenario(scenario_path)
+    try:
+        scenario = load_scenario(scenario_path)
+    except CellInputError as e:
+        raise CellInputError(path, f"scenario: {e}") from None
     text = dump_scenario(scenario)
     loaded = LoadedStudy(study, text, str(scenario_path), "", str(path))
     # Every field and value must apply to the scenario: checked here,
