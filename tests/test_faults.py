@@ -217,7 +217,7 @@ class TestCampaign(unittest.TestCase):
             print("\n" + result.stdout)
             rows = {r["fault"]: r for r in
                     json.loads(path.read_text())["faults"]}
-        self.assertEqual(len(rows), 15)
+        self.assertEqual(len(rows), 16)
         for name, row in rows.items():
             self.assertEqual(row["error"], "", name)
             self.assertEqual(row["contacts_while_moving"], 0, name)
@@ -252,6 +252,11 @@ class TestCampaign(unittest.TestCase):
             self.assertEqual(row["reaction"], "speedj watchdog")
             self.assertLess(row["standstill_after"], 0.25)
             self.assertTrue(row["recovered"])
+        # A joint near its limit: the station stops the arm before it.
+        row = rows["joint_limit (both)"]
+        self.assertEqual(row["detected_by"], "station (joint limit)")
+        self.assertEqual(row["reaction"], "joint limit stop")
+        self.assertTrue(row["recovered"])
 
 
 if __name__ == "__main__":

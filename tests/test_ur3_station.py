@@ -120,6 +120,44 @@ class TestSpeedj(unittest.TestCase):
                 station.GetSubsystemByName("plant").time_step(), step)
 
 
+class TestJointLimits(unittest.TestCase):
+    def test_a_joint_driven_at_its_limit_stops_before_it(self):
+        # The shoulder pan driven at 0.8 rad/s toward limits closed in to
+        # 10 deg either side of its start (a joint_limit fault): the
+        # servo stops it at the speedj ramp no later than the limit and
+        # within one ramp's braking distance of it, one stop counted; a
+        # command back, away from the limit, is obeyed.
+        from cell.core.faults import Fault
+        config = RobotConfig()
+        fault = Fault("joint_limit", "both", time=0.0, duration=10.0,
+                      robot_joint="shoulder_pan_joint", angle=10.0)
+        station = make_ur3_station(config, DEFAULT_DIRECTIVES, Q_START,
+                                   [fault])
+        simulator = Simulator(station)
+        context = simulator.get_mutable_context()
+        set_station_configuration(station, context, Q_START)
+        station.GetInputPort("gripper_command").FixValue(context, [0.085])
+        command = station.GetInputPort("qdot_command")
+        command.FixValue(context, [0.8, 0, 0, 0, 0, 0])
+        simulator.AdvanceTo(2.0)
+        q = station.GetOutputPort("q").Eval(context)
+        limit = Q_START[0] + math.radians(10.0)
+        braking = 0.8 ** 2 / (2 * config.speedj_acceleration)
+        self.assertLessEqual(q[0], limit + 1e-3)
+        self.assertGreater(q[0], limit - braking - 0.02)
+        self.assertLess(abs(station.GetOutputPort("qdot").Eval(context)[0]),
+                        0.01)
+        stops = station.GetOutputPort("limit_stops")
+        self.assertEqual(stops.Eval(context)[0], 1)
+        # Back at 0.5 rad/s for 0.3 s: about 0.13 rad, short of the lower
+        # limit 20 deg away.
+        command.FixValue(context, [-0.5, 0, 0, 0, 0, 0])
+        simulator.AdvanceTo(2.3)
+        self.assertLess(station.GetOutputPort("q").Eval(context)[0],
+                        q[0] - 0.08)
+        self.assertEqual(stops.Eval(context)[0], 1)
+
+
 class TestWatchdog(unittest.TestCase):
     def test_commands_that_stop_arriving_stop_the_arm(self):
         # A stamp refreshed every 16 ms keeps the command; when it stops

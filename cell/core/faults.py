@@ -33,9 +33,13 @@ FAULT_KINDS = {
                           "the last command held (sensor: both)",
     "command_loss": "the speedj commands stop reaching the robot "
                     "(sensor: both)",
+    "joint_limit": "the safety limits of `robot_joint` close in to `angle` "
+                   "[deg] either side of where it is (a joint near its "
+                   "limit; sensor: both)",
 }
 # Faults of the cell rather than of one Kinect.
-CELL_FAULTS = ("operator_leaves", "controller_overrun", "command_loss")
+CELL_FAULTS = ("operator_leaves", "controller_overrun", "command_loss",
+               "joint_limit")
 SENSORS = ("master", "slave", "both")
 
 
@@ -55,8 +59,11 @@ class Fault:
     # its own camera frame [m].
     offset: list[float] = dataclasses.field(
         default_factory=lambda: [0.0, 0.0, 1.0])
-    # extrinsic_drift: rotation about the camera's vertical [deg].
+    # extrinsic_drift: rotation about the camera's vertical [deg];
+    # joint_limit: the limits' distance either side of the joint [deg].
     angle: float = 5.0
+    # joint_limit: the UR3 joint (its name in the model).
+    robot_joint: str = "elbow_joint"
     # latency_spike: extra delivery delay [s].
     delay: float = 0.5
     # clock_skew [s].
@@ -66,7 +73,7 @@ class Fault:
         return self.time <= time < self.time + self.duration
 
 
-def validate_faults(faults, sensor_names, fail):
+def validate_faults(faults, sensor_names, fail, robot_joints=()):
     """Checks the faults block; `fail(field, problem)` raises."""
     for i, fault in enumerate(faults):
         where = f"faults[{i}]"
@@ -84,6 +91,11 @@ def validate_faults(faults, sensor_names, fail):
                  f"{fault.joint!r}")
         if len(fault.offset) != 3:
             fail(f"{where}.offset", "needs 3 numbers")
+        if robot_joints and fault.robot_joint not in robot_joints:
+            fail(f"{where}.robot_joint", f"must be one of {robot_joints}, "
+                 f"not {fault.robot_joint!r}")
+        if fault.kind == "joint_limit" and not 0 < fault.angle <= 180:
+            fail(f"{where}.angle", "must be in (0, 180] degrees")
         if not fault.time >= 0:
             fail(f"{where}.time", "must be zero or positive")
         for field in ("duration", "delay"):

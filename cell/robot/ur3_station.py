@@ -6,6 +6,7 @@ limited) and tracked by the plant's PD actuators with gravity feed-forward.
 import dataclasses
 import functools
 import logging
+import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -77,22 +78,37 @@ class SpeedjServo(LeafSystem):
     command is taken as zero, the arm ramps to a stop, and the trip is
     counted and logged. `faults` (cell/core/faults.py): command_loss faults
     hide the sender's new commands from the servo.
+
+    Joint limits (a UR's safety joint-position limits): a command under
+    which a joint could not stop, at the synchronized ramp, before its
+    limit (`lower`, `upper` [rad]) is replaced by zero, a protective stop
+    counted (output limit_stops) and logged; a command away from the
+    limit is obeyed. A joint_limit fault closes a joint's limits in to
+    `angle` either side of where the joint is when the fault starts.
     """
 
     def __init__(self, time_step, acceleration, q0=np.zeros(NUM_JOINTS),
-                 command_timeout=0.05, faults=()):
+                 command_timeout=0.05, faults=(), lower=None, upper=None):
         super().__init__()
         if not acceleration > 0:
             raise ValueError("speedj acceleration must be positive")
         self._h = time_step
+        self._acceleration = acceleration
         self._dv_max = acceleration * time_step
         self._timeout = command_timeout
         self._losses = [f for f in faults if f.kind == "command_loss"]
+        self._limit_faults = [f for f in faults if f.kind == "joint_limit"]
+        self._lower = np.full(NUM_JOINTS, -np.inf) if lower is None \
+            else np.asarray(lower, float)
+        self._upper = np.full(NUM_JOINTS, np.inf) if upper is None \
+            else np.asarray(upper, float)
         self._command = self.DeclareVectorInputPort("qdot_command",
                                                     NUM_JOINTS)
         self._stamp = self.DeclareVectorInputPort("command_stamp", 1)
         # [q_d (6), v_d (6), rejected commands, the latest command stamp,
-        # when it arrived, watchdog trips]
+        # when it arrived, watchdog trips, limit stops, whether the last
+        # step was one, then per joint_limit fault its joint's centre (NaN
+        # until it starts)]
         self._state = self.DeclareDiscreteState(self._initial(q0))
         self.DeclareVectorOutputPort(
             "desired_state", 2 * NUM_JOINTS, self._CalcDesiredState,
@@ -105,13 +121,18 @@ class SpeedjServo(LeafSystem):
             lambda context, output: output.SetFromVector(
                 context.get_discrete_state(self._state).value()[15:16]),
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+        self.DeclareVectorOutputPort(
+            "limit_stops", 1,
+            lambda context, output: output.SetFromVector(
+                context.get_discrete_state(self._state).value()[16:17]),
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=time_step, offset_sec=0.0, update=self._Update)
 
-    @staticmethod
-    def _initial(q):
+    def _initial(self, q):
         return np.concatenate([q, np.zeros(NUM_JOINTS), [0.0, -np.inf, 0.0,
-                                                          0.0]])
+                                                          0.0, 0.0, 0.0],
+                               np.full(len(self._limit_faults), np.nan)])
 
     def set_configuration(self, context, q):
         """Resets the reference to rest at q."""
@@ -151,15 +172,62 @@ class SpeedjServo(LeafSystem):
             rejected = x[12]
         goal = np.minimum(np.maximum(command, -VELOCITY_LIMITS),
                           VELOCITY_LIMITS)
-        dv = goal - x[6:12]
+        centres, lower, upper = self._limits(context.get_time(), x)
+        v = self._ramp(x[6:12], goal)
+        stops, was_stopping = x[16], x[17]
+        # Stopping until the command no longer drives a joint past its
+        # limit (then a command away from it is obeyed).
+        stopping = not self._can_stop(x[:6] + self._h * v, v, lower, upper) \
+            or (was_stopping and not self._can_stop(x[:6], goal, lower,
+                                                    upper))
+        if stopping:
+            v = self._ramp(x[6:12], np.zeros(NUM_JOINTS))
+            if not was_stopping:
+                stops += 1
+                _log.warning("speedj: a joint would pass its limit at t = "
+                             "%.3f s (q = %s); protective stop",
+                             context.get_time(), np.round(x[:6], 3))
+        next_state = x.copy()
+        next_state[6:12] = v
+        next_state[:6] = x[:6] + self._h * v
+        next_state[12:18] = rejected, stamp, seen, trips, stops, stopping
+        next_state[18:] = centres
+        discrete_state.set_value(self._state, next_state)
+
+    def _ramp(self, v, goal):
+        """One step of the synchronized ramp from v toward goal."""
+        dv = goal - v
         lead = np.abs(dv).max()
         if lead > self._dv_max:
             dv *= self._dv_max / lead
-        next_state = np.empty(16)
-        next_state[6:12] = x[6:12] + dv
-        next_state[:6] = x[:6] + self._h * next_state[6:12]
-        next_state[12:] = rejected, stamp, seen, trips
-        discrete_state.set_value(self._state, next_state)
+        return v + dv
+
+    def _can_stop(self, q, v, lower, upper):
+        """Whether, from (q, v), the synchronized ramp to zero (the leading
+        joint at the speedj acceleration) stops every joint within its
+        limits (one more step of travel allowed for)."""
+        lead = np.abs(v).max()
+        if lead == 0:
+            return True
+        travel = np.abs(v) * (lead / (2 * self._acceleration) + self._h)
+        reach = q + np.sign(v) * travel
+        return bool(np.all((reach >= lower) & (reach <= upper)))
+
+    def _limits(self, time, x):
+        """(the joint_limit faults' centres, lower, upper) at `time`."""
+        centres = x[18:].copy()
+        lower, upper = self._lower.copy(), self._upper.copy()
+        for k, fault in enumerate(self._limit_faults):
+            if not fault.active(time):
+                centres[k] = np.nan
+                continue
+            j = JOINT_NAMES.index(fault.robot_joint)
+            if np.isnan(centres[k]):
+                centres[k] = x[j]
+            margin = math.radians(fault.angle)
+            lower[j] = max(lower[j], centres[k] - margin)
+            upper[j] = min(upper[j], centres[k] + margin)
+        return centres, lower, upper
 
     def _CalcDesiredState(self, context, output):
         output.SetFromVector(context.get_discrete_state(self._state)
@@ -298,7 +366,9 @@ def make_ur3_station(config, directives, q0, faults=()):
 
     servo = builder.AddNamedSystem(
         "speedj", SpeedjServo(config.time_step, config.speedj_acceleration,
-                              q0, config.command_timeout, faults))
+                              q0, config.command_timeout, faults,
+                              control_plant.GetPositionLowerLimits(),
+                              control_plant.GetPositionUpperLimits()))
     builder.Connect(servo.GetOutputPort("desired_state"),
                     plant.get_desired_state_input_port(models.ur3))
     gravity = builder.AddNamedSystem(
@@ -324,6 +394,7 @@ def make_ur3_station(config, directives, q0, faults=()):
     builder.ExportInput(servo.GetInputPort("command_stamp"), "command_stamp")
     builder.ExportOutput(servo.GetOutputPort("watchdog_trips"),
                          "watchdog_trips")
+    builder.ExportOutput(servo.GetOutputPort("limit_stops"), "limit_stops")
     builder.ExportInput(gripper.get_input_port(), "gripper_command")
     builder.ExportOutput(split.get_output_port(0), "q")
     builder.ExportOutput(split.get_output_port(1), "qdot")

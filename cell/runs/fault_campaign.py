@@ -42,6 +42,8 @@ CAMPAIGN = (
     Fault("operator_leaves", "both", duration=4.0, offset=[0.0, 3.0, 0.0]),
     Fault("controller_overrun", "both", duration=0.5),
     Fault("command_loss", "both", duration=1.0),
+    Fault("joint_limit", "both", robot_joint="shoulder_pan_joint",
+          angle=3.0),
 )
 _FAIL_CLOSED = (StopReason.SKELETON_INVALID, StopReason.SKELETON_STALE,
                 StopReason.BAD_ROBOT_STATE)
@@ -85,6 +87,7 @@ class Poll(typing.NamedTuple):
     reason: StopReason          # the controller's stop reason
     max_joint_speed: float      # measured [rad/s]
     watchdog_trips: float       # the station's speedj watchdog
+    limit_stops: float          # the station's joint-limit stops
 
 
 def _poll(cell, context):
@@ -96,17 +99,20 @@ def _poll(cell, context):
                 fused.rejected_outliers,
                 StopReason(int(output(cell.controller, "status")[1])),
                 float(np.max(np.abs(output(cell.station, "qdot")))),
-                output(cell.station, "watchdog_trips")[0])
+                output(cell.station, "watchdog_trips")[0],
+                output(cell.station, "limit_stops")[0])
 
 
 def _detection(baseline, now):
     """What the fault changed at one control instant, against the same
     instant of the fault-free run (same seed: everything else is equal):
-    the station's watchdog, the controller failing closed, the skeleton
-    invalid, joints rejected as non-finite, a sensor excluded, or joints
-    rejected as outliers; "" when nothing differs."""
+    the station's watchdog or joint limits, the controller failing closed,
+    the skeleton invalid, joints rejected as non-finite, a sensor
+    excluded, or joints rejected as outliers; "" when nothing differs."""
     if now.watchdog_trips > baseline.watchdog_trips:
         return "station (speedj watchdog)"
+    if now.limit_stops > baseline.limit_stops:
+        return "station (joint limit)"
     if now.reason in _FAIL_CLOSED and baseline.reason not in _FAIL_CLOSED:
         return f"controller ({now.reason.name.lower()})"
     if not now.valid and baseline.valid:
@@ -167,6 +173,7 @@ def run_fault(scenario, fault, window=None, baseline=None):
     moved_after = False
     log = cell.monitor.log(context)
     trips_before = baseline[0].watchdog_trips if baseline else 0
+    limits_before = baseline[0].limit_stops if baseline else 0
     t, k = fault.time, 0
     while t < stop_at - 1e-9:
         t = min(t + CONTROL_PERIOD, stop_at)
@@ -180,6 +187,8 @@ def run_fault(scenario, fault, window=None, baseline=None):
         if reaction == "none" and t <= end + 0.5:
             if now.watchdog_trips > trips_before:
                 reaction, stopped_at = "speedj watchdog", t
+            elif now.limit_stops > limits_before:
+                reaction, stopped_at = "joint limit stop", t
             elif now.reason != StopReason.NONE:
                 reaction, stopped_at = now.reason.name.lower(), t
         if not math.isnan(stopped_at) and math.isnan(standstill_at) and \
