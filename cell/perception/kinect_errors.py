@@ -56,15 +56,21 @@ def group_values(torso, limbs, hands):
     return values
 
 
+def _cross(a, b):
+    """a x b of two 3-vectors (numpy's cross costs ~20 us a call here)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def body_axes(p_W):
     """The body's frame in W from its true joints: columns forward (where
     the chest faces), left and up."""
     left = p_W[J.ShoulderLeft] - p_W[J.ShoulderRight]
     up = p_W[J.SpineShoulder] - p_W[J.SpineBase]
-    forward = np.cross(left, up)
+    forward = _cross(left, up)
     forward /= max(np.linalg.norm(forward), 1e-9)
     up = up / max(np.linalg.norm(up), 1e-9)
-    left = np.cross(up, forward)
+    left = _cross(up, forward)
     return np.column_stack([forward, left, up])
 
 
@@ -161,14 +167,10 @@ class TrackerErrors:
         # Held where it was last reported (near the truth before the
         # first report).
         held = np.where(np.isnan(memory.reported), near, memory.reported)
-        mirrored = self._mirrored(measured, p_W, R_CW)
-        guessed = np.choose(guess[:, None], [near, held, measured, mirrored])
-        positions = np.where(hidden[:, None], guessed, measured)
-        # Snapped onto the parent as reported (itself perhaps a guess).
-        snap = hidden & (guess == GUESSES.index("snap"))
-        for joint in _TREE_ORDER:
-            if snap[joint]:
-                positions[joint] = positions[PARENT[joint]]
+        positions = measured.copy()
+        if hidden.any():
+            positions = self._guess(positions, hidden, guess, near, held,
+                                    p_W, R_CW)
         # Joints outside the view: the last reported position, held.
         outside = tracking == TrackingState.NotTracked
         positions[outside] = held[outside]
@@ -197,6 +199,23 @@ class TrackerErrors:
         memory = TrackerMemory(jitter, reported, memory_tracking, guess,
                                confused_until, lost_until, body_id)
         return positions, tracking, body_tracked, memory
+
+    def _guess(self, measured, hidden, guess, near, held, p_W, R_CW):
+        """The reported positions with each hidden joint's guess."""
+        positions = measured.copy()
+        for name, values in (("near", near), ("hold", held)):
+            chosen = hidden & (guess == GUESSES.index(name))
+            positions[chosen] = values[chosen]
+        chosen = hidden & (guess == GUESSES.index("mirror"))
+        if chosen.any():
+            positions[chosen] = self._mirrored(measured, p_W, R_CW)[chosen]
+        # Snapped onto the parent as reported (itself perhaps a guess).
+        snap = hidden & (guess == GUESSES.index("snap"))
+        if snap.any():
+            for joint in _TREE_ORDER:
+                if snap[joint]:
+                    positions[joint] = positions[PARENT[joint]]
+        return positions
 
     @staticmethod
     def _mirrored(measured, p_W, R_CW):
