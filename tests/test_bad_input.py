@@ -17,8 +17,12 @@ import unittest
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+import numpy as np
 
 from cell.core.errors import CellInputError
+from cell.core.skeleton import BodyFrame
+from cell.logs.recording import McapLog
+from cell.logs.replay import load_recording
 from cell.runs.diagram import build_cell
 from cell.runs.scenario import load_scenario, sensor_extrinsics, validate
 from cell.runs.simulation import simulate
@@ -158,7 +162,7 @@ class TestExtrinsicsFiles(_TextFiles):
     @given(st.sampled_from(["name", "translation", "rpy_deg",
                             "residual_rms", "samples"]), _BAD_VALUES,
            st.sampled_from([0, 1]))
-    @settings(max_examples=60, deadline=None, derandomize=True)
+    @settings(max_examples=200, deadline=None, derandomize=True)
     def test_broken_files_are_refused_by_name(self, key, value, sensor):
         lines = self.VALID.splitlines()
         entry = lines[1 + sensor]
@@ -220,7 +224,7 @@ class TestStudyFiles(_TextFiles):
                             "scenario", "  low", "  high", "  distribution",
                             "- field", "  values", "randomize", "grid"]),
            _BAD_VALUES)
-    @settings(max_examples=80, deadline=None, derandomize=True)
+    @settings(max_examples=200, deadline=None, derandomize=True)
     def test_broken_study_files_are_refused_naming_the_file(self, key,
                                                             value):
         lines = [f"{key}: {value}" if line.startswith(f"{key}:") else line
@@ -231,6 +235,96 @@ class TestStudyFiles(_TextFiles):
         except CellInputError as e:
             self.assertIn(str(path), str(e))
             self.assertEqual(len(str(e).splitlines()), 1, str(e))
+
+
+class TestScenarioText(_TextFiles):
+    LINES = RESPONSIVE.read_text().splitlines()
+    VALUED = [i for i, line in enumerate(LINES)
+              if ":" in line and not line.lstrip().startswith("#")
+              and line.split(":", 1)[1].strip()]
+
+    @given(st.sampled_from(VALUED), _BAD_VALUES)
+    @settings(max_examples=200, deadline=None, derandomize=True)
+    def test_a_broken_line_is_refused_or_loads(self, index, value):
+        lines = list(self.LINES)
+        key = lines[index].split(":", 1)[0]
+        lines[index] = f"{key}: {value}"
+        path = self.write("scenario.yaml", "\n".join(lines) + "\n")
+        try:
+            load_scenario(path)
+        except CellInputError as e:
+            self.assertIn(str(path), str(e))
+            self.assertEqual(len(str(e).splitlines()), 1, str(e))
+
+
+_FRAME = BodyFrame("master", np.zeros((25, 3)), np.full(25, 2), 1.0, 1.0,
+                   True).to_dict()
+_ANY = st.one_of(
+    st.none(), st.booleans(), st.integers(-5, 5),
+    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=4),
+    st.lists(st.floats(allow_nan=True), max_size=4),
+    st.lists(st.lists(st.floats(-1, 1), min_size=3, max_size=3),
+             min_size=24, max_size=26),
+    st.lists(st.integers(-1, 3), min_size=25, max_size=25))
+
+
+class TestBodyFrameDecoder(unittest.TestCase):
+    @given(st.sampled_from(sorted(_FRAME)), _ANY, st.booleans())
+    @settings(max_examples=200, deadline=None, derandomize=True)
+    def test_any_field_value_is_a_frame_or_a_value_error(self, key, value,
+                                                         delete):
+        data = dict(_FRAME)
+        if delete:
+            del data[key]
+        else:
+            data[key] = value
+        try:
+            frame = BodyFrame.from_dict(data)
+        except ValueError:
+            return
+        self.assertEqual(frame.positions.shape, (25, 3))
+        self.assertTrue(set(frame.tracking.tolist()) <= {0, 1, 2})
+
+
+class TestLogFiles(_TextFiles):
+    @classmethod
+    def setUpClass(cls):
+        folder = Path(tempfile.mkdtemp(prefix="hrc-log-"))
+        cls.folder = folder
+        path = folder / "good.mcap"
+        log = McapLog(path, "seed: 1\n")
+        for k in range(60):
+            for role in ("master", "slave"):
+                log.write(f"/kinect/{role}/body", k / 30, dict(
+                    _FRAME, sample_time=k / 30, trigger_time=k / 30))
+        log.close()
+        cls.good = path.read_bytes()
+
+    @classmethod
+    def tearDownClass(cls):
+        for f in cls.folder.iterdir():
+            f.unlink()
+        cls.folder.rmdir()
+
+    @given(st.integers(0, 10**6), st.integers(0, 255), st.booleans())
+    @settings(max_examples=200, deadline=None, derandomize=True)
+    def test_cut_or_damaged_logs_are_replayed_or_refused(self, where, byte,
+                                                         cut):
+        data = bytearray(self.good)
+        where = where % len(data)
+        if cut:
+            data = data[:where]
+        else:
+            data[where] = byte
+        path = self.folder / "damaged.mcap"
+        path.write_bytes(bytes(data))
+        try:
+            recording = load_recording(path)
+        except CellInputError as e:
+            self.assertIn(str(path), str(e))
+            self.assertEqual(len(str(e).splitlines()), 1, str(e))
+            return
+        self.assertGreater(recording.duration, -1.0)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ its last chunk. The schema is documented in README.md ("Log schema") so
 that recordings from a real body tracker can be replayed."""
 
 import json
+import logging
 import math
 
 from mcap.exceptions import EndOfFile
@@ -33,6 +34,7 @@ from cell.human.operator import HUMAN_PHASES
 from cell.robot.kinematics import JOINT_NAMES
 from cell.task.sequencer import ROBOT_OPERATIONS
 
+_log = logging.getLogger(__name__)
 _VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3,
          "maxItems": 3}
 _JOINTS = {"type": "array", "items": _VEC3}
@@ -460,10 +462,12 @@ class McapRecorder(LeafSystem):
 def read_log(path):
     """All messages of an MCAP log as {topic: [(log_time_s, message)]},
     and its metadata {name: {key: value}}. A file cut off mid-write is
-    read up to its last complete record."""
+    read up to its last complete record; a damaged message is dropped,
+    counted and logged."""
     channels = {}
     messages = {topic: [] for topic in TOPICS}
     metadata = {}
+    damaged = 0
     with open(path, "rb") as stream:
         records = StreamReader(stream).records
         while True:
@@ -480,10 +484,18 @@ def read_log(path):
             if isinstance(record, Channel):
                 channels[record.id] = record.topic
             elif isinstance(record, Message):
-                messages.setdefault(channels[record.channel_id], []).append(
-                    (record.log_time * 1e-9, json.loads(record.data)))
+                try:
+                    messages.setdefault(channels[record.channel_id],
+                                        []).append((record.log_time * 1e-9,
+                                                    json.loads(record.data)))
+                except (KeyError, ValueError):
+                    # A damaged record (a flipped bit, a bad disk): its
+                    # channel unknown or its JSON broken. Dropped.
+                    damaged += 1
             elif isinstance(record, Metadata):
                 metadata[record.name] = dict(record.metadata)
+    if damaged:
+        _log.warning("%s: %d damaged messages dropped", path, damaged)
     return messages, metadata
 
 
