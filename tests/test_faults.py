@@ -252,6 +252,27 @@ class TestCampaign(unittest.TestCase):
             self.assertEqual(row["reaction"], "speedj watchdog")
             self.assertLess(row["standstill_after"], 0.25)
             self.assertTrue(row["recovered"])
+        # The rest of the sensor faults, each by the detector that sees it
+        # (a lost stream's ageing frame disagrees with the live one before
+        # it is dropped; a lying sensor disagrees with the other one).
+        for name, detectors in (
+                ("sensor_dead (slave)", ("fusion (1 sensor)",
+                                         "fusion (outlier joints rejected)")),
+                ("frame_burst (master)", ("fusion (1 sensor)",
+                                          "fusion (outlier joints rejected)")),
+                ("infinite_joints (master)",
+                 ("fusion (non-finite joints rejected)",)),
+                ("extrinsic_drift (master)",
+                 ("fusion (outlier joints rejected)",)),
+                ("body_swap (master)", ("fusion (outlier joints rejected)",)),
+                ("operator_leaves (both)", ("fusion (1 sensor)",))):
+            self.assertIn(rows[name]["detected_by"], detectors, name)
+            self.assertEqual(rows[name]["reaction"], "none", name)
+        # A 0.5 s latency spike: the skeleton goes stale, the controller
+        # fails closed and the arm stands still within 0.2 s.
+        spike = rows["latency_spike (both)"]
+        self.assertEqual(spike["reaction"], "skeleton_invalid")
+        self.assertLess(spike["standstill_after"], 0.2)
         # A joint near its limit: the station stops the arm before it.
         row = rows["joint_limit (both)"]
         self.assertEqual(row["detected_by"], "station (joint limit)")
