@@ -167,7 +167,7 @@ class TrackerErrors:
         # Held where it was last reported (near the truth before the
         # first report).
         held = np.where(np.isnan(memory.reported), near, memory.reported)
-        positions = measured.copy()
+        positions = measured                  # a fresh array: no copy
         if hidden.any():
             positions = self._guess(positions, hidden, guess, near, held,
                                     p_W, R_CW)
