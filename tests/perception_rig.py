@@ -11,11 +11,7 @@ from pydrake.systems.framework import DiagramBuilder
 from cell.core.skeleton import UPPER_BODY_INDICES, Capsules
 from cell.human.operator import OperatorModel
 from cell.perception.fusion import SkeletonFusion
-from cell.perception.kinect import (
-    FrameClock,
-    KinectSensor,
-    slave_handover_delay,
-)
+from cell.perception.kinect import KinectSensor
 from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
 from cell.robot.models import DEFAULT_DIRECTIVES, station_layout
 from cell.robot.ur3_station import (
@@ -24,6 +20,7 @@ from cell.robot.ur3_station import (
     make_ur3_station,
     set_station_configuration,
 )
+from cell.runs.diagram import perception_schedule
 from cell.runs.scenario import load_scenario
 from cell.task.sequencer import tool_down
 
@@ -51,14 +48,11 @@ class PerceptionRig:
         builder = DiagramBuilder()
         self.operator = builder.AddSystem(OperatorModel(
             scenario.operator, layout, collaboration, scenario.seed))
-        self.clock = FrameClock.of(scenario.kinects[0], 0, scenario.seed)
+        self.clock, self.fusion_delay = perception_schedule(scenario)
         self.kinects = [builder.AddSystem(KinectSensor(
             config, i, scenario.seed, master=(i == 0),
             master_clock=self.clock))
             for i, config in enumerate(scenario.kinects)]
-        self.fusion_delay = scenario.kinects[1].trigger_delay + \
-            scenario.fusion.processing_delay
-        self.handover_delay = slave_handover_delay(scenario.kinects[1])
         self.fusion = builder.AddSystem(SkeletonFusion(
             scenario.fusion, [k.X_WC for k in self.kinects],
             offset=self.clock.phase + self.fusion_delay,

@@ -27,6 +27,7 @@ from cell.logs.plots import (
 )
 from cell.logs.recording import SCHEMAS, TOPICS, read_log
 from cell.logs.replay import compare_tcp, load_recording
+from cell.runs.diagram import perception_schedule
 from cell.runs.scenario import load_scenario
 from cell.runs.simulation import simulate
 from cell.task.monitor import COLUMNS
@@ -85,8 +86,7 @@ class TestRunArtifacts(unittest.TestCase):
         # Each fused message's ages are its time minus the sample time of
         # the frame each sensor had handed over at that fusion tick (the
         # body channels, logged at the tick).
-        delay = self.scenario.kinects[1].trigger_delay + \
-            self.scenario.fusion.processing_delay
+        _, delay = perception_schedule(self.scenario)
         checked = 0
         for i, role in enumerate(("master", "slave")):
             frames = self.messages[f"/kinect/{role}/body"]

@@ -57,13 +57,21 @@ class Cell:
         self.monitor.reset_log(context)
 
 
-def _add_perception(builder, scenario, layout, station):
-    """The simulated operator and the two Kinects."""
+def perception_schedule(scenario):
+    """(the master's frame clock, how long after its ticks the fusion runs
+    [s]): once the slave's frame has reached the master PC."""
+    return (FrameClock.of(scenario.kinects[0], 0, scenario.seed),
+            scenario.kinects[1].trigger_delay +
+            scenario.fusion.processing_delay)
+
+
+def _add_perception(builder, scenario, layout, station, clock):
+    """The simulated operator and the two Kinects (on the master's
+    `clock`)."""
     operator = builder.AddNamedSystem("operator", OperatorModel(
         scenario.operator, layout, scenario.collaboration, scenario.seed,
         scenario.faults))
     kinects = []
-    clock = FrameClock.of(scenario.kinects[0], 0, scenario.seed)
     for i, config in enumerate(scenario.kinects):
         kinect = builder.AddNamedSystem(
             f"kinect_{config.name}",
@@ -169,16 +177,13 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
     station = builder.AddNamedSystem(
         "ur3_station", make_ur3_station(scenario.robot, directives, q_home,
                                         scenario.faults))
+    clock, fusion_delay = perception_schedule(scenario)
     if recording is None:
         operator, kinects = _add_perception(builder, scenario, layout,
-                                            station)
+                                            station, clock)
     else:
         operator, kinects = _add_playback(builder, scenario, recording)
-    # Fusion runs on the master's frame clock, once the slave's frame has
-    # reached the master PC.
-    clock = FrameClock.of(scenario.kinects[0], 0, scenario.seed)
-    fusion_delay = scenario.kinects[1].trigger_delay + \
-        scenario.fusion.processing_delay
+    # Fusion runs on the master's frame clock.
     fusion_offset = clock.phase + fusion_delay
     fusion = builder.AddNamedSystem("fusion", SkeletonFusion(
         scenario.fusion, sensor_extrinsics(scenario), offset=fusion_offset,

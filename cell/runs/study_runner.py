@@ -10,6 +10,7 @@ import math
 import os
 from pathlib import Path
 import shutil
+import sys
 import time
 
 import pyarrow as pa
@@ -127,7 +128,6 @@ def run_study(loaded, out, trials=None, workers=None, scheduler=None,
     no result in `out`). workers: processes of the default LocalCluster
     (default: one per core); scheduler: the address of a running Dask
     scheduler instead. Returns (store, trials run now, wall time [s])."""
-    import sys
 
     from distributed import Client, LocalCluster, as_completed
     logging.getLogger("distributed").setLevel(logging.WARNING)
