@@ -111,9 +111,17 @@ class TestScenarioFiles(unittest.TestCase):
         self.assertEqual(scenario.operator.position, [0.9, 0.0])
         self.assertEqual(scenario.avoidance.rho, 0.4)     # untouched
         with self.assertRaises(CellInputError):
-            apply_override(scenario, "avoidance.nothing=1")
-        with self.assertRaises(CellInputError):
             apply_override(scenario, "no equals sign")
+        # A wrong override names the field and what is wrong with it.
+        for override, message in (
+                ("avoidance.nothing=1", "unknown field 'avoidance.nothing'"),
+                ("operator.intrusions.time=3",
+                 "operator.intrusions: expected a list"),
+                ("operator.stature=tall",
+                 "operator.stature: expected a number, got 'tall'")):
+            with self.assertRaises(CellInputError) as caught:
+                apply_override(scenario, override)
+            self.assertIn(message, str(caught.exception))
 
     def test_extrinsics_file_errors(self):
         scenario = load_scenario(RESPONSIVE, [

@@ -405,7 +405,9 @@ def apply_override(scenario, override, path="<command line>"):
         result = yaml_load_typed(schema=Scenario, data=json.dumps(nested),
                                  defaults=scenario)
     except Exception as e:
-        raise CellInputError(path, f"override {override!r}: {e}") from None
+        problem = _first_problem(Scenario, nested, "") or str(e)
+        raise CellInputError(path, f"override {override!r}: "
+                             f"{' '.join(problem.split())}") from None
     result.source = source
     return result
 
