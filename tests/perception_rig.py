@@ -20,7 +20,7 @@ from cell.robot.ur3_station import (
     make_ur3_station,
     set_station_configuration,
 )
-from cell.runs.diagram import perception_schedule
+from cell.runs.diagram import perception_schedule, sensor_latencies
 from cell.runs.scenario import load_scenario
 from cell.task.sequencer import tool_down
 
@@ -56,7 +56,8 @@ class PerceptionRig:
         self.fusion = builder.AddSystem(SkeletonFusion(
             scenario.fusion, [k.X_WC for k in self.kinects],
             offset=self.clock.phase + self.fusion_delay,
-            period=self.clock.period))
+            period=self.clock.period,
+            latencies=sensor_latencies(scenario)))
         for i, kinect in enumerate(self.kinects):
             builder.Connect(self.operator.GetOutputPort("skeleton"),
                             kinect.GetInputPort("skeleton"))

@@ -211,7 +211,9 @@ class FusedSkeleton(ImmutableValue):
     and an uncertainty that grows at the human's top speed. ages: how old
     each sensor's frame was at the fusion instant [s] (inf: no frame);
     swapped: how many sensor frames had their left and right swapped back
-    so far (a tracker's left/right confusion).
+    so far (a tracker's left/right confusion); rejected_early: how many
+    sensor frames were not used because they were stamped younger than
+    their sensor's latency allows (its clock ahead).
     """
 
     positions: np.ndarray
@@ -224,6 +226,7 @@ class FusedSkeleton(ImmutableValue):
     rejected_outliers: int = 0
     ages: tuple = ()
     swapped: int = 0
+    rejected_early: int = 0
 
     def __post_init__(self):
         n = len(UPPER_BODY)
@@ -237,11 +240,11 @@ class FusedSkeleton(ImmutableValue):
 
     @staticmethod
     def invalid(stamp=-np.inf, rejected_nonfinite=0, rejected_outliers=0,
-                ages=(), swapped=0):
+                ages=(), swapped=0, rejected_early=0):
         n = len(UPPER_BODY)
         return FusedSkeleton(np.zeros((n, 3)), np.zeros(n), stamp, False, 0,
                              rejected_nonfinite, None, rejected_outliers,
-                             ages, swapped)
+                             ages, swapped, rejected_early)
 
     def age(self, time):
         """How old the newest data is at `time` [s]."""
@@ -256,7 +259,8 @@ class FusedSkeleton(ImmutableValue):
                 "uncertainty": self.uncertainty.tolist(),
                 "rejected_outliers": int(self.rejected_outliers),
                 "ages": [float(a) for a in self.ages],
-                "swapped": int(self.swapped)}
+                "swapped": int(self.swapped),
+                "rejected_early": int(self.rejected_early)}
 
     @staticmethod
     def from_dict(data):

@@ -75,7 +75,8 @@ SCHEMAS = {
         "rejected_nonfinite": {"type": "integer"},
         "uncertainty": _NUMBERS, "rejected_outliers": {"type": "integer"},
         "ages": {"type": "array", "items": {"type": ["number", "null"]}},
-        "swapped": {"type": "integer"}},
+        "swapped": {"type": "integer"},
+        "rejected_early": {"type": "integer"}},
         "The optimized 15-joint skeleton in W, with each joint's "
         "uncertainty (one standard deviation per axis, m) and each "
         "sensor's frame age at the fusion instant (s; null: no frame)."),

@@ -34,9 +34,6 @@ from cell.perception.kinect import KINECT_PERIOD
 from cell.perception.kinect_errors import MIRROR
 
 _log = logging.getLogger(__name__)
-# A frame may be stamped at most this much after the fusion instant (the
-# PCs' clocks are synchronized to well under a millisecond) [s].
-_CLOCK_TOLERANCE = 0.002
 # Fused joint velocities used for the time alignment are capped here [m/s]
 # (a hand's peak speed in reaching is about 2 m/s).
 _MAX_SPEED = 3.0
@@ -102,6 +99,19 @@ class FusionConfig:
     # joint's about 8 cm): the one farther from the last estimate is
     # dropped for that frame.
     outlier_gate: float = 0.3
+    # A bone between two Tracked joints of one sensor longer or shorter
+    # than its learnt length by more than this [m] has a joint that is not
+    # where that sensor says (a bridge's bug, a body part mistaken for
+    # another): it is dropped for that frame (see _gate_bones), even when
+    # no other sensor sees it to compare with. Tracked joints' noise
+    # changes a bone by a few cm; the largest change in the paper's cycle
+    # is in the README.
+    bone_gate: float = 0.25
+    # A frame cannot reach the fusion sooner than its sensor's latency
+    # after its sample: one stamped younger than that by more than this
+    # [s] (5 sigmas of the stamps' jitter) was stamped by a clock running
+    # ahead of the master's, so its age means nothing; it is not used.
+    clock_tolerance: float = 0.005
     # A sensor's body whose left and right fit the last fused skeleton
     # better swapped (mean joint distance below this fraction of the
     # unswapped one, which is at least swap_distance [m]) is a tracker's
@@ -152,10 +162,13 @@ class SkeletonFusion(LeafSystem):
     [s] (the master's frame clock), `offset` after its ticks.
     """
 
-    def __init__(self, config, extrinsics, offset=None, period=None):
+    def __init__(self, config, extrinsics, offset=None, period=None,
+                 latencies=None):
         super().__init__()
         self._config = config
         self._extrinsics = list(extrinsics)
+        self._latencies = np.zeros(len(self._extrinsics)) \
+            if latencies is None else np.asarray(latencies, dtype=float)
         self._R = [X.rotation().matrix() for X in self._extrinsics]
         self._p = [X.translation() for X in self._extrinsics]
         self._eyes = np.array(self._p)
@@ -195,6 +208,8 @@ class SkeletonFusion(LeafSystem):
         """One fusion step: the new FusionState from the sensors' frames."""
         config = self._config
         rejected = previous.fused.rejected_nonfinite
+        early = previous.fused.rejected_early
+        bone_outliers = 0
         positions, weights, stamps, used, sigmas = [], [], [], [], []
         n = len(frames)
         last_samples = list(previous.last_samples)
@@ -208,17 +223,19 @@ class SkeletonFusion(LeafSystem):
             if not frame.body_tracked or \
                     time - frame.sample_time > config.max_age:
                 continue
-            # Stamped after the fusion instant: the sensor's clock is ahead
-            # of the master's (a skew larger than its latency), so its age
-            # means nothing. Not used; logged when it starts.
+            # Younger than its sensor's latency allows: the sensor's clock
+            # is ahead of the master's. Not used; counted, and logged when
+            # it starts.
             was_ahead = ahead[s]
-            ahead[s] = frame.sample_time > time + _CLOCK_TOLERANCE
+            age = time - frame.sample_time
+            ahead[s] = age < self._latencies[s] - config.clock_tolerance
             if ahead[s]:
+                early += 1
                 if not was_ahead:
-                    _log.warning("fusion: %s frame stamped %.3f s in the "
-                                 "future (t = %.3f s): its clock is ahead; "
-                                 "not used", frame.sensor,
-                                 frame.sample_time - time, time)
+                    _log.warning("fusion: %s frame %.3f s old at t = %.3f "
+                                 "s, less than its %.3f s latency: its "
+                                 "clock is ahead; not used", frame.sensor,
+                                 age, time, self._latencies[s])
                 continue
             if body_ids[s] is not None and frame.body_id != body_ids[s]:
                 _log.info("fusion: %s tracks a new body id %d (was %d) at "
@@ -247,6 +264,9 @@ class SkeletonFusion(LeafSystem):
             if self._confused(previous.fused, p_W, tracking):
                 p_W, tracking = p_W[_MIRROR], tracking[_MIRROR]
                 swapped += 1
+            misplaced = self._gate_bones(previous, p_W, tracking)
+            tracking[misplaced] = TrackingState.NotTracked
+            bone_outliers += len(misplaced)
             positions.append(p_W)
             weights.append(np.select(
                 [tracking == TrackingState.Tracked,
@@ -263,8 +283,8 @@ class SkeletonFusion(LeafSystem):
         if not positions or not np.any(np.sum(weights, axis=0) > 0):
             return FusionState(
                 FusedSkeleton.invalid(previous.fused.stamp, rejected,
-                                      previous.fused.rejected_outliers,
-                                      ages, swapped),
+                                      previous.fused.rejected_outliers +
+                                      bone_outliers, ages, swapped, early),
                 previous.bone_sums, previous.bone_counts, memory[0],
                 previous.disagreement, *memory[1:4], previous.velocities,
                 memory[4])
@@ -273,8 +293,8 @@ class SkeletonFusion(LeafSystem):
         positions, weights, sigmas = self._align(
             np.array(positions), np.array(weights), np.array(sigmas),
             stamp - np.array(stamps), velocities)
-        outliers = previous.fused.rejected_outliers + self._gate_outliers(
-            previous.fused, positions, weights)
+        outliers = previous.fused.rejected_outliers + bone_outliers + \
+            self._gate_outliers(previous.fused, positions, weights)
         weights = weights * self._view_weights(positions, weights,
                                                used)[:, None]
         total = weights.sum(axis=0)
@@ -297,7 +317,8 @@ class SkeletonFusion(LeafSystem):
                                self._unseen_uncertainty(previous.fused,
                                                         stamp))
         fused = FusedSkeleton(x, confidence, stamp, True, len(used),
-                              rejected, uncertainty, outliers, ages, swapped)
+                              rejected, uncertainty, outliers, ages, swapped,
+                              early)
         return FusionState(fused, bone_sums, bone_counts, memory[0],
                            disagreement, *memory[1:4],
                            self._update_velocities(previous, velocities, x,
@@ -364,6 +385,37 @@ class SkeletonFusion(LeafSystem):
         grown = previous.uncertainty + config.unseen_speed * max(
             stamp - previous.stamp, 0.0)
         return np.maximum(grown, config.sigma_inferred)
+
+    def _gate_bones(self, previous, p_W, tracking):
+        """The Tracked joints of one sensor's body (W) that the learnt bone
+        lengths say are misplaced: while some bone between two Tracked
+        joints is off its learnt length by more than bone_gate, the joint
+        with the most such bones is dropped (ties: the one farther from
+        the last fused estimate). Returns their indices."""
+        counts = previous.bone_counts
+        known = counts > 0
+        if not np.any(known):
+            return []
+        bones = _BONES[known]
+        lengths = previous.bone_sums[known] / counts[known]
+        a, b = bones[:, 0], bones[:, 1]
+        tracked = tracking == TrackingState.Tracked
+        off = np.abs(np.linalg.norm(p_W[a] - p_W[b], axis=1) - lengths) > \
+            self._config.bone_gate
+        bad = off & tracked[a] & tracked[b]
+        if not np.any(bad):
+            return []
+        jump = np.linalg.norm(p_W - previous.fused.positions, axis=1) \
+            if previous.fused.valid else np.zeros(_N)
+        dropped = []
+        while np.any(bad):
+            votes = np.bincount(a[bad], minlength=_N) + \
+                np.bincount(b[bad], minlength=_N)
+            worst = np.flatnonzero(votes == votes.max())
+            joint = int(worst[np.argmax(jump[worst])])
+            dropped.append(joint)
+            bad &= (a != joint) & (b != joint)
+        return dropped
 
     def _gate_outliers(self, previous, positions, weights):
         """Where two sensors see a joint more than outlier_gate apart, one

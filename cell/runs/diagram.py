@@ -65,6 +65,12 @@ def perception_schedule(scenario):
             scenario.fusion.processing_delay)
 
 
+def sensor_latencies(scenario):
+    """Each Kinect's sampling-to-delivery time [s]: the least age its
+    frames can have at the fusion."""
+    return [k.latency_frames * KINECT_PERIOD for k in scenario.kinects]
+
+
 def _add_perception(builder, scenario, layout, station, clock):
     """The simulated operator and the two Kinects (on the master's
     `clock`)."""
@@ -187,7 +193,7 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
     fusion_offset = clock.phase + fusion_delay
     fusion = builder.AddNamedSystem("fusion", SkeletonFusion(
         scenario.fusion, sensor_extrinsics(scenario), offset=fusion_offset,
-        period=clock.period))
+        period=clock.period, latencies=sensor_latencies(scenario)))
     for i, kinect in enumerate(kinects):
         builder.Connect(kinect.GetOutputPort("body_frame"),
                         fusion.get_input_port(i))
@@ -198,8 +204,8 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
         offset=fusion_offset + 0.0005, period=clock.period))
     builder.Connect(fusion.GetOutputPort("fused"),
                     human.GetInputPort("fused"))
-    sensor_latency = min(k.latency_frames for k in scenario.kinects) * \
-        KINECT_PERIOD + scenario.fusion.processing_delay
+    sensor_latency = min(sensor_latencies(scenario)) + \
+        scenario.fusion.processing_delay
     controller = builder.AddNamedSystem(
         "avoidance", PotentialFieldController(
             scenario.avoidance, control_plant, scenario.safety,
