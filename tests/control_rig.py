@@ -75,9 +75,10 @@ class LineReference(LeafSystem):
 
 
 def closed_loop(start, end, speed, hand, duration, config=None,
-                sample=0.016):
-    """Runs the loop; returns per-sample arrays: t, tcp (n, 3), stopped,
-    min_distance, command (n, 6), repulsive TCP velocity (n, 3)."""
+                sample=0.016, faults=()):
+    """Runs the loop (with the controller's `faults`); returns per-sample
+    arrays: t, tcp (n, 3), stopped, min_distance, command (n, 6),
+    repulsive TCP velocity (n, 3), reason, q (n, 6) measured."""
     control_plant = make_control_plant(DEFAULT_DIRECTIVES)
     q0 = solve_tcp_ik(ArmKinematics(control_plant),
                       RigidTransform(tool_down(), start))
@@ -85,7 +86,7 @@ def closed_loop(start, end, speed, hand, duration, config=None,
     station = builder.AddSystem(make_ur3_station(RobotConfig(),
                                                  DEFAULT_DIRECTIVES, q0))
     controller = builder.AddSystem(PotentialFieldController(
-        config or AvoidanceConfig(), control_plant))
+        config or AvoidanceConfig(), control_plant, faults=faults))
     skeleton = builder.AddSystem(ScriptedSkeleton(hand))
     reference = builder.AddSystem(LineReference(start, end, speed))
     builder.Connect(skeleton.get_output_port(),
@@ -114,10 +115,12 @@ def closed_loop(start, end, speed, hand, duration, config=None,
         rows.append((t, station.GetOutputPort("tcp_pose").Eval(
             station_context).translation().copy(), status[0], status[2],
             controller.GetOutputPort("qdot_command").Eval(
-                controller_context).copy(), diagnostics.repulsive[4].copy()))
+                controller_context).copy(), diagnostics.repulsive[4].copy(),
+            status[1], station.GetOutputPort("q").Eval(
+                station_context).copy()))
     return {name: np.array([row[i] for row in rows]) for i, name in
             enumerate(("t", "tcp", "stopped", "min_distance", "command",
-                       "repulsive"))}
+                       "repulsive", "reason", "q"))}
 
 
 def line_distance(points, start, end):

@@ -18,6 +18,7 @@ from cell.control.controller import (
     reference_pose_error,
     repulsive_speed,
 )
+from cell.core.faults import Fault, wrist_tilt
 from cell.core.skeleton import FusedSkeleton
 from cell.robot.kinematics import (
     VELOCITY_LIMITS,
@@ -170,6 +171,7 @@ class TestOneUpdate(unittest.TestCase):
               f"{np.max(np.abs(undamped) / VELOCITY_LIMITS):.0f}x the limit, "
               f"commanded {np.max(np.abs(out.qdot) / VELOCITY_LIMITS):.2f}x")
         self.assertGreater(np.max(np.abs(undamped) / VELOCITY_LIMITS), 10)
+        self.assertEqual(out.reason, StopReason.NONE)   # it turns away
         self.assertTrue(np.all(np.isfinite(out.qdot)))
         self.assertTrue(np.all(np.abs(out.qdot) <= VELOCITY_LIMITS + 1e-12))
 
@@ -208,6 +210,68 @@ class TestOneUpdate(unittest.TestCase):
         self.assertFalse(at(0.16, stopped=False))
         self.assertTrue(at(0.17, stopped=True))     # within the hysteresis
         self.assertFalse(at(0.19, stopped=True))
+
+
+class TestWristSingularity(unittest.TestCase):
+    def setUp(self):
+        plant = make_control_plant(DEFAULT_DIRECTIVES)
+        self.kinematics = ArmKinematics(plant)
+        self.controller = PotentialFieldController(AvoidanceConfig(), plant)
+        self.q = solve_tcp_ik(self.kinematics,
+                              RigidTransform(tool_down(), START))
+
+    def test_a_command_into_the_singularity_stops_one_away_is_obeyed(self):
+        # Wrist 2 at 8.6 deg from its singularity (q5 = 0), at rest; the
+        # reference is the pose with wrist 2 turned on to 2.9 deg (toward)
+        # or back to 17 deg (away).
+        q = self.q.copy()
+        q[4] = -0.15
+        far = skeleton_with_hand(None, 0.0)
+        for target, reason in ((-0.05, StopReason.WRIST_SINGULARITY),
+                               (-0.30, StopReason.NONE)):
+            goal = q.copy()
+            goal[4] = target
+            reference = make_reference(self.kinematics.evaluate(goal).X_WT)
+            out = self.controller.compute(0.0, far, q, np.zeros(6),
+                                          reference)
+            self.assertEqual(out.reason, reason, target)
+            self.assertEqual(out.stopped, reason != StopReason.NONE)
+            if out.stopped:
+                np.testing.assert_array_equal(out.qdot, 0.0)
+            else:
+                self.assertLess(out.qdot[4], 0.0)       # turning away
+
+    def test_a_tool_turned_into_the_wrist_singularity_stops_short(self):
+        # The fault turns the tool's reference about wrist 2 by up to 90
+        # deg, from where the task holds it (q5 = -90 deg) onto the
+        # singularity (q5 = 0), over 1 s, and back over the next.
+        fault = Fault("wrist_singularity", "both", time=0.5, duration=2.0,
+                      angle=90.0)
+        self.assertAlmostEqual(wrist_tilt([fault], 1.5), math.pi / 2)
+        run = closed_loop(START, END, 0.02, lambda t: None, 7.0,
+                          faults=[fault])
+        q5 = run["q"][:, 4]
+        to_singularity = np.degrees(np.abs(
+            np.remainder(q5 + math.pi / 2, math.pi) - math.pi / 2))
+        closest = to_singularity.min()
+        stopped = run["reason"] == StopReason.WRIST_SINGULARITY
+        print(f"\n  tool turned onto the wrist singularity: wrist 2 "
+              f"stopped {closest:.1f} deg from it (limit "
+              f"{AvoidanceConfig().wrist_singularity_angle:.0f} deg), "
+              f"{stopped.sum() * 0.016:.2f} s stopped")
+        self.assertAlmostEqual(to_singularity[0], 90.0, delta=1.0)
+        self.assertTrue(np.any(stopped))
+        # The arm, braking on the speedj ramp, ends no nearer than the
+        # controller's angle: measured on the joint.
+        self.assertGreaterEqual(closest,
+                                AvoidanceConfig().wrist_singularity_angle)
+        # Once the tool turns back the arm follows it (overshooting: the
+        # speedj ramp's 3 rad/s^2 brakes slower than K = 4/s asks for a
+        # 90 deg error) and settles where the task holds it.
+        after = run["t"] > 2.5
+        self.assertFalse(np.any(stopped[after]))
+        self.assertGreater(to_singularity[after].min(), 30.0)
+        self.assertAlmostEqual(to_singularity[-1], 90.0, delta=1.0)
 
 
 class TestClosedLoop(unittest.TestCase):

@@ -10,6 +10,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from cell.control.safety import SafetyConfig, SeparationMonitor, SsmResult
+from cell.core.faults import wrist_tilt
 from cell.core.skeleton import FusedSkeleton, ImmutableValue
 from cell.perception.human_motion import HumanState
 from cell.robot.kinematics import (
@@ -45,6 +46,14 @@ def make_reference(X_WT, v_task=np.zeros(6)):
     q = X_WT.rotation().ToQuaternion()
     return np.concatenate([X_WT.translation(), [q.w(), q.x(), q.y(), q.z()],
                            v_task])
+
+
+def quaternion_product(a, b):
+    """The Hamilton product a b of quaternions (w, x, y, z)."""
+    w1, v1 = a[0], np.asarray(a[1:])
+    w2, v2 = b[0], np.asarray(b[1:])
+    return np.concatenate([[w1 * w2 - v1 @ v2],
+                           w1 * v2 + w2 * v1 + np.cross(v1, v2)])
 
 
 def reference_pose_error(reference, X_WT):
@@ -111,6 +120,13 @@ class AvoidanceConfig:
     singular_threshold: float = 0.04
     # A fused skeleton older than this stops the robot (fail closed) [s].
     max_skeleton_age: float = 0.25
+    # A command that turns wrist 2 toward its singularity (0 or 180 deg:
+    # wrist 1 and wrist 3 in line) stops the robot when the arm, braking
+    # on the speedj ramp, would end within this angle [deg] of it, as a
+    # UR controller stops a tool-space motion there instead of spinning
+    # the wrist; a command that turns it away is obeyed. The task keeps
+    # wrist 2 at 90 deg.
+    wrist_singularity_angle: float = 10.0
     # The nine control points (cluster, body, offset in the body frame).
     control_points: list[ControlPoint] = dataclasses.field(
         default_factory=lambda: copy.deepcopy(list(DEFAULT_CONTROL_POINTS)))
@@ -125,6 +141,7 @@ class StopReason(enum.IntEnum):
     SKELETON_STALE = 3       # the newest data is too old
     BAD_ROBOT_STATE = 4      # non-finite joint positions or velocities
     SEPARATION = 5           # ssm mode: S below S_p even at the lowest speed
+    WRIST_SINGULARITY = 6    # the command turns wrist 2 into its singularity
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -187,6 +204,9 @@ class PotentialFieldController(LeafSystem):
                  sensor_latency=0.0, faults=()):
         super().__init__()
         self._overruns = [f for f in faults if f.kind == "controller_overrun"]
+        self._tilts = [f for f in faults if f.kind == "wrist_singularity"]
+        self._wrist_margin = np.radians(config.wrist_singularity_angle)
+        self._speedj_acceleration = speedj_acceleration
         self._config = config
         self._safety = safety or SafetyConfig()
         self._ssm_mode = self._safety.mode == "ssm"
@@ -250,11 +270,12 @@ class PotentialFieldController(LeafSystem):
             return         # a missed deadline: command and stamp are held
         x = context.get_discrete_state(self._state).value()
         human = self._human.Eval(context) if self._separation else None
+        time, q = context.get_time(), self._q.Eval(context)
         diagnostics = self.compute(
-            context.get_time(), self._fused.Eval(context),
-            self._q.Eval(context), self._qdot.Eval(context),
-            self._reference.Eval(context),
-            stopped=bool(x[6]) and x[7] != StopReason.SEPARATION,
+            time, self._fused.Eval(context), q, self._qdot.Eval(context),
+            self._tilted(time, q, self._reference.Eval(context)),
+            stopped=bool(x[6]) and x[7] not in (
+                StopReason.SEPARATION, StopReason.WRIST_SINGULARITY),
             human=human, ssm_stopped=bool(x[9]))
         state.get_mutable_discrete_state(self._state).set_value(
             np.concatenate([diagnostics.qdot,
@@ -265,6 +286,20 @@ class PotentialFieldController(LeafSystem):
                              context.get_time()]]))
         state.get_mutable_abstract_state(self._diagnostics).set_value(
             diagnostics)
+
+    def _tilted(self, time, q, reference):
+        """The task reference with the tool turned about the wrist 2 axis
+        (as it is at q) by the wrist_singularity faults active at time."""
+        angle = wrist_tilt(self._tilts, time)
+        if angle == 0.0 or not np.all(np.isfinite(q)):
+            return reference
+        axis = self._kinematics.joint_axis(q, "wrist_2_joint")
+        turn = np.concatenate([[np.cos(angle / 2)],
+                               np.sin(angle / 2) * axis])
+        tilted = np.array(reference, dtype=float)
+        tilted[3:7] = quaternion_product(turn, tilted[3:7] /
+                                         np.linalg.norm(tilted[3:7]))
+        return tilted
 
     def compute(self, time, fused, q, qdot, reference, stopped=False,
                 human=None, ssm_stopped=False):
@@ -320,6 +355,8 @@ class PotentialFieldController(LeafSystem):
         else:
             stopped = min_distance < config.rho_min
         reason = StopReason.TOO_CLOSE if stopped else StopReason.NONE
+        if not stopped and self._into_wrist_singularity(q, qdot, command):
+            reason = StopReason.WRIST_SINGULARITY
         ssm = SsmResult.unknown()
         if human is not None:
             if self._ssm_mode and not human.valid:
@@ -331,7 +368,8 @@ class PotentialFieldController(LeafSystem):
                 margin=safety.resume_hysteresis if ssm_stopped else 0.0)
             if self._ssm_mode:
                 command = command * ssm.speed_scale
-                if ssm.speed_scale < safety.min_speed_scale and not stopped:
+                if ssm.speed_scale < safety.min_speed_scale and \
+                        reason == StopReason.NONE:
                     reason = StopReason.SEPARATION
         stopped = reason != StopReason.NONE
         if stopped:
@@ -340,6 +378,20 @@ class PotentialFieldController(LeafSystem):
             time, points, nearest, point_distances, d, cluster_points,
             repulsive, tcp_resultant, command, stopped, int(reason),
             min_distance, ssm)
+
+    def _into_wrist_singularity(self, q, qdot, command):
+        """Whether the command turns wrist 2 toward its singularity (0 or
+        180 deg) and, once stopped by the speedj ramp (synchronized to the
+        fastest joint, measured or commanded), it would end nearer than
+        wrist_singularity_angle."""
+        offset = np.remainder(q[4] + np.pi / 2, np.pi) - np.pi / 2
+        if offset * command[4] >= 0:
+            return False                 # turning away, or not turning
+        speed = max(abs(qdot[4]), abs(command[4]))
+        lead = max(np.max(np.abs(qdot)), np.max(np.abs(command)))
+        braking = speed * (lead / (2 * self._speedj_acceleration) +
+                           2 * CONTROL_PERIOD)
+        return abs(offset) - braking < self._wrist_margin
 
     @staticmethod
     def _stop(time, num_points, reason):

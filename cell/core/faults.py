@@ -36,10 +36,15 @@ FAULT_KINDS = {
     "joint_limit": "the safety limits of `robot_joint` close in to `angle` "
                    "[deg] either side of where it is (a joint near its "
                    "limit; sensor: both)",
+    "wrist_singularity": "the task's tool orientation turns about the "
+                         "wrist 2 axis by `angle` [deg] over the fault's "
+                         "first half and back over its second (90: wrist "
+                         "1 and wrist 3 in line, the UR's wrist "
+                         "singularity; sensor: both)",
 }
 # Faults of the cell rather than of one Kinect.
 CELL_FAULTS = ("operator_leaves", "controller_overrun", "command_loss",
-               "joint_limit")
+               "joint_limit", "wrist_singularity")
 SENSORS = ("master", "slave", "both")
 
 
@@ -60,7 +65,8 @@ class Fault:
     offset: list[float] = dataclasses.field(
         default_factory=lambda: [0.0, 0.0, 1.0])
     # extrinsic_drift: rotation about the camera's vertical [deg];
-    # joint_limit: the limits' distance either side of the joint [deg].
+    # joint_limit: the limits' distance either side of the joint [deg];
+    # wrist_singularity: the largest turn of the tool [deg].
     angle: float = 5.0
     # joint_limit: the UR3 joint (its name in the model).
     robot_joint: str = "elbow_joint"
@@ -94,7 +100,8 @@ def validate_faults(faults, sensor_names, fail, robot_joints=()):
         if robot_joints and fault.robot_joint not in robot_joints:
             fail(f"{where}.robot_joint", f"must be one of {robot_joints}, "
                  f"not {fault.robot_joint!r}")
-        if fault.kind == "joint_limit" and not 0 < fault.angle <= 180:
+        if fault.kind in ("joint_limit", "wrist_singularity") and \
+                not 0 < fault.angle <= 180:
             fail(f"{where}.angle", "must be in (0, 180] degrees")
         if not fault.time >= 0:
             fail(f"{where}.time", "must be zero or positive")
@@ -119,6 +126,19 @@ def walk_away(faults, time):
         shift += np.asarray(fault.offset, float) * (
             s ** 3 * (10 - 15 * s + 6 * s * s))
     return shift
+
+
+def wrist_tilt(faults, time):
+    """How far wrist_singularity faults turn the tool at `time` [rad]: up
+    to `angle` at the fault's middle and back, at a constant rate."""
+    tilt = 0.0
+    for fault in faults:
+        if fault.kind == "wrist_singularity" and fault.active(time):
+            half = fault.duration / 2
+            tau = time - fault.time
+            tilt += math.radians(fault.angle) * min(tau, 2 * half - tau) / \
+                half
+    return tilt
 
 
 class SensorFaults:

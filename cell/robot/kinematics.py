@@ -204,6 +204,14 @@ class ArmKinematics:
             raise ValueError(f"joint positions must be 6 finite numbers: {q}")
         self._plant.SetPositions(self._context, q)
 
+    def joint_axis(self, q, name):
+        """The unit axis of the arm's revolute joint `name` in W at joint
+        positions q."""
+        self._set_positions(q)
+        joint = self._plant.GetJointByName(name)
+        X_WM = joint.frame_on_child().CalcPoseInWorld(self._context)
+        return X_WM.rotation().multiply(joint.revolute_axis())
+
     def locate(self, q):
         """(X_WT, capsule_ends (m, 2, 3)) at joint positions q: the TCP
         pose and the capsules' segment ends, without Jacobians (what the
