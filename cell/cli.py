@@ -262,32 +262,37 @@ def command_stopping(args):
 
 
 def command_faults(args):
-    import dataclasses
-
     from cell.runs.fault_campaign import (
         CAMPAIGN,
         DEFAULT_TIME,
+        campaign_at_work,
         fault_name,
         format_campaign,
         run_campaign,
     )
     scenario = _load(args.scenario, args)
-    time = DEFAULT_TIME if args.time is None else args.time
-    faults = [dataclasses.replace(f, time=time) for f in CAMPAIGN]
-    if args.fault:
-        chosen = [f for f in faults if args.fault in (f.kind, fault_name(f))]
-        if not chosen:
-            names = sorted({f.kind for f in CAMPAIGN})
-            raise CellInputError("--fault", f"unknown fault {args.fault!r};"
-                                 f" one of {names}")
-        faults = chosen
+    chosen = [args.fault is None or args.fault in (f.kind, fault_name(f))
+              for f in CAMPAIGN]
+    if not any(chosen):
+        names = sorted({f.kind for f in CAMPAIGN})
+        raise CellInputError("--fault", f"unknown fault {args.fault!r}; "
+                             f"one of {names}")
+    try:
+        faults = campaign_at_work(
+            scenario, DEFAULT_TIME if args.time is None else args.time)
+    except ValueError as e:
+        raise CellInputError(args.scenario, str(e)) from None
+    limit = next(f for f in faults if f.kind == "joint_limit")
+    faults = [f for f, keep in zip(faults, chosen) if keep]
 
     def progress(i, n, name):
         if not args.quiet:
             print(f"[{i + 1}/{n}] {name}", file=sys.stderr, flush=True)
     results = run_campaign(scenario, faults, args.window, progress)
-    print(f"faults injected at t = {time:g} s into {args.scenario} "
-          f"(safety mode {scenario.safety.mode}):")
+    print(f"faults injected at t = {limit.time:.3f} s (the robot at work,"
+          f" {limit.robot_joint} the fastest joint, its limits closing in "
+          f"to {limit.angle:.2f} deg) into {args.scenario} (safety mode "
+          f"{scenario.safety.mode}):")
     print(format_campaign(results))
     if args.json:
         Path(args.json).write_text(dumps_strict(
@@ -562,7 +567,8 @@ def make_parser():
         description="Injects each fault (a dead, blind, frozen, late or "
                     "lying Kinect, NaN joints, another person, a bumped "
                     "sensor, a skewed clock, the operator walking away, a "
-                    "stalled controller, lost speedj commands) while the "
+                    "stalled controller, lost speedj commands, a joint "
+                    "near its limit, the wrist singularity) while the "
                     "robot works near the operator, and "
                     "prints what noticed it and when, the reaction and the "
                     "time to standstill, contacts while moving, S_p "
@@ -573,8 +579,10 @@ def make_parser():
     p.add_argument("--fault", metavar="NAME",
                    help="only this fault kind, e.g. frozen_frames")
     p.add_argument("--time", type=positive, metavar="S",
-                   help="when each fault starts (default 15 s: the robot "
-                        "crosses p_B while the operator takes B)")
+                   help="each fault starts at the first instant from S "
+                        "on at which the fault-free robot moves (default "
+                        "15 s: the robot crosses p_B while the operator "
+                        "takes B)")
     p.add_argument("--window", type=positive, metavar="S",
                    help="simulate only this long after each fault (default:"
                         " until the first cycle is complete)")

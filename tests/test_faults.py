@@ -204,24 +204,122 @@ class TestFusionAgainstFaults(unittest.TestCase):
                                    self.body[hand] + 0.01, atol=1e-9)
 
 
+    def learnt(self, frames=3):
+        """The fusion state after both sensors saw the body a few times
+        (so that it has learnt the bone lengths)."""
+        rng = np.random.default_rng(4)
+        state = self.state
+        for k in range(frames):
+            state = self.step(state, *(self.body + rng.normal(
+                0, 1e-4, (2, *self.body.shape))), k * KINECT_PERIOD)
+        return state
+
+    def test_an_outlier_only_one_sensor_sees_is_dropped_by_its_bones(self):
+        hand = UPPER_BODY.index(JointType.HandRight)
+        tip = UPPER_BODY.index(JointType.HandTipRight)
+        t = 3 * KINECT_PERIOD
+        for joint, others_drift in ((hand, 0.01), (tip, 0.01)):
+            with self.subTest(joint=UPPER_BODY[joint].name):
+                state = self.learnt()
+                lying = self.body + others_drift
+                lying[joint] += [0.0, 0.0, 1.0]
+                # The slave has lost the body: nothing to compare with.
+                frames = [fused_frames("master", lying, t),
+                          BodyFrame.empty("slave")]
+                fused = self.fusion.fuse(state, frames, t).fused
+                self.assertEqual(fused.sources, 1)
+                self.assertEqual(fused.rejected_outliers, 1)
+                # The jumped joint is held where it was, the rest follow
+                # the master.
+                np.testing.assert_allclose(fused.positions[joint],
+                                           self.body[joint], atol=1e-3)
+                others = np.arange(len(UPPER_BODY)) != joint
+                np.testing.assert_allclose(fused.positions[others],
+                                           lying[others], atol=1e-9)
+        # Without the gate the fused hand goes where the liar says.
+        self.fusion = SkeletonFusion(
+            FusionConfig(bone_weight=0.0, bone_gate=1e9),
+            [RigidTransform(), RigidTransform()])
+        state, fusion = self.learnt(), self.fusion
+        lying = self.body.copy()
+        lying[hand] += [0.0, 0.0, 1.0]
+        fused = fusion.fuse(state, [fused_frames("master", lying, t),
+                                    BodyFrame.empty("slave")], t).fused
+        np.testing.assert_allclose(fused.positions[hand], lying[hand],
+                                   atol=1e-9)
+
+    def test_a_frame_younger_than_its_latency_is_not_used(self):
+        latency = 2 * KINECT_PERIOD
+        fusion = SkeletonFusion(FusionConfig(bone_weight=0.0),
+                                [RigidTransform(), RigidTransform()],
+                                latencies=[latency, latency])
+        tolerance = FusionConfig().clock_tolerance
+        t = 1.0
+        for skew, used in ((0.0, True), (tolerance - 0.001, True),
+                           (tolerance + 0.001, False), (0.1, False)):
+            with self.subTest(skew=skew):
+                # Both sampled `latency` before the fusion instant; the
+                # slave's stamp runs `skew` ahead.
+                frames = [fused_frames("master", self.body, t - latency),
+                          fused_frames("slave", self.body + 0.01,
+                                       t - latency + skew)]
+                fused = fusion.fuse(self.state, frames, t).fused
+                self.assertEqual(fused.sources, 2 if used else 1)
+                self.assertEqual(fused.rejected_early, 0 if used else 1)
+
+
+def campaign(scenario):
+    """`hrc-cell faults SCENARIO --window 1.5`: its rows by fault name."""
+    with tempfile.TemporaryDirectory() as out:
+        path = Path(out) / "faults.json"
+        result = subprocess.run(
+            [sys.executable, "-m", "cell.cli", "faults",
+             str(ROOT / "diagrams" / scenario), "--window", "1.5", "-q",
+             "--json", str(path)],
+            capture_output=True, text=True, cwd=ROOT, timeout=900)
+        if result.returncode not in (0, 1):
+            raise AssertionError(result.stderr)
+        print("\n" + result.stdout)
+        return {r["fault"]: r for r in json.loads(path.read_text())["faults"]}
+
+
 class TestCampaign(unittest.TestCase):
-    def test_every_fault_measured_in_one_table(self):
-        with tempfile.TemporaryDirectory() as out:
-            path = Path(out) / "faults.json"
-            result = subprocess.run(
-                [sys.executable, "-m", "cell.cli", "faults",
-                 str(ROOT / "diagrams" / "responsive.yaml"), "--window",
-                 "1.5", "-q", "--json", str(path)],
-                capture_output=True, text=True, cwd=ROOT, timeout=900)
-            self.assertIn(result.returncode, (0, 1), result.stderr)
-            print("\n" + result.stdout)
-            rows = {r["fault"]: r for r in
-                    json.loads(path.read_text())["faults"]}
-        self.assertEqual(len(rows), 16)
+    def assert_every_fault_measured(self, rows):
+        self.assertEqual(len(rows), 17)
         for name, row in rows.items():
             self.assertEqual(row["error"], "", name)
             self.assertEqual(row["contacts_while_moving"], 0, name)
             self.assertEqual(row["safe"], bool(row["detected_by"]), name)
+        # A slave clock ahead: its frames are younger than its latency
+        # allows, so not used.
+        self.assertEqual(rows["clock_skew (slave)"]["detected_by"],
+                         "fusion (clock ahead)")
+        # The commands stop: the station's watchdog notices in 50 ms.
+        for name in ("controller_overrun (both)", "command_loss (both)"):
+            self.assertEqual(rows[name]["detected_by"],
+                             "station (speedj watchdog)", name)
+        # A joint near its limit: the station stops the arm before it.
+        row = rows["joint_limit (both)"]
+        self.assertEqual(row["detected_by"], "station (joint limit)")
+        self.assertEqual(row["reaction"], "joint limit stop")
+        self.assertTrue(row["recovered"])
+        # The tool turned onto the wrist singularity: the controller stops
+        # the turn short of it (tests/test_controller.py measures how far).
+        row = rows["wrist_singularity (both)"]
+        self.assertEqual(row["detected_by"], "controller (wrist_singularity)")
+        self.assertTrue(row["recovered"])
+
+    def test_every_fault_under_speed_and_separation_monitoring(self):
+        rows = campaign("ssm.yaml")
+        self.assert_every_fault_measured(rows)
+        for name, row in rows.items():
+            self.assertTrue(row["safe"], name)
+            # SSM holds S >= S_p through every fault.
+            self.assertEqual(row["ssm_violations"], 0, name)
+
+    def test_every_fault_measured_in_one_table(self):
+        rows = campaign("responsive.yaml")
+        self.assert_every_fault_measured(rows)
         # Both sensors blind: the controller fails closed and the arm is
         # at a standstill (its measured joint speeds) within 0.5 s.
         blind = rows["blackout (both)"]
@@ -240,15 +338,10 @@ class TestCampaign(unittest.TestCase):
                          "fusion (outlier joints rejected)")
         self.assertEqual(rows["nan_joints (master)"]["detected_by"],
                          "fusion (non-finite joints rejected)")
-        # A slave clock ahead by more than its latency: stamped in the
-        # future, so not used.
-        self.assertEqual(rows["clock_skew (slave)"]["detected_by"],
-                         "fusion (1 sensor)")
         # The commands stop (a stalled controller, a lost link): the
         # station's watchdog stops the arm within 50 ms + the ramp.
         for name in ("controller_overrun (both)", "command_loss (both)"):
             row = rows[name]
-            self.assertEqual(row["detected_by"], "station (speedj watchdog)")
             self.assertEqual(row["reaction"], "speedj watchdog")
             self.assertLess(row["standstill_after"], 0.25)
             self.assertTrue(row["recovered"])
@@ -273,11 +366,8 @@ class TestCampaign(unittest.TestCase):
         spike = rows["latency_spike (both)"]
         self.assertEqual(spike["reaction"], "skeleton_invalid")
         self.assertLess(spike["standstill_after"], 0.2)
-        # A joint near its limit: the station stops the arm before it.
-        row = rows["joint_limit (both)"]
-        self.assertEqual(row["detected_by"], "station (joint limit)")
-        self.assertEqual(row["reaction"], "joint limit stop")
-        self.assertTrue(row["recovered"])
+        self.assertEqual(rows["wrist_singularity (both)"]["reaction"],
+                         "wrist_singularity")
 
 
 if __name__ == "__main__":

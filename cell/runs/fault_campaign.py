@@ -14,10 +14,13 @@ from pydrake.systems.analysis import Simulator
 
 from cell.control.controller import CONTROL_PERIOD, StopReason
 from cell.core.faults import Fault
+from cell.robot.kinematics import JOINT_NAMES
 from cell.runs.diagram import build_cell
 from cell.task.monitor import COLUMNS, completed_cycles, safety_figures
 
 _C = {name: i for i, name in enumerate(COLUMNS)}
+# A robot "works" while a joint turns faster than this [rad/s].
+_MOVING = 0.05
 # The robot carries cube a to p_A across p_B while the operator takes B
 # (the paper's Figure 9, 15.6-17.7 s into the responsive cycle): faults
 # start just before, so the robot is moving near the hand when they hit.
@@ -44,9 +47,12 @@ CAMPAIGN = (
     Fault("command_loss", "both", duration=1.0),
     Fault("joint_limit", "both", robot_joint="shoulder_pan_joint",
           angle=3.0),
+    Fault("wrist_singularity", "both", angle=90.0),
 )
-_FAIL_CLOSED = (StopReason.SKELETON_INVALID, StopReason.SKELETON_STALE,
-                StopReason.BAD_ROBOT_STATE)
+# Stops that only a fault causes (the rho_min and SSM stops are the
+# cell's everyday work).
+_FAULT_STOPS = (StopReason.SKELETON_INVALID, StopReason.SKELETON_STALE,
+                StopReason.BAD_ROBOT_STATE, StopReason.WRIST_SINGULARITY)
 
 
 def fault_name(fault):
@@ -84,6 +90,7 @@ class Poll(typing.NamedTuple):
     sources: int                # sensors the fusion used
     rejected_nonfinite: int     # joints the fusion has thrown away so far
     rejected_outliers: int
+    rejected_early: int         # frames stamped younger than the latency
     reason: StopReason          # the controller's stop reason
     max_joint_speed: float      # measured [rad/s]
     watchdog_trips: float       # the station's speedj watchdog
@@ -96,7 +103,7 @@ def _poll(cell, context):
             system.GetMyContextFromRoot(context))
     fused = output(cell.fusion, "fused")
     return Poll(fused.valid, fused.sources, fused.rejected_nonfinite,
-                fused.rejected_outliers,
+                fused.rejected_outliers, fused.rejected_early,
                 StopReason(int(output(cell.controller, "status")[1])),
                 float(np.max(np.abs(output(cell.station, "qdot")))),
                 output(cell.station, "watchdog_trips")[0],
@@ -106,19 +113,23 @@ def _poll(cell, context):
 def _detection(baseline, now):
     """What the fault changed at one control instant, against the same
     instant of the fault-free run (same seed: everything else is equal):
-    the station's watchdog or joint limits, the controller failing closed,
-    the skeleton invalid, joints rejected as non-finite, a sensor
-    excluded, or joints rejected as outliers; "" when nothing differs."""
+    the station's watchdog or joint limits, the controller failing closed
+    or stopping at the wrist singularity, the skeleton invalid, joints
+    rejected as non-finite, frames stamped too young for their latency, a
+    sensor excluded, or joints rejected as outliers; "" when nothing
+    differs."""
     if now.watchdog_trips > baseline.watchdog_trips:
         return "station (speedj watchdog)"
     if now.limit_stops > baseline.limit_stops:
         return "station (joint limit)"
-    if now.reason in _FAIL_CLOSED and baseline.reason not in _FAIL_CLOSED:
+    if now.reason in _FAULT_STOPS and baseline.reason not in _FAULT_STOPS:
         return f"controller ({now.reason.name.lower()})"
     if not now.valid and baseline.valid:
         return "fusion (skeleton invalid)"
     if now.rejected_nonfinite > baseline.rejected_nonfinite:
         return "fusion (non-finite joints rejected)"
+    if now.rejected_early > baseline.rejected_early:
+        return "fusion (clock ahead)"
     if now.sources < baseline.sources:
         return f"fusion ({now.sources} sensor" \
             f"{'s' * (now.sources != 1)})"
@@ -137,6 +148,51 @@ def _start(scenario, faults):
     cell.initialize(context)
     simulator.Initialize()
     return cell, simulator, context
+
+
+def first_motion(scenario, earliest, duration, search=60.0):
+    """When the fault-free robot first moves (its fastest joint above
+    _MOVING rad/s) from `earliest` [s] on, that joint's name, and how far
+    it turns in the `duration` [s] that follow [deg]: where a fault hits a
+    working robot. Raises ValueError when it does not move within
+    `search` seconds."""
+    cell, simulator, context = _start(scenario, [])
+    station = cell.station.GetMyContextFromRoot(context)
+
+    def joints():
+        return (cell.station.GetOutputPort("q").Eval(station),
+                np.abs(cell.station.GetOutputPort("qdot").Eval(station)))
+    t = earliest
+    while True:
+        if t >= earliest + search:
+            raise ValueError(
+                f"the robot does not move between t = {earliest:g} and "
+                f"{earliest + search:g} s: no fault would hit it at work")
+        simulator.AdvanceTo(t)
+        q, qdot = joints()
+        if np.max(qdot) > _MOVING:
+            break
+        t += CONTROL_PERIOD
+    joint = int(np.argmax(qdot))
+    start, low, high = t, q[joint], q[joint]
+    while t < start + duration:
+        t += CONTROL_PERIOD
+        simulator.AdvanceTo(t)
+        angle = joints()[0][joint]
+        low, high = min(low, angle), max(high, angle)
+    return start, JOINT_NAMES[joint], math.degrees(high - low)
+
+
+def campaign_at_work(scenario, earliest, faults=CAMPAIGN):
+    """The campaign's faults, each starting at first_motion from
+    `earliest`; the joint_limit ones on the joint turning fastest then,
+    its limits closing in within half of the way it turns while the fault
+    lasts (an SSM cell crawls). Raises ValueError as first_motion."""
+    limit = next(f for f in faults if f.kind == "joint_limit")
+    time, joint, travel = first_motion(scenario, earliest, limit.duration)
+    return [dataclasses.replace(f, time=time, **(
+        {"robot_joint": joint, "angle": min(f.angle, travel / 2)}
+        if f.kind == "joint_limit" else {})) for f in faults]
 
 
 def baseline_trace(scenario, start, end):
@@ -179,17 +235,21 @@ def run_fault(scenario, fault, window=None, baseline=None):
         t = min(t + CONTROL_PERIOD, stop_at)
         simulator.AdvanceTo(t)
         now = _poll(cell, context)
-        if not detected_by and k < len(baseline):
-            detected_by = _detection(baseline[k], now)
+        twin = baseline[k] if k < len(baseline) else None
+        if not detected_by and twin is not None:
+            detected_by = _detection(twin, now)
             if detected_by:
                 detected_at = t
         k += 1
+        # A reaction is a stop the fault-free run does not make then (an
+        # SSM stop the cell was already in is its everyday work).
         if reaction == "none" and t <= end + 0.5:
             if now.watchdog_trips > trips_before:
                 reaction, stopped_at = "speedj watchdog", t
             elif now.limit_stops > limits_before:
                 reaction, stopped_at = "joint limit stop", t
-            elif now.reason != StopReason.NONE:
+            elif now.reason != StopReason.NONE and (
+                    twin is None or now.reason != twin.reason):
                 reaction, stopped_at = now.reason.name.lower(), t
         if not math.isnan(stopped_at) and math.isnan(standstill_at) and \
                 now.max_joint_speed < standstill:
