@@ -60,6 +60,22 @@ class RobotConfig:
     gripper_speed: float = 0.1
     # Opening of the open gripper [m] (the 2F-85's stroke).
     gripper_open_width: float = 0.085
+    # "sim": the simulated station; "rtde": a real UR3 (or `hrc-cell
+    # ur-emulator`) at `host`, driven over RTDE with ur_rtde
+    # (cell/robot/rtde_station.py), in real time.
+    interface: str = "sim"
+    host: str = "127.0.0.1"
+
+
+def synchronized_ramp(v, goal, dv_max):
+    """One step of UR's speedj ramp from joint velocities v toward goal:
+    the leading axis changes by at most dv_max, the others in proportion,
+    so that all arrive together."""
+    dv = goal - v
+    lead = np.abs(dv).max()
+    if lead > dv_max:
+        dv = dv * (dv_max / lead)
+    return v + dv
 
 
 class SpeedjServo(LeafSystem):
@@ -195,12 +211,7 @@ class SpeedjServo(LeafSystem):
         discrete_state.set_value(self._state, next_state)
 
     def _ramp(self, v, goal):
-        """One step of the synchronized ramp from v toward goal."""
-        dv = goal - v
-        lead = np.abs(dv).max()
-        if lead > self._dv_max:
-            dv *= self._dv_max / lead
-        return v + dv
+        return synchronized_ramp(v, goal, self._dv_max)
 
     def _can_stop(self, q, v, lower, upper):
         """Whether, from (q, v), the synchronized ramp to zero (the leading
