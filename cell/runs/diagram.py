@@ -25,6 +25,7 @@ from cell.perception.kinect import (
 )
 from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
 from cell.robot.models import station_layout
+from cell.robot.rtde_station import make_rtde_station
 from cell.robot.ur3_station import (
     make_control_plant,
     make_ur3_station,
@@ -50,10 +51,13 @@ class Cell:
     layout: object
     q_home: np.ndarray
     drawer: object = None      # the Meshcat drawer, when drawing
+    simulated: bool = True     # False: a robot over RTDE
 
     def initialize(self, context):
-        """Puts the robot at home, at rest, in a (root) context."""
-        set_station_configuration(self.station, context, self.q_home)
+        """Puts the simulated robot at home, at rest, in a (root) context
+        (a real one was checked to be there when it was connected)."""
+        if self.simulated:
+            set_station_configuration(self.station, context, self.q_home)
         self.monitor.reset_log(context)
 
 
@@ -121,6 +125,14 @@ def _reachable_field(scenario, point):
     return "model_directives"          # a grasp point on a modelled cube
 
 
+def home_configuration(scenario):
+    """The UR3's joint positions at the task's home (tool down at
+    task.home, path_height); raises CellInputError when out of reach."""
+    control_plant = make_control_plant(
+        scenario.resolve(scenario.model_directives))
+    return _check_reachable(scenario, ArmKinematics(control_plant), [])
+
+
 def _check_reachable(scenario, kinematics, plan):
     """Every point of the task's path is reachable with the tool down (the
     IK converges); returns the joint positions at home. Raises
@@ -161,11 +173,14 @@ def _check_control_points(scenario, control_plant):
                 f"no frame {point.body!r} (its links: {frames})")
 
 
-def build_cell(scenario, log=None, meshcat=None, recording=None):
+def build_cell(scenario, log=None, meshcat=None, recording=None,
+               go_home=False):
     """The cell Diagram of a Scenario (see README.md, "How the cell is
     built"). `log`: an McapLog to record into; `meshcat`: a Meshcat to draw
     the cell in; `recording`: a replay.Recording whose body frames (and
-    operator events) replace the simulated operator and Kinects."""
+    operator events) replace the simulated operator and Kinects; go_home:
+    with robot.interface rtde, move a robot that is not at home there
+    (else it is refused)."""
     builder = DiagramBuilder()
     directives = scenario.resolve(scenario.model_directives)
     control_plant = make_control_plant(directives)
@@ -180,9 +195,19 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
     q_home = _check_reachable(scenario, ArmKinematics(control_plant),
                               task.plan)
 
-    station = builder.AddNamedSystem(
-        "ur3_station", make_ur3_station(scenario.robot, directives, q_home,
-                                        scenario.faults))
+    simulated = scenario.robot.interface == "sim"
+    if simulated:
+        station = make_ur3_station(scenario.robot, directives, q_home,
+                                   scenario.faults)
+    elif meshcat is not None:
+        raise CellInputError(scenario.source or "<scenario>",
+                             "robot.interface rtde: Meshcat draws the "
+                             "simulated station; log the run (--log) and "
+                             "open it in Foxglove")
+    else:
+        station = make_rtde_station(scenario.robot, directives, q_home,
+                                    scenario.robot.host, go_home)
+    station = builder.AddNamedSystem("ur3_station", station)
     clock, fusion_delay = perception_schedule(scenario)
     if recording is None:
         operator, kinects = _add_perception(builder, scenario, layout,
@@ -297,4 +322,4 @@ def build_cell(scenario, log=None, meshcat=None, recording=None):
     diagram = builder.Build()
     diagram.set_name(f"hrc_cell_{scenario.collaboration}")
     return Cell(diagram, station, operator, kinects, fusion, controller,
-                sequencer, monitor, layout, q_home, drawer)
+                sequencer, monitor, layout, q_home, drawer, simulated)

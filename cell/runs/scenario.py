@@ -187,6 +187,9 @@ def _pattern(field):
     return re.sub(r"\[\d+\]", "[*]", field)
 
 
+ROBOT_INTERFACES = ("sim", "rtde")
+
+
 def _check_physical_sense(scenario, fail):
     for field, value in _numbers(scenario, ""):
         if not math.isfinite(value):
@@ -225,6 +228,14 @@ def validate(scenario, path="<scenario>"):
              f"not {scenario.collaboration!r}")
     if scenario.cycles < 1:
         fail("cycles", "must be at least 1")
+    if scenario.robot.interface not in ROBOT_INTERFACES:
+        fail("robot.interface", f"must be one of {ROBOT_INTERFACES}, not "
+             f"{scenario.robot.interface!r}")
+    for i, fault in enumerate(scenario.faults):
+        if scenario.robot.interface != "sim" and fault.kind in (
+                "command_loss", "joint_limit"):
+            fail(f"faults[{i}].kind", f"{fault.kind} is a fault of the "
+                 "simulated station, not of a robot over RTDE")
     if len(scenario.kinects) != 2:
         fail("kinects", f"the cell has two Kinects (master, slave), not "
              f"{len(scenario.kinects)}")

@@ -28,7 +28,7 @@ class Run:
 
 def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
              meshcat=None, html_path=None, realtime=False, duration=None,
-             recording=None):
+             recording=None, go_home=False):
     """Simulates `cycles` assembly cycles (default: scenario.cycles).
 
     progress(sim_time, cycles_done, cycles_wanted) is called after every
@@ -39,7 +39,8 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
     duration: stop after this much simulated time even if the cycles are
     not done (their summary then lists only the finished ones);
     recording: replay this replay.Recording instead of simulating the
-    operator and the Kinects.
+    operator and the Kinects; go_home: a robot over RTDE that is not at
+    home is moved there (else refused).
     Raises RunTimeout when the cycles take longer than
     scenario.max_cycle_time each. The log is closed (readable) whatever
     happens.
@@ -47,7 +48,7 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
     wanted = cycles or scenario.cycles
     log = McapLog(log_path, dump_scenario(scenario)) if log_path else None
     try:
-        cell = build_cell(scenario, log, meshcat, recording)
+        cell = build_cell(scenario, log, meshcat, recording, go_home)
         simulator = Simulator(cell.diagram)
         if realtime:
             simulator.set_target_realtime_rate(1.0)

@@ -1,0 +1,244 @@
+"""The real UR3 as a Drake station (Drake's MakeHardwareStation symmetry):
+the simulated station's ports, backed by ur_rtde over the network.
+
+Every control period (62.5 Hz) the arm's measured joints are read from
+RTDEReceiveInterface, and the joint velocity command goes out as
+RTDEControlInterface.speedJ (speedStop once it falls to zero). The same
+checks as the simulated servo run first: a non-finite command is replaced
+by zero and counted; no new command_stamp for `command_timeout` and the
+arm is stopped (a trip counted, as the station's watchdog); and UR's own
+RTDE watchdog is set, so that the robot stops by itself when this process
+stops sending. The robot's protective stop is read and counted (output
+limit_stops, as the simulated station's joint-limit stop); its mode and
+safety status are an output. The 2F-85 is not driven over RTDE (it has
+its own socket): gripper_opening repeats the command."""
+
+import logging
+import time
+import weakref
+
+import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.systems.framework import (
+    BasicVector,
+    DiagramBuilder,
+    LeafSystem,
+)
+from pydrake.systems.primitives import Demultiplexer, PassThrough
+
+from cell.core.errors import CellInputError
+from cell.robot.kinematics import NUM_JOINTS, VELOCITY_LIMITS
+from cell.robot.models import add_cell_models
+from cell.robot.ur3_station import (
+    RobotPose,
+    make_control_plant,
+    robot_capsules,
+)
+
+_log = logging.getLogger(__name__)
+CONTROL_PERIOD = 0.016
+# State vector layout of RtdeArm.
+_Q, _QD = slice(0, 6), slice(6, 12)
+(_REJECTED, _STAMP, _SEEN, _TRIPS, _STOPS, _PROTECTIVE, _MOVING, _MODE,
+ _SAFETY, _RUNTIME, _WATCHED) = range(12, 23)
+_SIZE = 23
+# The robot connections this process has open (stop_robots stops them).
+_OPEN = weakref.WeakSet()
+
+
+def arm_capsules(directives):
+    """The robot's collision capsules (as the simulated station's), read
+    from the models with a scene graph."""
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    add_cell_models(plant, directives)
+    plant.Finalize()
+    return robot_capsules(plant, scene_graph)
+
+
+class RtdeArm(LeafSystem):
+    """The UR3 over ur_rtde (LeafSystem, 62.5 Hz).
+
+    Inputs: qdot_command (6), command_stamp (1, optional), as the
+    simulated station's. Outputs: state (q, qdot measured), rejected
+    commands, watchdog_trips, limit_stops (protective stops seen),
+    robot_status (robot mode, safety status bits, runtime state).
+    `receive` and `control`: connected RTDEReceiveInterface and
+    RTDEControlInterface. UR's RTDE watchdog (the program stops when no
+    input arrives for 1 / watchdog_frequency) is set at the first update,
+    so that building the diagram does not trip it.
+    """
+
+    def __init__(self, receive, control, acceleration, command_timeout,
+                 watchdog_frequency=20.0):
+        super().__init__()
+        self._receive, self._control = receive, control
+        self._watchdog = watchdog_frequency
+        self._acceleration = acceleration
+        self._timeout = command_timeout
+        # The wall-clock time of every update (a hardware system: the
+        # control loop's jitter is measured, not simulated).
+        self.update_times = []
+        _OPEN.add(self)
+        self._command = self.DeclareVectorInputPort("qdot_command",
+                                                    NUM_JOINTS)
+        self._stamp = self.DeclareVectorInputPort("command_stamp", 1)
+        initial = np.zeros(_SIZE)
+        initial[_Q] = receive.getActualQ()
+        initial[_STAMP] = -np.inf
+        self._state = self.DeclareDiscreteState(initial)
+        ticket = {self.discrete_state_ticket(self._state)}
+
+        def output(name, part):
+            self.DeclareVectorOutputPort(
+                name, BasicVector(len(range(_SIZE)[part])),
+                lambda context, out: out.SetFromVector(
+                    context.get_discrete_state(self._state).value()[part]),
+                prerequisites_of_calc=ticket)
+        output("state", slice(0, 12))
+        output("rejected_commands", slice(_REJECTED, _REJECTED + 1))
+        output("watchdog_trips", slice(_TRIPS, _TRIPS + 1))
+        output("limit_stops", slice(_STOPS, _STOPS + 1))
+        output("robot_status", slice(_MODE, _RUNTIME + 1))
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=CONTROL_PERIOD, offset_sec=0.0, update=self._Update)
+
+    def _Update(self, context, discrete_state):
+        self.update_times.append(time.perf_counter())
+        x = context.get_discrete_state(self._state).value().copy()
+        t = context.get_time()
+        if not x[_WATCHED]:
+            self._control.setWatchdog(self._watchdog)
+            x[_WATCHED] = 1
+        receive = self._receive
+        x[_Q], x[_QD] = receive.getActualQ(), receive.getActualQd()
+        x[_MODE] = receive.getRobotMode()
+        x[_SAFETY] = receive.getSafetyStatusBits()
+        x[_RUNTIME] = receive.getRuntimeState()
+        protective = receive.isProtectiveStopped()
+        if protective and not x[_PROTECTIVE]:
+            x[_STOPS] += 1
+            _log.warning("rtde: the robot protective-stopped at t = %.3f s",
+                         t)
+        x[_PROTECTIVE] = protective
+        command = np.array(self._command.Eval(context), dtype=float)
+        if self._stamp.HasValue(context):
+            stamp = self._stamp.Eval(context)[0]
+            if stamp != x[_STAMP]:
+                x[_STAMP], x[_SEEN] = stamp, t
+            elif t - x[_SEEN] > self._timeout:
+                if x[_MOVING]:
+                    x[_TRIPS] += 1
+                    _log.warning("rtde: no new command for %.0f ms at t = "
+                                 "%.3f s; stopping", (t - x[_SEEN]) * 1e3,
+                                 t)
+                command = np.zeros(NUM_JOINTS)
+        if not np.all(np.isfinite(command)):
+            _log.warning("rtde: non-finite command %s at t = %.3f s; "
+                         "stopping", command, t)
+            x[_REJECTED] += 1
+            command = np.zeros(NUM_JOINTS)
+        command = np.clip(command, -VELOCITY_LIMITS, VELOCITY_LIMITS)
+        moving = bool(np.any(command)) and not protective
+        if moving:
+            self._control.speedJ(command.tolist(), self._acceleration,
+                                 CONTROL_PERIOD)
+        elif x[_MOVING]:
+            self._control.speedStop(self._acceleration)
+        else:
+            self._control.kickWatchdog()      # UR's watchdog: still here
+        x[_MOVING] = moving
+        discrete_state.set_value(self._state, x)
+
+
+    def jitter(self):
+        """|wall-clock interval between updates - CONTROL_PERIOD| [s], one
+        per interval."""
+        return np.abs(np.diff(self.update_times) - CONTROL_PERIOD)
+
+    def stop(self):
+        """speedStop, then close both connections (idempotent)."""
+        if self._control.isConnected():
+            self._control.speedStop(self._acceleration)
+            self._control.disconnect()
+        if self._receive.isConnected():
+            self._receive.disconnect()
+
+
+def stop_robots():
+    """Stops every robot this process drives (Ctrl-C, SIGTERM, errors)."""
+    for arm in list(_OPEN):
+        arm.stop()
+
+
+def connect_ur3(host, q_home, go_home=False, tolerance=0.01):
+    """(receive, control) ur_rtde interfaces to the robot at `host`, its
+    program running, the arm at q_home. Raises
+    CellInputError when the robot cannot be reached or is not at home
+    (unless go_home: then a slow moveJ takes it there)."""
+    import rtde_control
+    import rtde_receive
+    try:
+        receive = rtde_receive.RTDEReceiveInterface(host)
+        control = rtde_control.RTDEControlInterface(host)
+    except RuntimeError as e:
+        raise CellInputError(f"robot.host {host}", f"no UR controller "
+                             f"reached over RTDE: {e}") from None
+    q = np.array(receive.getActualQ())
+    off = np.abs(q - q_home)
+    if off.max() > tolerance:
+        if not go_home:
+            control.disconnect()
+            receive.disconnect()
+            joint = int(np.argmax(off))
+            raise CellInputError(
+                f"robot.host {host}",
+                f"the robot is not at the scenario's home (joint {joint} at "
+                f"{q[joint]:.3f} rad, home {q_home[joint]:.3f} rad); move "
+                "it there, or pass --go-home for a slow moveJ")
+        _log.warning("rtde: moving the robot home (moveJ at 0.2 rad/s)")
+        if not control.moveJ(list(q_home), 0.2, 0.5):
+            raise CellInputError(f"robot.host {host}",
+                                 "the moveJ home was refused (protective "
+                                 "stop? program not running?)")
+    return receive, control
+
+
+def make_rtde_station(config, directives, q_home, host, go_home=False,
+                      connection=None):
+    """The RTDE station Diagram, with the simulated station's ports:
+    inputs qdot_command, command_stamp, gripper_command; outputs q, qdot,
+    state, tcp_pose, robot_geometry (from the measured q), gripper_opening
+    (the command), rejected_commands, watchdog_trips, limit_stops,
+    robot_status. `connection`: (receive, control) already connected
+    (default: connect_ur3)."""
+    receive, control = connection or connect_ur3(host, q_home, go_home)
+    builder = DiagramBuilder()
+    arm = builder.AddNamedSystem("rtde_arm", RtdeArm(
+        receive, control, config.speedj_acceleration,
+        config.command_timeout))
+    control_plant = make_control_plant(directives)
+    pose = builder.AddNamedSystem(
+        "robot_pose", RobotPose(control_plant, arm_capsules(directives)))
+    builder.Connect(arm.GetOutputPort("state"), pose.get_input_port())
+    split = builder.AddNamedSystem("state_split",
+                                   Demultiplexer([NUM_JOINTS, NUM_JOINTS]))
+    builder.Connect(arm.GetOutputPort("state"), split.get_input_port())
+    gripper = builder.AddNamedSystem("gripper", PassThrough(1))
+    builder.ExportInput(arm.GetInputPort("qdot_command"), "qdot_command")
+    builder.ExportInput(arm.GetInputPort("command_stamp"), "command_stamp")
+    builder.ExportInput(gripper.get_input_port(), "gripper_command")
+    builder.ExportOutput(split.get_output_port(0), "q")
+    builder.ExportOutput(split.get_output_port(1), "qdot")
+    builder.ExportOutput(arm.GetOutputPort("state"), "state")
+    builder.ExportOutput(pose.GetOutputPort("tcp_pose"), "tcp_pose")
+    builder.ExportOutput(pose.GetOutputPort("robot_geometry"),
+                         "robot_geometry")
+    builder.ExportOutput(gripper.get_output_port(), "gripper_opening")
+    for name in ("rejected_commands", "watchdog_trips", "limit_stops",
+                 "robot_status"):
+        builder.ExportOutput(arm.GetOutputPort(name), name)
+    station = builder.Build()
+    station.set_name("rtde_station")
+    return station
+
