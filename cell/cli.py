@@ -706,7 +706,125 @@ def make_parser():
     p.add_argument("--json", metavar="FILE", help="also write JSON")
     scenario_options(p, cycles=False)
     p.set_defaults(run=command_bench)
+
+    p = commands.add_parser(
+        "run", help="the cell in real time, driving a UR3 over RTDE",
+        description="Runs the cell in wall-clock time against a UR3 (or "
+                    "`hrc-cell ur-emulator`) at --robot, over RTDE with "
+                    "ur_rtde: the simulated operator and Kinects, the "
+                    "fusion, controller, task and monitor in this process, "
+                    "speedJ at 62.5 Hz. The same summary, JSON and MCAP as "
+                    "simulate, and the control loop's jitter. The robot "
+                    "must be at the scenario's home (--go-home moves it, "
+                    "slowly). Ctrl-C or SIGTERM: speedStop, then exit.")
+    p.add_argument("scenario", help="scenario YAML, e.g. "
+                                    "diagrams/responsive.yaml")
+    p.add_argument("--robot", required=True, metavar="HOST",
+                   help="the UR controller's address")
+    p.add_argument("--go-home", action="store_true",
+                   help="move a robot that is not at home there (moveJ at "
+                        "0.2 rad/s) instead of refusing")
+    p.add_argument("--duration", type=positive, metavar="S",
+                   help="stop after S seconds")
+    p.add_argument("--json", metavar="FILE",
+                   help="also write the summary as JSON")
+    p.add_argument("--log", nargs="?", const="auto", metavar="FILE.mcap",
+                   help="record an MCAP log (default file: "
+                        "runs/NAME-seedS-TIME.mcap)")
+    scenario_options(p)
+    p.set_defaults(run=command_run)
+
+    p = commands.add_parser(
+        "ur-emulator", help="a simulated UR3 behind UR's RTDE, dashboard "
+                            "and script ports",
+        description="Serves the scenario's simulated UR3 (the station's "
+                    "MultibodyPlant, in real time at the servo rate) "
+                    "behind the interfaces ur_rtde uses: RTDE on 30004, "
+                    "the dashboard server on 29999, the script port "
+                    "30003, as a CB3 with PolyScope 3.15. For testing "
+                    "hrc-cell's RTDE path and any ur_rtde client without "
+                    "a robot.")
+    p.add_argument("scenario", nargs="?",
+                   default=str(DIAGRAMS / "responsive.yaml"))
+    p.add_argument("--host", default="127.0.0.1",
+                   help="the address to serve on (default 127.0.0.1)")
+    p.add_argument("--duration", type=positive, metavar="S",
+                   help="stop after S seconds (default: until Ctrl-C)")
+    scenario_options(p, cycles=False)
+    p.set_defaults(run=command_ur_emulator)
     return parser
+
+
+def command_run(args):
+    import signal
+
+    import numpy as np
+
+    from cell.robot.rtde_station import stop_robots
+    args.set = list(args.set or []) + ["robot.interface=rtde",
+                                        f"robot.host={args.robot}"]
+    scenario = _load(args.scenario, args)
+    log = _log_path(args, scenario)
+    if log:
+        print(f"logging to {log}", file=sys.stderr)
+    # SIGTERM as Ctrl-C: the robot is stopped before the process ends.
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        run = _run(scenario, args.quiet, log_path=log, realtime=True,
+                   duration=args.duration, go_home=args.go_home)
+    except KeyboardInterrupt:
+        print("hrc-cell: interrupted; the robot was stopped (speedStop)",
+              file=sys.stderr)
+        return 130
+    finally:
+        stop_robots()
+    jitter = run.cell.station.GetSubsystemByName("rtde_arm").jitter()
+    print(format_summary(run.summary))
+    p99 = float(np.percentile(jitter, 99)) if len(jitter) else math.nan
+    print(f"control loop (RTDE, 62.5 Hz)       jitter p99 {p99 * 1e3:.2f} ms"
+          f" over {len(jitter)} periods")
+    if log:
+        print(f"\nMCAP log (open it in Foxglove): {log}")
+    if args.json:
+        result = run.summary.to_dict()
+        result["control_loop_jitter_p99"] = p99
+        Path(args.json).write_text(dumps_strict(result) + "\n")
+        print(f"\nsummary written to {args.json}")
+    return 0
+
+
+def command_ur_emulator(args):
+    import signal
+    import threading
+
+    from cell.robot.ur_emulator import (
+        CONTROLLER_VERSION,
+        DASHBOARD_PORT,
+        RTDE_PORT,
+        SCRIPT_PORT,
+        UrEmulator,
+    )
+    from cell.runs.diagram import home_configuration
+    scenario = _load(args.scenario, args)
+    emulator = UrEmulator(scenario.robot,
+                          scenario.resolve(scenario.model_directives),
+                          home_configuration(scenario), args.host)
+    try:
+        emulator.start()
+    except OSError as e:
+        raise CellInputError(f"{args.host}", f"cannot serve the UR ports: "
+                             f"{e}") from None
+    version = ".".join(str(v) for v in CONTROLLER_VERSION[:3])
+    print(f"UR3 emulator (PolyScope {version}, "
+          f"{1 / scenario.robot.time_step:.0f} Hz) on {args.host}: RTDE "
+          f"{RTDE_PORT}, dashboard {DASHBOARD_PORT}, script {SCRIPT_PORT}; "
+          "the arm at the scenario's home. Ctrl-C stops.", flush=True)
+    done = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: done.set())
+    done.wait(args.duration)
+    emulator.stop()
+    return 0
 
 
 def main(argv=None):
