@@ -19,11 +19,7 @@ import weakref
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-from pydrake.systems.framework import (
-    BasicVector,
-    DiagramBuilder,
-    LeafSystem,
-)
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, PassThrough
 
 from cell.core.errors import CellInputError
@@ -89,17 +85,17 @@ class RtdeArm(LeafSystem):
         self._state = self.DeclareDiscreteState(initial)
         ticket = {self.discrete_state_ticket(self._state)}
 
-        def output(name, part):
+        def output(name, start, size):
             self.DeclareVectorOutputPort(
-                name, BasicVector(len(range(_SIZE)[part])),
-                lambda context, out: out.SetFromVector(
-                    context.get_discrete_state(self._state).value()[part]),
+                name, size, lambda context, out: out.SetFromVector(
+                    context.get_discrete_state(self._state).value()[
+                        start:start + size]),
                 prerequisites_of_calc=ticket)
-        output("state", slice(0, 12))
-        output("rejected_commands", slice(_REJECTED, _REJECTED + 1))
-        output("watchdog_trips", slice(_TRIPS, _TRIPS + 1))
-        output("limit_stops", slice(_STOPS, _STOPS + 1))
-        output("robot_status", slice(_MODE, _RUNTIME + 1))
+        output("state", 0, 2 * NUM_JOINTS)
+        output("rejected_commands", _REJECTED, 1)
+        output("watchdog_trips", _TRIPS, 1)
+        output("limit_stops", _STOPS, 1)
+        output("robot_status", _MODE, 3)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=CONTROL_PERIOD, offset_sec=0.0, update=self._Update)
 
