@@ -778,16 +778,22 @@ def command_run(args):
         return 130
     finally:
         stop_robots()
-    jitter = run.cell.station.GetSubsystemByName("rtde_arm").jitter()
+    arm = run.cell.station.GetSubsystemByName("rtde_arm")
+
+    def p99(values):
+        return float(np.percentile(values, 99)) if len(values) else math.nan
+    jitter, latency = p99(arm.jitter()), p99(arm.latencies)
     print(format_summary(run.summary))
-    p99 = float(np.percentile(jitter, 99)) if len(jitter) else math.nan
-    print(f"control loop (RTDE, 62.5 Hz)       jitter p99 {p99 * 1e3:.2f} ms"
-          f" over {len(jitter)} periods")
+    print(f"control loop (RTDE, 62.5 Hz)       jitter p99 {jitter * 1e3:.2f}"
+          f" ms over {len(arm.jitter())} periods")
+    print(f"frame sample to speedJ             latency p99 "
+          f"{latency * 1e3:.1f} ms over {len(arm.latencies)} commands")
     if log:
         print(f"\nMCAP log (open it in Foxglove): {log}")
     if args.json:
         result = run.summary.to_dict()
-        result["control_loop_jitter_p99"] = p99
+        result["control_loop_jitter_p99"] = jitter
+        result["frame_to_command_latency_p99"] = latency
         Path(args.json).write_text(dumps_strict(result) + "\n")
         print(f"\nsummary written to {args.json}")
     return 0

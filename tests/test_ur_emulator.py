@@ -363,24 +363,37 @@ class TestRun(unittest.TestCase):
                                   HOME).max(), 0.05)
         self.assertEqual(summary["contacts_while_moving"]["count"], 0)
         self.assertIn("control_loop_jitter_p99", summary)
+        # The first command that uses a frame goes out at least the
+        # sensors' latency (2 frames) after its sample, and within the
+        # issue's 100 ms (2 frames, the slave's handover, the fusion and
+        # at most one control period).
+        latency = summary["frame_to_command_latency_p99"]
+        self.assertGreater(latency, 2 / 30)
+        self.assertLess(latency, 0.1)
 
     def test_sigterm_stops_the_robot_and_closes_the_log(self):
         with tempfile.TemporaryDirectory() as out:
-            log = Path(out) / "run.mcap"
-            run = subprocess.Popen(
-                [sys.executable, "-m", "cell.cli", "run", str(SCENARIO),
-                 "--robot", HOST, "-q", "--duration", "60", "--log",
-                 str(log)], cwd=ROOT, stdout=subprocess.DEVNULL,
-                stderr=subprocess.PIPE, text=True)
+            log, errors = Path(out) / "run.mcap", Path(out) / "stderr"
+            with open(errors, "w") as stderr:
+                run = subprocess.Popen(
+                    [sys.executable, "-m", "cell.cli", "run",
+                     str(SCENARIO), "--robot", HOST, "-q", "--duration",
+                     "60", "--log", str(log)], cwd=ROOT,
+                    stdout=subprocess.DEVNULL, stderr=stderr)
             self.addCleanup(run.kill)
             # Until the robot works (the task starts after 1.6 s).
             self.assertTrue(wait_until(
                 lambda: np.abs(self.receive.getActualQd()).max() > 0.01,
                 30.0))
             run.send_signal(signal.SIGTERM)
-            _, errors = run.communicate(timeout=20)
-            self.assertEqual(run.returncode, 130, errors)
-            self.assertIn("stopped", errors)
+            try:
+                run.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                run.kill()
+                self.fail("run did not exit after SIGTERM: " +
+                          errors.read_text()[-2000:])
+            self.assertEqual(run.returncode, 130, errors.read_text())
+            self.assertIn("stopped", errors.read_text())
             self.assertTrue(wait_until(
                 lambda: np.abs(self.receive.getActualQd()).max() < 1e-3,
                 0.5))

@@ -195,7 +195,9 @@ class PotentialFieldController(LeafSystem):
     robot_capsules: the robot's RobotCapsules (from the station);
     speedj_acceleration [rad/s^2] and sensor_latency [s] enter T_s and T_r.
     Output command_stamp (1): the time of the update that made the command
-    (the station's speedj watchdog reads it); controller_overrun faults
+    (the station's speedj watchdog reads it); data_stamp (1): the sample
+    time of the newest skeleton data it used (a real station measures the
+    frame-to-command latency from it); controller_overrun faults
     (cell/core/faults.py) make the updates in their window miss their deadline.
     """
 
@@ -233,11 +235,12 @@ class PotentialFieldController(LeafSystem):
         self._reference = self.DeclareVectorInputPort("reference",
                                                       REFERENCE_SIZE)
         # [qdot command (6), stopped, reason, min distance, SSM stop latch,
-        # time of this update (the command's stamp)]
+        # time of this update (the command's stamp), the sample time of the
+        # newest skeleton data the command used]
         self._state = self.DeclareDiscreteState(
             np.concatenate([np.zeros(NUM_JOINTS),
                             [1.0, StopReason.SKELETON_INVALID, np.inf, 0.0,
-                             -np.inf]]))
+                             -np.inf, -np.inf]]))
         self._diagnostics = self.DeclareAbstractState(AbstractValue.Make(
             ControllerDiagnostics.empty(len(clusters))))
         ticket = {self.discrete_state_ticket(self._state)}
@@ -256,6 +259,11 @@ class PotentialFieldController(LeafSystem):
             lambda context, output: output.SetFromVector(
                 context.get_discrete_state(self._state).value()[10:11]),
             prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort(
+            "data_stamp", 1,
+            lambda context, output: output.SetFromVector(
+                context.get_discrete_state(self._state).value()[11:12]),
+            prerequisites_of_calc=ticket)
         self.DeclareStateOutputPort("diagnostics", self._diagnostics)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             period_sec=CONTROL_PERIOD, offset_sec=0.0, update=self._Update)
@@ -271,8 +279,9 @@ class PotentialFieldController(LeafSystem):
         x = context.get_discrete_state(self._state).value()
         human = self._human.Eval(context) if self._separation else None
         time, q = context.get_time(), self._q.Eval(context)
+        fused = self._fused.Eval(context)
         diagnostics = self.compute(
-            time, self._fused.Eval(context), q, self._qdot.Eval(context),
+            time, fused, q, self._qdot.Eval(context),
             self._tilted(time, q, self._reference.Eval(context)),
             stopped=bool(x[6]) and x[7] not in (
                 StopReason.SEPARATION, StopReason.WRIST_SINGULARITY),
@@ -283,7 +292,7 @@ class PotentialFieldController(LeafSystem):
                              diagnostics.min_distance,
                              self._ssm_mode and diagnostics.ssm.speed_scale <
                              self._safety.min_speed_scale,
-                             context.get_time()]]))
+                             time, fused.stamp]]))
         state.get_mutable_abstract_state(self._diagnostics).set_value(
             diagnostics)
 

@@ -56,9 +56,11 @@ class RtdeArm(LeafSystem):
     """The UR3 over ur_rtde (LeafSystem, 62.5 Hz).
 
     Inputs: qdot_command (6), command_stamp (1, optional), as the
-    simulated station's. Outputs: state (q, qdot measured), rejected
-    commands, watchdog_trips, limit_stops (protective stops seen),
-    robot_status (robot mode, safety status bits, runtime state).
+    simulated station's; data_stamp (1, optional): the sample time of the
+    skeleton data behind the command (the controller's), for the latency.
+    Outputs: state (q, qdot measured), rejected_commands, watchdog_trips,
+    limit_stops (protective stops seen), robot_status (robot mode, safety
+    status bits, runtime state).
     `receive` and `control`: connected RTDEReceiveInterface and
     RTDEControlInterface. UR's RTDE watchdog (the program stops when no
     input arrives for 1 / watchdog_frequency) is set at the first update,
@@ -72,13 +74,17 @@ class RtdeArm(LeafSystem):
         self._watchdog = watchdog_frequency
         self._acceleration = acceleration
         self._timeout = command_timeout
-        # The wall-clock time of every update (a hardware system: the
-        # control loop's jitter is measured, not simulated).
+        # The wall-clock time of every update, and each speedJ's age of the
+        # skeleton data behind it (a hardware system: the control loop's
+        # jitter and latency are measured, not simulated).
         self.update_times = []
+        self.latencies = []
+        self._last_sample = None
         _OPEN.add(self)
         self._command = self.DeclareVectorInputPort("qdot_command",
                                                     NUM_JOINTS)
         self._stamp = self.DeclareVectorInputPort("command_stamp", 1)
+        self._data_stamp = self.DeclareVectorInputPort("data_stamp", 1)
         initial = np.zeros(_SIZE)
         initial[_Q] = receive.getActualQ()
         initial[_STAMP] = -np.inf
@@ -139,6 +145,13 @@ class RtdeArm(LeafSystem):
         if moving:
             self._control.speedJ(command.tolist(), self._acceleration,
                                  CONTROL_PERIOD)
+            if self._data_stamp.HasValue(context):
+                # The first command that uses a frame (the next ones reuse
+                # it, up to one frame period older, until the next fusion).
+                sample = self._data_stamp.Eval(context)[0]
+                if sample != self._last_sample:
+                    self.latencies.append(t - sample)
+                    self._last_sample = sample
         elif x[_MOVING]:
             self._control.speedStop(self._acceleration)
         else:
@@ -203,7 +216,8 @@ def connect_ur3(host, q_home, go_home=False, tolerance=0.01):
 def make_rtde_station(config, directives, q_home, host, go_home=False,
                       connection=None):
     """The RTDE station Diagram, with the simulated station's ports:
-    inputs qdot_command, command_stamp, gripper_command; outputs q, qdot,
+    inputs qdot_command, command_stamp, gripper_command (and data_stamp,
+    for the frame-to-command latency); outputs q, qdot,
     state, tcp_pose, robot_geometry (from the measured q), gripper_opening
     (the command), rejected_commands, watchdog_trips, limit_stops,
     robot_status. `connection`: (receive, control) already connected
@@ -223,6 +237,7 @@ def make_rtde_station(config, directives, q_home, host, go_home=False,
     gripper = builder.AddNamedSystem("gripper", PassThrough(1))
     builder.ExportInput(arm.GetInputPort("qdot_command"), "qdot_command")
     builder.ExportInput(arm.GetInputPort("command_stamp"), "command_stamp")
+    builder.ExportInput(arm.GetInputPort("data_stamp"), "data_stamp")
     builder.ExportInput(gripper.get_input_port(), "gripper_command")
     builder.ExportOutput(split.get_output_port(0), "q")
     builder.ExportOutput(split.get_output_port(1), "qdot")

@@ -260,6 +260,9 @@ def build_cell(scenario, log=None, meshcat=None, recording=None,
                     station.GetInputPort("qdot_command"))
     builder.Connect(controller.GetOutputPort("command_stamp"),
                     station.GetInputPort("command_stamp"))
+    if not simulated:
+        builder.Connect(controller.GetOutputPort("data_stamp"),
+                        station.GetInputPort("data_stamp"))
     builder.Connect(sequencer.GetOutputPort("gripper_command"),
                     station.GetInputPort("gripper_command"))
     builder.Connect(station.GetOutputPort("tcp_pose"),
