@@ -1,4 +1,5 @@
-"""Runs the unittest suite (tests/) and ends with one summary line,
+"""Runs the unittest suite (tests/) and ends with the ten slowest tests
+(the suite has a 15-minute budget on 2 cores) and one summary line,
 'N passed, N failed, N skipped'; exits non-zero on any failure or when
 no test ran."""
 
@@ -10,13 +11,33 @@ import unittest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+class TimedResult(unittest.TextTestResult):
+    """A text result that also keeps each test's wall time [s]."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.times = {}
+
+    def startTest(self, test):
+        self._started = time.monotonic()
+        super().startTest(test)
+
+    def stopTest(self, test):
+        self.times[test.id()] = time.monotonic() - self._started
+        super().stopTest(test)
+
+
 def main():
     pattern = sys.argv[1] if len(sys.argv) > 1 else "test_*.py"
     suite = unittest.defaultTestLoader.discover(
         str(ROOT / "tests"), pattern=pattern, top_level_dir=str(ROOT))
     start = time.monotonic()
-    result = unittest.TextTestRunner(verbosity=2, stream=sys.stdout).run(
-        suite)
+    result = unittest.TextTestRunner(verbosity=2, stream=sys.stdout,
+                                     resultclass=TimedResult).run(suite)
+    print("slowest tests:")
+    for name, seconds in sorted(result.times.items(),
+                                key=lambda item: -item[1])[:10]:
+        print(f"  {seconds:6.1f} s  {name}")
     failed = len(result.failures) + len(result.errors) + len(
         result.unexpectedSuccesses)
     skipped = len(result.skipped)
