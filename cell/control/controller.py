@@ -6,7 +6,9 @@ import dataclasses
 import enum
 
 import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.common.value import AbstractValue
+from pydrake.math import RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from cell.control.safety import SafetyConfig, SeparationMonitor, SsmResult
@@ -21,6 +23,7 @@ from cell.robot.kinematics import (
     ControlPoint,
     rotation_vector,
 )
+from cell.robot.ur3_station import ramp_travel
 
 CONTROL_PERIOD = 0.016        # 62.5 Hz = two CB3 controller cycles of 8 ms
 NUM_CLUSTERS = 5
@@ -46,14 +49,6 @@ def make_reference(X_WT, v_task=np.zeros(6)):
     q = X_WT.rotation().ToQuaternion()
     return np.concatenate([X_WT.translation(), [q.w(), q.x(), q.y(), q.z()],
                            v_task])
-
-
-def quaternion_product(a, b):
-    """The Hamilton product a b of quaternions (w, x, y, z)."""
-    w1, v1 = a[0], np.asarray(a[1:])
-    w2, v2 = b[0], np.asarray(b[1:])
-    return np.concatenate([[w1 * w2 - v1 @ v2],
-                           w1 * v2 + w2 * v1 + np.cross(v1, v2)])
 
 
 def reference_pose_error(reference, X_WT):
@@ -302,12 +297,13 @@ class PotentialFieldController(LeafSystem):
         angle = wrist_tilt(self._tilts, time)
         if angle == 0.0 or not np.all(np.isfinite(q)):
             return reference
-        axis = self._kinematics.joint_axis(q, "wrist_2_joint")
-        turn = np.concatenate([[np.cos(angle / 2)],
-                               np.sin(angle / 2) * axis])
+        turn = RotationMatrix(AngleAxis(
+            angle, self._kinematics.joint_axis(q, "wrist_2_joint")))
         tilted = np.array(reference, dtype=float)
-        tilted[3:7] = quaternion_product(turn, tilted[3:7] /
-                                         np.linalg.norm(tilted[3:7]))
+        task = RotationMatrix(Quaternion(tilted[3:7] /
+                                         np.linalg.norm(tilted[3:7])))
+        turned = (turn @ task).ToQuaternion()
+        tilted[3:7] = turned.w(), turned.x(), turned.y(), turned.z()
         return tilted
 
     def compute(self, time, fused, q, qdot, reference, stopped=False,
@@ -396,10 +392,9 @@ class PotentialFieldController(LeafSystem):
         offset = np.remainder(q[4] + np.pi / 2, np.pi) - np.pi / 2
         if offset * command[4] >= 0:
             return False                 # turning away, or not turning
-        speed = max(abs(qdot[4]), abs(command[4]))
-        lead = max(np.max(np.abs(qdot)), np.max(np.abs(command)))
-        braking = speed * (lead / (2 * self._speedj_acceleration) +
-                           2 * CONTROL_PERIOD)
+        speeds = np.maximum(np.abs(qdot), np.abs(command))
+        braking = ramp_travel(speeds, self._speedj_acceleration)[4] + \
+            speeds[4] * 2 * CONTROL_PERIOD
         return abs(offset) - braking < self._wrist_margin
 
     @staticmethod

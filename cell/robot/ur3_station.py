@@ -78,6 +78,14 @@ def synchronized_ramp(v, goal, dv_max):
     return v + dv
 
 
+def ramp_travel(v, acceleration):
+    """How far each joint turns [rad] while UR's synchronized speedj ramp
+    brings joint velocities v to rest: the leading joint decelerating at
+    `acceleration`, the others in proportion."""
+    v = np.abs(v)
+    return v * (v.max() / (2 * acceleration))
+
+
 class SpeedjServo(LeafSystem):
     """UR `speedj`: commanded joint velocities -> the desired state of the
     joint servos, at the plant's rate.
@@ -217,10 +225,9 @@ class SpeedjServo(LeafSystem):
         """Whether, from (q, v), the synchronized ramp to zero (the leading
         joint at the speedj acceleration) stops every joint within its
         limits (one more step of travel allowed for)."""
-        lead = np.abs(v).max()
-        if lead == 0:
+        if not np.any(v):
             return True
-        travel = np.abs(v) * (lead / (2 * self._acceleration) + self._h)
+        travel = ramp_travel(v, self._acceleration) + np.abs(v) * self._h
         reach = q + np.sign(v) * travel
         return bool(np.all((reach >= lower) & (reach <= upper)))
 
