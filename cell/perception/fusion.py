@@ -152,6 +152,13 @@ class FusionState(ImmutableValue):
     body_ids: tuple = ()
 
 
+def _learnt_bones(sums, counts):
+    """The bones whose length has been learnt (index pairs) and their
+    mean lengths [m]."""
+    known = counts > 0
+    return _BONES[known], sums[known] / counts[known]
+
+
 class SkeletonFusion(LeafSystem):
     """Fuses N Kinect BodyFrames (LeafSystem, 30 Hz).
 
@@ -392,12 +399,10 @@ class SkeletonFusion(LeafSystem):
         joints is off its learnt length by more than bone_gate, the joint
         with the most such bones is dropped (ties: the one farther from
         the last fused estimate). Returns their indices."""
-        counts = previous.bone_counts
-        known = counts > 0
-        if not np.any(known):
+        bones, lengths = _learnt_bones(previous.bone_sums,
+                                       previous.bone_counts)
+        if not len(bones):
             return []
-        bones = _BONES[known]
-        lengths = previous.bone_sums[known] / counts[known]
         a, b = bones[:, 0], bones[:, 1]
         tracked = tracking == TrackingState.Tracked
         off = np.abs(np.linalg.norm(p_W[a] - p_W[b], axis=1) - lengths) > \
@@ -488,11 +493,9 @@ class SkeletonFusion(LeafSystem):
 
     def _optimize(self, mean, total, bone_sums, bone_counts):
         """Gauss-Newton on the fusion cost from the weighted mean."""
-        known = bone_counts > 0
-        if not np.any(known):
+        bones, lengths = _learnt_bones(bone_sums, bone_counts)
+        if not len(bones):
             return mean
-        bones = _BONES[known]
-        lengths = bone_sums[known] / bone_counts[known]
         lam = self._config.bone_weight
         a, b = bones[:, 0], bones[:, 1]
         rows = np.arange(len(bones))[:, None]
