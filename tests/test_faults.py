@@ -268,14 +268,15 @@ class TestFusionAgainstFaults(unittest.TestCase):
                 self.assertEqual(fused.rejected_early, 0 if used else 1)
 
 
-def campaign(scenario):
-    """`hrc-cell faults SCENARIO --window 1.5`: its rows by fault name."""
+def campaign(scenario, *options):
+    """`hrc-cell faults SCENARIO --window 1.5 OPTIONS`: its rows by fault
+    name."""
     with tempfile.TemporaryDirectory() as out:
         path = Path(out) / "faults.json"
         result = subprocess.run(
             [sys.executable, "-m", "cell.cli", "faults",
              str(ROOT / "diagrams" / scenario), "--window", "1.5", "-q",
-             "--json", str(path)],
+             "--json", str(path), *options],
             capture_output=True, text=True, cwd=ROOT, timeout=900)
         if result.returncode not in (0, 1):
             raise AssertionError(result.stderr)
@@ -310,7 +311,9 @@ class TestCampaign(unittest.TestCase):
         self.assertTrue(row["recovered"])
 
     def test_every_fault_under_speed_and_separation_monitoring(self):
-        rows = campaign("ssm.yaml")
+        # From 2 s: the SSM robot's first motion, at 3.0 s (it moves first
+        # at 17.8 s from the default 15 s; this saves a minute of suite).
+        rows = campaign("ssm.yaml", "--time", "2")
         self.assert_every_fault_measured(rows)
         for name, row in rows.items():
             self.assertTrue(row["safe"], name)
