@@ -10,7 +10,9 @@ arm is stopped (a trip counted, as the station's watchdog); and UR's own
 RTDE watchdog is set, so that the robot stops by itself when this process
 stops sending. The robot's protective stop is read and counted (output
 limit_stops, as the simulated station's joint-limit stop); its mode and
-safety status are an output. The 2F-85 is not driven over RTDE (it has
+safety status are an output. A control program that stops under the
+running cell (UR's watchdog, the pendant) ends the run: RobotProgramStopped.
+The 2F-85 is not driven over RTDE (it has
 its own socket): gripper_opening repeats the command."""
 
 import logging
@@ -25,6 +27,7 @@ from pydrake.systems.primitives import Demultiplexer, PassThrough
 from cell.core.errors import CellInputError
 from cell.robot.kinematics import NUM_JOINTS, VELOCITY_LIMITS
 from cell.robot.models import add_cell_models
+from cell.robot.rtde_protocol import RUNTIME_PLAYING
 from cell.robot.ur3_station import (
     RobotPose,
     make_control_plant,
@@ -33,6 +36,11 @@ from cell.robot.ur3_station import (
 
 _log = logging.getLogger(__name__)
 CONTROL_PERIOD = 0.016
+# The robot's state is read this long before each control instant, and the
+# command sent this long after it (longer than the control step takes:
+# README, "The real cell") [s].
+READ_LEAD = 0.0005
+SEND_DELAY = 0.003
 # State vector layout of RtdeArm.
 _Q, _QD = slice(0, 6), slice(6, 12)
 (_REJECTED, _STAMP, _SEEN, _TRIPS, _STOPS, _PROTECTIVE, _MOVING, _MODE,
@@ -52,6 +60,11 @@ def arm_capsules(directives):
     return robot_capsules(plant, scene_graph)
 
 
+class RobotProgramStopped(RuntimeError):
+    """The robot's control program stopped under a running cell: the arm
+    no longer takes commands, so the run ends."""
+
+
 class RtdeArm(LeafSystem):
     """The UR3 over ur_rtde (LeafSystem, 62.5 Hz).
 
@@ -60,7 +73,8 @@ class RtdeArm(LeafSystem):
     skeleton data behind the command (the controller's), for the latency.
     Outputs: state (q, qdot measured), rejected_commands, watchdog_trips,
     limit_stops (protective stops seen), robot_status (robot mode, safety
-    status bits, runtime state).
+    status bits, runtime state). The state is read READ_LEAD before each
+    control instant; the command goes out SEND_DELAY after it.
     `receive` and `control`: connected RTDEReceiveInterface and
     RTDEControlInterface. UR's RTDE watchdog (the program stops when no
     input arrives for 1 / watchdog_frequency) is set at the first update,
@@ -68,7 +82,7 @@ class RtdeArm(LeafSystem):
     """
 
     def __init__(self, receive, control, acceleration, command_timeout,
-                 watchdog_frequency=20.0):
+                 watchdog_frequency=10.0):
         super().__init__()
         self._receive, self._control = receive, control
         self._watchdog = watchdog_frequency
@@ -87,6 +101,9 @@ class RtdeArm(LeafSystem):
         self._data_stamp = self.DeclareVectorInputPort("data_stamp", 1)
         initial = np.zeros(_SIZE)
         initial[_Q] = receive.getActualQ()
+        initial[_MODE] = receive.getRobotMode()
+        initial[_SAFETY] = receive.getSafetyStatusBits()
+        initial[_RUNTIME] = receive.getRuntimeState()
         initial[_STAMP] = -np.inf
         self._state = self.DeclareDiscreteState(initial)
         ticket = {self.discrete_state_ticket(self._state)}
@@ -102,14 +119,21 @@ class RtdeArm(LeafSystem):
         output("watchdog_trips", _TRIPS, 1)
         output("limit_stops", _STOPS, 1)
         output("robot_status", _MODE, 3)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=CONTROL_PERIOD, offset_sec=0.0, update=self._Update)
+        # Two events a control period: the robot's state is read just
+        # before the control instant, for the controller's step, and that
+        # step's command is sent SEND_DELAY after it, at a wall-clock time
+        # that does not depend on how long the step took (the jitter).
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            period_sec=CONTROL_PERIOD, offset_sec=CONTROL_PERIOD - READ_LEAD,
+            update=self._Read)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            period_sec=CONTROL_PERIOD, offset_sec=SEND_DELAY,
+            update=self._Send)
 
-    def _Update(self, context, discrete_state):
-        self.update_times.append(time.perf_counter())
+    def _Read(self, context, state):
         x = context.get_discrete_state(self._state).value().copy()
-        t = context.get_time()
         if not x[_WATCHED]:
+            # Not a real-time command either: set before the first step.
             self._control.setWatchdog(self._watchdog)
             x[_WATCHED] = 1
         receive = self._receive
@@ -121,8 +145,23 @@ class RtdeArm(LeafSystem):
         if protective and not x[_PROTECTIVE]:
             x[_STOPS] += 1
             _log.warning("rtde: the robot protective-stopped at t = %.3f s",
-                         t)
+                         context.get_time())
         x[_PROTECTIVE] = protective
+        state.get_mutable_discrete_state(self._state).set_value(x)
+
+    def _Send(self, context, state):
+        self.update_times.append(time.perf_counter())
+        x = context.get_discrete_state(self._state).value().copy()
+        t = context.get_time()
+        protective = bool(x[_PROTECTIVE])
+        if not protective and x[_RUNTIME] != RUNTIME_PLAYING:
+            raise RobotProgramStopped(
+                f"the robot's control program is not running (RTDE runtime "
+                f"state {x[_RUNTIME]:.0f}) at t = {t:.3f} s: UR's watchdog "
+                f"stopped it after no command for "
+                f"{1e3 / self._watchdog:.0f} ms (this PC stalled), or it "
+                "was stopped on the pendant or the dashboard. The arm is "
+                "stopped; start the run again")
         command = np.array(self._command.Eval(context), dtype=float)
         if self._stamp.HasValue(context):
             stamp = self._stamp.Eval(context)[0]
@@ -154,10 +193,16 @@ class RtdeArm(LeafSystem):
                     self._last_sample = sample
         elif x[_MOVING]:
             self._control.speedStop(self._acceleration)
+        elif not protective:
+            # At rest: zero speed keeps UR's watchdog fed. (kickWatchdog is
+            # not a real-time command: ur_rtde waits for the script's next
+            # cycle, up to 8 ms, and the control loop with it.)
+            self._control.speedJ([0.0] * NUM_JOINTS, self._acceleration,
+                                 CONTROL_PERIOD)
         else:
-            self._control.kickWatchdog()      # UR's watchdog: still here
+            self._control.kickWatchdog()
         x[_MOVING] = moving
-        discrete_state.set_value(self._state, x)
+        state.get_mutable_discrete_state(self._state).set_value(x)
 
 
     def jitter(self):
@@ -226,7 +271,7 @@ def make_rtde_station(config, directives, q_home, host, go_home=False,
     builder = DiagramBuilder()
     arm = builder.AddNamedSystem("rtde_arm", RtdeArm(
         receive, control, config.speedj_acceleration,
-        config.command_timeout))
+        config.command_timeout, config.rtde_watchdog_frequency))
     control_plant = make_control_plant(directives)
     pose = builder.AddNamedSystem(
         "robot_pose", RobotPose(control_plant, arm_capsules(directives)))

@@ -65,6 +65,11 @@ class RobotConfig:
     # (cell/robot/rtde_station.py), in real time.
     interface: str = "sim"
     host: str = "127.0.0.1"
+    # UR's RTDE watchdog, set by the RTDE station: the robot's program
+    # stops when no command arrives within 1 / this [Hz], i.e. when the
+    # master PC stalls or dies. 10 Hz (ur_rtde's examples use 10-100):
+    # a Python control loop on a busy PC can miss 50 ms.
+    rtde_watchdog_frequency: float = 10.0
 
 
 def synchronized_ramp(v, goal, dv_max):
