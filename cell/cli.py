@@ -731,8 +731,63 @@ def make_parser():
     p.add_argument("--log", nargs="?", const="auto", metavar="FILE.mcap",
                    help="record an MCAP log (default file: "
                         "runs/NAME-seedS-TIME.mcap)")
+    p.add_argument("--skeletons", nargs=2, metavar="ENDPOINT",
+                   help="the body trackers' streams, tcp://HOST:PORT each, "
+                        "in the scenario's kinects order (`hrc-cell "
+                        "kinect-node` or a bridge in its schema); default: "
+                        "the operator and Kinects simulated in-process")
+    p.add_argument("--keys", metavar="DIR",
+                   help="CurveZMQ keys (`hrc-cell keys`): accept only the "
+                        "sensors' keys on --skeletons")
     scenario_options(p)
     p.set_defaults(run=command_run)
+
+    p = commands.add_parser(
+        "kinect-node", help="a body-tracker PC: one sensor's frames over "
+                            "ZeroMQ",
+        description="Publishes one Kinect's body frames (the BodyFrame "
+                    "schema of the README with Unix times, a sequence "
+                    "number and the send time) over ZeroMQ PUB at "
+                    "--publish, at the wall-clock times they are "
+                    "delivered: simulated (the scenario's operator seen by "
+                    "this sensor alone; no robot here, so the operator is "
+                    "open-loop) or replayed from a log. `hrc-cell run "
+                    "--skeletons` subscribes.")
+    p.add_argument("scenario", help="scenario YAML, e.g. "
+                                    "diagrams/responsive.yaml")
+    p.add_argument("--sensor", required=True, metavar="NAME",
+                   help="the scenario's Kinect to be (e.g. master, slave)")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--simulate", action="store_true",
+                        help="simulate the operator and this sensor")
+    source.add_argument("--replay", metavar="LOG.mcap",
+                        help="send this sensor's frames of a log")
+    p.add_argument("--publish", required=True, metavar="tcp://HOST:PORT",
+                   help="where to publish (bound here)")
+    p.add_argument("--keys", metavar="DIR",
+                   help="CurveZMQ keys (`hrc-cell keys`): publish with "
+                        "this sensor's key, to the keys in DIR only")
+    p.add_argument("--epoch", type=float, metavar="UNIX_S",
+                   help="the Unix time of the operator's (or log's) time "
+                        "zero (default: now); simulated nodes of one "
+                        "operator need the same epoch")
+    p.add_argument("--duration", type=positive, metavar="S",
+                   help="stop after S seconds of frames")
+    scenario_options(p, cycles=False)
+    p.set_defaults(run=command_kinect_node)
+
+    p = commands.add_parser(
+        "keys", help="make CurveZMQ keys for the sensors and the fusion",
+        description="Writes a CurveZMQ key pair for the fusion PC "
+                    "(fusion.key, fusion.key_secret) and for each sensor "
+                    "of the scenario (NAME.key, NAME.key_secret) into DIR, "
+                    "keeping any already there. Give each PC its own "
+                    "secret file and the others' public .key files.")
+    p.add_argument("directory", metavar="DIR")
+    p.add_argument("scenario", nargs="?",
+                   default=str(DIAGRAMS / "responsive.yaml"))
+    scenario_options(p, cycles=False)
+    p.set_defaults(run=command_keys)
 
     p = commands.add_parser(
         "ur-emulator", help="a simulated UR3 behind UR's RTDE, dashboard "
@@ -760,10 +815,18 @@ def command_run(args):
 
     import numpy as np
 
+    from cell.perception.body_stream import FrameReceiver
     from cell.robot.rtde_station import stop_robots
     args.set = list(args.set or []) + ["robot.interface=rtde",
                                         f"robot.host={args.robot}"]
     scenario = _load(args.scenario, args)
+    if args.keys and not args.skeletons:
+        raise CellInputError(args.keys, "--keys secures --skeletons")
+    receivers = None
+    if args.skeletons:
+        receivers = [FrameReceiver(endpoint, kinect.name, args.keys)
+                     for endpoint, kinect in zip(args.skeletons,
+                                                 scenario.kinects)]
     log = _log_path(args, scenario)
     if log:
         print(f"logging to {log}", file=sys.stderr)
@@ -771,31 +834,84 @@ def command_run(args):
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         run = _run(scenario, args.quiet, log_path=log, realtime=True,
-                   duration=args.duration, go_home=args.go_home)
+                   duration=args.duration, go_home=args.go_home,
+                   skeletons=receivers)
     except KeyboardInterrupt:
         print("hrc-cell: interrupted; the robot was stopped (speedStop)",
               file=sys.stderr)
         return 130
     finally:
         stop_robots()
+        for receiver in receivers or ():
+            receiver.close()
     arm = run.cell.station.GetSubsystemByName("rtde_arm")
 
-    def p99(values):
-        return float(np.percentile(values, 99)) if len(values) else math.nan
-    jitter, latency = p99(arm.jitter()), p99(arm.latencies)
+    def percentile(values, q):
+        return float(np.percentile(values, q)) if len(values) else math.nan
+    jitter, latency = (percentile(arm.jitter(), 99),
+                       percentile(arm.latencies, 99))
     print(format_summary(run.summary))
     print(f"control loop (RTDE, 62.5 Hz)       jitter p99 {jitter * 1e3:.2f}"
           f" ms over {len(arm.jitter())} periods")
     print(f"frame sample to speedJ             latency p99 "
           f"{latency * 1e3:.1f} ms over {len(arm.latencies)} commands")
+    streams = {r.sensor: r.counts() for r in receivers or ()}
+    for sensor, counts in streams.items():
+        print(f"{sensor + ' stream':34s} " + ", ".join(
+            f"{v} {k.replace('_', ' ')}" for k, v in counts.items()))
     if log:
         print(f"\nMCAP log (open it in Foxglove): {log}")
     if args.json:
         result = run.summary.to_dict()
         result["control_loop_jitter_p99"] = jitter
         result["frame_to_command_latency_p99"] = latency
+        result["streams"] = streams
         Path(args.json).write_text(dumps_strict(result) + "\n")
         print(f"\nsummary written to {args.json}")
+    return 0
+
+
+def command_kinect_node(args):
+    import signal
+
+    from cell.perception.body_stream import FramePublisher
+    from cell.runs.kinect_node import (
+        replayed_frames,
+        sensor_index,
+        simulated_frames,
+        stream,
+    )
+    scenario = _load(args.scenario, args)
+    index = sensor_index(scenario, args.sensor)
+    frames = (simulated_frames(scenario, index) if args.simulate else
+              replayed_frames(args.replay, scenario, index))
+    publisher = FramePublisher(args.publish, args.sensor, args.keys)
+    epoch = time.time() if args.epoch is None else args.epoch
+    print(f"kinect-node {args.sensor}: "
+          f"{'simulating' if args.simulate else 'replaying ' + args.replay}"
+          f", publishing on {args.publish}"
+          f"{' (CurveZMQ)' if args.keys else ''}, time zero at Unix "
+          f"{epoch:.3f}. Ctrl-C stops.", flush=True)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        sent, skipped = stream(frames, publisher, epoch, args.duration)
+    except KeyboardInterrupt:
+        sent, skipped = publisher.sent, None
+    finally:
+        publisher.close()
+    print(f"kinect-node {args.sensor}: {sent} frames sent"
+          f"{'' if skipped is None else f', {skipped} overdue skipped'}")
+    return 0
+
+
+def command_keys(args):
+    from cell.perception.body_stream import create_keys
+    scenario = _load(args.scenario, args)
+    for path in create_keys(args.directory,
+                            [k.name for k in scenario.kinects]):
+        print(f"{path} (public: {path.with_suffix('.key').name})")
+    print("Each PC keeps its own .key_secret; the fusion PC needs the "
+          "sensors' .key files, each sensor PC fusion.key.")
     return 0
 
 

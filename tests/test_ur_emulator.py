@@ -1,10 +1,11 @@
 """The UR3 emulator against the real ur_rtde client (PyPI ur-rtde): state,
 speedJ at the commanded speed and ramp (closed form), speedStop, moveJ's
 trapezoid, stopScript and reconnecting, a killed client, the joint-limit
-protective stop, and malformed packets. The emulator runs in its own
-process (ur_rtde's constructors hold the GIL) on a loopback address of
-this Python version's own (the ports are UR's, fixed), so that the two
-Drake flavours' suites can run at once."""
+protective stop, and malformed packets; `hrc-cell run` against it, with
+the Kinects in-process or as two kinect-nodes over ZeroMQ. The emulator
+runs in its own process (ur_rtde's constructors hold the GIL) on a
+loopback address of this Python version's own (the ports are UR's,
+fixed), so that the two Drake flavours' suites can run at once."""
 
 import json
 import math
@@ -26,9 +27,9 @@ import rtde_control
 import rtde_receive
 
 from cell.core.errors import CellInputError
-from cell.logs.recording import log_is_complete
+from cell.logs.recording import log_is_complete, read_log
 from cell.robot import rtde_protocol as rtde
-from cell.robot.rtde_station import make_rtde_station
+from cell.robot.rtde_station import RobotProgramStopped, make_rtde_station
 from cell.robot.ur_emulator import DASHBOARD_PORT, RTDE_PORT
 from cell.runs.diagram import home_configuration
 from cell.runs.scenario import load_scenario
@@ -251,6 +252,14 @@ class TestRtdeStation(unittest.TestCase):
     def run_station(self, qdot, seconds, stall=math.inf, go_home=False):
         """The station driven by a constant qdot_command for `seconds` of
         real time; returns (station, context)."""
+        station, simulator = self.station_simulator(qdot, stall, go_home)
+        simulator.AdvanceTo(seconds)
+        return station, station.GetMyContextFromRoot(
+            simulator.get_context())
+
+    def station_simulator(self, qdot, stall=math.inf, go_home=False):
+        """(station, real-time Simulator) of the station driven by a
+        constant qdot_command."""
         builder = DiagramBuilder()
         station = builder.AddSystem(make_rtde_station(
             self.config, self.directives, HOME, HOST, go_home))
@@ -266,9 +275,8 @@ class TestRtdeStation(unittest.TestCase):
         context = simulator.get_mutable_context()
         diagram.GetInputPort("grip").FixValue(context, [0.085])
         simulator.set_target_realtime_rate(1.0)
-        simulator.AdvanceTo(seconds)
         self.addCleanup(self.disconnect, station)
-        return station, station.GetMyContextFromRoot(context)
+        return station, simulator
 
     @staticmethod
     def disconnect(station):
@@ -316,6 +324,22 @@ class TestRtdeStation(unittest.TestCase):
         travelled = receive.getActualQ()[0] - HOME[0]
         self.assertGreater(travelled, 0.15 * (0.5 - 0.05))
         self.assertLess(travelled, 0.15 * (0.5 + 0.05 + 0.1))
+
+    def test_a_program_stopped_under_the_cell_ends_the_run(self):
+        station, simulator = self.station_simulator([0.15, 0, 0, 0, 0, 0])
+        simulator.AdvanceTo(0.5)
+        with socket.create_connection((HOST, DASHBOARD_PORT), 2) as s:
+            dashboard = s.makefile("rw")
+            dashboard.readline()                    # the greeting
+            dashboard.write("stop\n")
+            dashboard.flush()
+            self.assertIn("Stopped", dashboard.readline())
+        with self.assertRaisesRegex(RobotProgramStopped, "not running"):
+            simulator.AdvanceTo(1.0)
+        receive = rtde_receive.RTDEReceiveInterface(HOST)
+        self.addCleanup(receive.disconnect)
+        self.assertTrue(wait_until(
+            lambda: np.abs(receive.getActualQd()).max() < 1e-3, 0.5))
 
     def test_it_refuses_a_robot_away_from_home_unless_told_to_go(self):
         control = rtde_control.RTDEControlInterface(HOST)
@@ -370,6 +394,48 @@ class TestRun(unittest.TestCase):
         latency = summary["frame_to_command_latency_p99"]
         self.assertGreater(latency, 2 / 30)
         self.assertLess(latency, 0.1)
+
+    def test_two_kinect_nodes_drive_the_cell_over_zeromq(self):
+        """The paper's three PCs on loopback: two kinect-nodes (simulating
+        one operator, each seen by its own sensor) publish with CurveZMQ
+        keys, `run` fuses their streams and drives the emulated UR3."""
+        with tempfile.TemporaryDirectory() as out:
+            out = Path(out)
+            cli = [sys.executable, "-m", "cell.cli"]
+            subprocess.run([*cli, "keys", str(out / "keys"), str(SCENARIO)],
+                           check=True, capture_output=True, cwd=ROOT)
+            endpoints = [f"tcp://{HOST}:{port}" for port in (5801, 5802)]
+            epoch = time.time() + 4.0       # the nodes' start-up
+            for sensor, where in zip(("master", "slave"), endpoints):
+                node = subprocess.Popen(
+                    [*cli, "kinect-node", str(SCENARIO), "--sensor", sensor,
+                     "--simulate", "--publish", where, "--keys",
+                     str(out / "keys"), "--epoch", str(epoch),
+                     "--duration", "40"], cwd=ROOT,
+                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                self.addCleanup(node.wait)
+                self.addCleanup(node.terminate)
+            result = self.run_cli(
+                "--duration", "20", "--skeletons", *endpoints, "--keys",
+                str(out / "keys"), "--json", str(out / "run.json"),
+                "--log", str(out / "run.mcap"))
+            self.assertEqual(result.returncode, 0, result.stderr)
+            print("\n" + result.stdout)
+            summary = json.loads((out / "run.json").read_text())
+            messages, _ = read_log(out / "run.mcap")
+        self.assertGreater(summary["real_time_factor"], 0.8)
+        self.assertLess(summary["real_time_factor"], 1.25)
+        for sensor in ("master", "slave"):
+            counts = summary["streams"][sensor]
+            # 30 Hz less the tracker's 2 % lost frames, from the epoch on.
+            self.assertGreater(counts["received"], 20 * 30 * 0.8)
+            self.assertEqual(counts["malformed"] + counts["wrong_sensor"] +
+                             counts["refused_handshakes"], 0)
+        # The task started on the fused streams: the TCP the emulator
+        # reported left home by more than 10 cm.
+        tcp = np.array([m["actual"] for _, m in messages["/robot/tcp"]])
+        self.assertGreater(np.linalg.norm(tcp - tcp[0], axis=1).max(), 0.1)
+        self.assertEqual(summary["contacts_while_moving"]["count"], 0)
 
     def test_sigterm_stops_the_robot_and_closes_the_log(self):
         with tempfile.TemporaryDirectory() as out:

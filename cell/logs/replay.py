@@ -54,7 +54,7 @@ class RecordedKinect(_Playback):
         self.first_problem = None
         for t, message in messages:
             try:
-                frame = BodyFrame.from_dict(_nulls(message, -np.inf)
+                frame = BodyFrame.from_dict(nulls_to(message, -np.inf)
                                             if isinstance(message, dict)
                                             else message)
             except ValueError as e:
@@ -130,7 +130,7 @@ class RecordedOperator(_Playback):
             np.zeros((NUM_KINECT_JOINTS, 3))
 
 
-def _nulls(message, value):
+def nulls_to(message, value):
     """JSON null (a non-finite number when recorded) back to a number."""
     return {k: value if v is None else v for k, v in message.items()}
 

@@ -208,8 +208,22 @@ class SkeletonFusion(LeafSystem):
     def _Update(self, context, state):
         previous = context.get_abstract_state(self._state).get_value()
         frames = [port.Eval(context) for port in self._inputs]
+        time = context.get_time()
+        if self._nothing_new(previous, frames, time):
+            return
         state.get_mutable_abstract_state(self._state).set_value(
-            self.fuse(previous, frames, context.get_time()))
+            self.fuse(previous, frames, time))
+
+    def _nothing_new(self, previous, frames, time):
+        """No sensor has a frame newer than the last fused ones, and the
+        fused skeleton is still fresh: it stands (fusing the same frames
+        again would only reset the velocity, dt being zero). Happens when
+        the fusion runs faster than the sensors (a networked run), or when
+        both drop the same frame."""
+        return (previous.fused.valid and
+                time - previous.fused.stamp <= self._config.max_age and
+                all(f.sample_time <= last for f, last in
+                    zip(frames, previous.last_samples)))
 
     def fuse(self, previous, frames, time):
         """One fusion step: the new FusionState from the sensors' frames."""

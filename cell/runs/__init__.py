@@ -1,2 +1,3 @@
 """What a user runs: the scenario file, the cell Diagram built from it,
-simulations, the fault campaign, benchmarks and profiles."""
+simulations, the fault campaign, benchmarks and profiles, and the body-tracker
+PC's node."""

@@ -9,7 +9,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import SharedPointerSystem
 
-from cell.control.controller import PotentialFieldController
+from cell.control.controller import CONTROL_PERIOD, PotentialFieldController
 from cell.core.errors import CellInputError
 from cell.human.operator import OperatorModel
 from cell.logs.recording import McapRecorder
@@ -23,6 +23,7 @@ from cell.perception.kinect import (
     KinectSensor,
     slave_handover_delay,
 )
+from cell.perception.network_kinect import NetworkKinect
 from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
 from cell.robot.models import station_layout
 from cell.robot.rtde_station import make_rtde_station
@@ -61,9 +62,22 @@ class Cell:
         self.monitor.reset_log(context)
 
 
-def perception_schedule(scenario):
-    """(the master's frame clock, how long after its ticks the fusion runs
-    [s]): once the slave's frame has reached the master PC."""
+# Networked sensors: each control period, the streams are read NETWORK_LEAD
+# before the control tick, the fusion runs NETWORK_STEP after that and the
+# human-motion filter NETWORK_STEP later still.
+NETWORK_LEAD = 0.004
+NETWORK_STEP = 0.0005
+
+
+def perception_schedule(scenario, networked=False):
+    """(the clock the fusion runs on, how long after its ticks [s]).
+    Simulated Kinects: the master's frame clock, once the slave's frame has
+    reached the master PC. Networked ones (their own free-running clocks,
+    unknown here): every control period, just before the control tick, so
+    that a frame waits at most one control period for the controller."""
+    if networked:
+        return (FrameClock(CONTROL_PERIOD, CONTROL_PERIOD - NETWORK_LEAD),
+                NETWORK_STEP)
     return (FrameClock.of(scenario.kinects[0], 0, scenario.seed),
             scenario.kinects[1].trigger_delay +
             scenario.fusion.processing_delay)
@@ -110,6 +124,18 @@ def _add_playback(builder, scenario, recording):
         f"kinect_{config.name}",
         RecordedKinect(messages[f"/kinect/{role}/body"], config.name))
         for role, config in zip(("master", "slave"), scenario.kinects)]
+    return operator, kinects
+
+
+def _add_network_perception(builder, receivers, clock):
+    """Kinects on other computers (a FrameReceiver each, in the scenario's
+    order), read on `clock`; the operator is unknown (no truth to measure
+    the clearance with, no phases)."""
+    operator = builder.AddNamedSystem("operator", RecordedOperator([], []))
+    kinects = [builder.AddNamedSystem(
+        f"kinect_{receiver.sensor}",
+        NetworkKinect(receiver, clock.period, clock.phase))
+        for receiver in receivers]
     return operator, kinects
 
 
@@ -174,13 +200,15 @@ def _check_control_points(scenario, control_plant):
 
 
 def build_cell(scenario, log=None, meshcat=None, recording=None,
-               go_home=False):
+               go_home=False, skeletons=None):
     """The cell Diagram of a Scenario (see README.md, "How the cell is
     built"). `log`: an McapLog to record into; `meshcat`: a Meshcat to draw
     the cell in; `recording`: a replay.Recording whose body frames (and
     operator events) replace the simulated operator and Kinects; go_home:
     with robot.interface rtde, move a robot that is not at home there
-    (else it is refused)."""
+    (else it is refused); skeletons: body_stream.FrameReceivers, one per
+    scenario Kinect, whose frames replace the simulated Kinects (a run in
+    real time)."""
     builder = DiagramBuilder()
     directives = scenario.resolve(scenario.model_directives)
     control_plant = make_control_plant(directives)
@@ -208,8 +236,12 @@ def build_cell(scenario, log=None, meshcat=None, recording=None,
         station = make_rtde_station(scenario.robot, directives, q_home,
                                     scenario.robot.host, go_home)
     station = builder.AddNamedSystem("ur3_station", station)
-    clock, fusion_delay = perception_schedule(scenario)
-    if recording is None:
+    networked = skeletons is not None
+    clock, fusion_delay = perception_schedule(scenario, networked)
+    if networked:
+        operator, kinects = _add_network_perception(builder, skeletons,
+                                                    clock)
+    elif recording is None:
         operator, kinects = _add_perception(builder, scenario, layout,
                                             station, clock)
     else:
@@ -226,7 +258,7 @@ def build_cell(scenario, log=None, meshcat=None, recording=None,
     # The human-motion filter runs just after each fusion step.
     human = builder.AddNamedSystem("human_motion", HumanMotionEstimator(
         scenario.safety.kalman_acceleration_noise,
-        offset=fusion_offset + 0.0005, period=clock.period))
+        offset=fusion_offset + NETWORK_STEP, period=clock.period))
     builder.Connect(fusion.GetOutputPort("fused"),
                     human.GetInputPort("fused"))
     sensor_latency = min(sensor_latencies(scenario)) + \
@@ -295,7 +327,8 @@ def build_cell(scenario, log=None, meshcat=None, recording=None,
     if log is not None:
         recorder = builder.AddNamedSystem("recorder", McapRecorder(
             log, sequencer.plan, clock, fusion_delay,
-            slave_handover_delay(scenario.kinects[1]), scenario.safety.mode,
+            0.0 if networked else slave_handover_delay(scenario.kinects[1]),
+            scenario.safety.mode,
             [c.name for c in controller.kinematics.capsules]))
         sources = {
             "skeleton": operator.GetOutputPort("skeleton"),

@@ -28,7 +28,7 @@ class Run:
 
 def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
              meshcat=None, html_path=None, realtime=False, duration=None,
-             recording=None, go_home=False):
+             recording=None, go_home=False, skeletons=None):
     """Simulates `cycles` assembly cycles (default: scenario.cycles).
 
     progress(sim_time, cycles_done, cycles_wanted) is called after every
@@ -40,7 +40,8 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
     not done (their summary then lists only the finished ones);
     recording: replay this replay.Recording instead of simulating the
     operator and the Kinects; go_home: a robot over RTDE that is not at
-    home is moved there (else refused).
+    home is moved there (else refused); skeletons: FrameReceivers of
+    networked Kinects (body_stream.py) instead of the simulated ones.
     Raises RunTimeout when the cycles take longer than
     scenario.max_cycle_time each. The log is closed (readable) whatever
     happens.
@@ -48,7 +49,8 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
     wanted = cycles or scenario.cycles
     log = McapLog(log_path, dump_scenario(scenario)) if log_path else None
     try:
-        cell = build_cell(scenario, log, meshcat, recording, go_home)
+        cell = build_cell(scenario, log, meshcat, recording, go_home,
+                          skeletons)
         simulator = Simulator(cell.diagram)
         if realtime:
             simulator.set_target_realtime_rate(1.0)
