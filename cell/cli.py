@@ -16,6 +16,8 @@ from cell.core.errors import CellInputError
 ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
 PAPER = {"responsive": 112.0, "sequential": 138.0, "saving": 18.0}
+# Foxglove's default WebSocket port (the SDK loads only for --foxglove).
+DEFAULT_FOXGLOVE_PORT = 8765
 
 
 class Progress:
@@ -148,14 +150,35 @@ def _meshcat(args):
     return meshcat
 
 
+def _live_view(args):
+    """The Foxglove live view of --foxglove, or None."""
+    if args.foxglove is None:
+        return None
+    from cell.logs.live_view import FoxgloveLiveView
+    live = FoxgloveLiveView(args.foxglove)
+    print(f"Foxglove: open a connection to {live.url} (Foxglove "
+          "WebSocket); the run is paced in real time", file=sys.stderr)
+    return live
+
+
+def _close(live):
+    if live is not None:
+        live.close()
+
+
 def command_simulate(args):
     scenario = _load(args.scenario, args)
     log = _log_path(args, scenario)
     if log:
         print(f"logging to {log}", file=sys.stderr)
-    run = _run(scenario, args.quiet, log_path=log, meshcat=_meshcat(args),
-               html_path=args.html, realtime=args.meshcat,
-               duration=args.duration)
+    live = _live_view(args)
+    try:
+        run = _run(scenario, args.quiet, log_path=log,
+                   meshcat=_meshcat(args), html_path=args.html,
+                   realtime=args.meshcat or live is not None,
+                   duration=args.duration, live=live)
+    finally:
+        _close(live)
     print(format_summary(run.summary))
     if log:
         print(f"\nMCAP log (open it in Foxglove): {log}")
@@ -401,9 +424,14 @@ def command_replay(args):
     recording = load_recording(args.log_file)
     scenario = (load_scenario(args.scenario) if args.scenario
                 else recorded_scenario(recording, args.log_file))
-    run = _run(scenario, args.quiet, recording=recording,
-               duration=recording.duration, log_path=args.log,
-               cycles=scenario.cycles)
+    live = _live_view(args)
+    try:
+        run = _run(scenario, args.quiet, recording=recording,
+                   duration=recording.duration, log_path=args.log,
+                   cycles=scenario.cycles, live=live,
+                   realtime=live is not None)
+    finally:
+        _close(live)
     print(f"replayed {recording.duration:.1f} s of body frames from "
           f"{args.log_file}")
     if recording.truncated_after is not None:
@@ -434,11 +462,15 @@ def command_bench(args):
         machine,
         peak_memory_mb,
         profile_cell,
+        real_time_rows,
         run_benchmarks,
     )
     from cell.runs.profiling import format_profile
     scenario = _load(args.scenario, args)
     rows = run_benchmarks(scenario, repeats=args.repeats)
+    if args.real_time:
+        rows += real_time_rows(args.scenario, args.real_time,
+                               args.real_time_host)
     if args.memory_cycles > 0:
         rows.append(dict(
             name=f"peak memory, {args.memory_cycles}-cycle run",
@@ -498,6 +530,14 @@ def make_parser():
                         help="log Drake's and the cell's messages")
     commands = parser.add_subparsers(dest="command", required=True)
 
+    def foxglove_option(p):
+        p.add_argument("--foxglove", nargs="?", type=count(0),
+                       const=DEFAULT_FOXGLOVE_PORT, metavar="PORT",
+                       help="serve the log's channels live to the Foxglove "
+                            "app (WebSocket on 127.0.0.1, default port "
+                            f"{DEFAULT_FOXGLOVE_PORT}; 0: any free one), "
+                            "at real-time speed")
+
     def scenario_options(p, cycles=True):
         p.add_argument("--seed", type=count(0),
                        help="override the scenario seed")
@@ -527,6 +567,7 @@ def make_parser():
                         "runs/NAME-seedS-TIME.mcap)")
     p.add_argument("--meshcat", action="store_true",
                    help="show the run live in Meshcat, at real-time speed")
+    foxglove_option(p)
     p.add_argument("--meshcat-port", type=count(0), default=0,
                    help="Meshcat's port (default: any free one)")
     p.add_argument("--html", metavar="FILE.html",
@@ -678,6 +719,7 @@ def make_parser():
     p.add_argument("log_file", metavar="LOG.mcap")
     p.add_argument("--scenario", help="scenario to replay in (default: the "
                                       "one stored in the log)")
+    foxglove_option(p)
     p.add_argument("--log", metavar="FILE.mcap",
                    help="record the replayed run as a new log")
     p.add_argument("--json", metavar="FILE", help="also write JSON")
@@ -700,6 +742,15 @@ def make_parser():
     p.add_argument("--profile", action="store_true",
                    help="also print the share of a full-cell tick per "
                         "system")
+    p.add_argument("--real-time", type=positive, metavar="S",
+                   help="also run `hrc-cell run` for S seconds against "
+                        "the UR3 emulator, with the Kinects in-process and "
+                        "as two kinect-nodes, each program in a process of "
+                        "its own: the control loop's jitter and the "
+                        "frame-to-command latency")
+    p.add_argument("--real-time-host", default="127.0.0.2", metavar="HOST",
+                   help="loopback address for those runs (default "
+                        "127.0.0.2)")
     p.add_argument("--profile-seconds", type=positive, default=20.0,
                    metavar="S", help="simulated seconds profiled "
                                      "(default 20)")
@@ -731,6 +782,7 @@ def make_parser():
     p.add_argument("--log", nargs="?", const="auto", metavar="FILE.mcap",
                    help="record an MCAP log (default file: "
                         "runs/NAME-seedS-TIME.mcap)")
+    foxglove_option(p)
     p.add_argument("--skeletons", nargs=2, metavar="ENDPOINT",
                    help="the body trackers' streams, tcp://HOST:PORT each, "
                         "in the scenario's kinects order (`hrc-cell "
@@ -830,12 +882,13 @@ def command_run(args):
     log = _log_path(args, scenario)
     if log:
         print(f"logging to {log}", file=sys.stderr)
+    live = _live_view(args)
     # SIGTERM as Ctrl-C: the robot is stopped before the process ends.
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         run = _run(scenario, args.quiet, log_path=log, realtime=True,
                    duration=args.duration, go_home=args.go_home,
-                   skeletons=receivers)
+                   skeletons=receivers, live=live)
     except KeyboardInterrupt:
         print("hrc-cell: interrupted; the robot was stopped (speedStop)",
               file=sys.stderr)
@@ -844,6 +897,7 @@ def command_run(args):
         stop_robots()
         for receiver in receivers or ():
             receiver.close()
+        _close(live)
     arm = run.cell.station.GetSubsystemByName("rtde_arm")
 
     def percentile(values, q):
@@ -864,7 +918,10 @@ def command_run(args):
     if args.json:
         result = run.summary.to_dict()
         result["control_loop_jitter_p99"] = jitter
+        result["control_loop_jitter_median"] = percentile(arm.jitter(), 50)
         result["frame_to_command_latency_p99"] = latency
+        result["frame_to_command_latency_median"] = percentile(
+            arm.latencies, 50)
         result["streams"] = streams
         Path(args.json).write_text(dumps_strict(result) + "\n")
         print(f"\nsummary written to {args.json}")

@@ -251,6 +251,36 @@ def finite_json(value):
     return value
 
 
+def encode_message(message):
+    """A message as JSON bytes; non-finite numbers (no data yet, no
+    distance) become null, as JSON has no NaN or infinity."""
+    try:
+        data = json.dumps(message, allow_nan=False)
+    except ValueError:
+        data = json.dumps(finite_json(message), allow_nan=False)
+    return data.encode()
+
+
+def log_time(time):
+    """A message's log time [ns] from the cell's time [s]."""
+    return int(round(max(time, 0.0) * 1e9))
+
+
+class TeeLog:
+    """Writes each message to several logs (a file and a live view)."""
+
+    def __init__(self, *logs):
+        self.logs = [log for log in logs if log is not None]
+
+    def write(self, topic, time, message):
+        for log in self.logs:
+            log.write(topic, time, message)
+
+    def flush(self):
+        for log in self.logs:
+            log.flush()
+
+
 class McapLog:
     """Writes the channels of TOPICS to an MCAP file."""
 
@@ -276,18 +306,13 @@ class McapLog:
         self.closed = False
 
     def write(self, topic, time, message):
-        """One message; non-finite numbers (no data yet, no distance)
-        become null, as JSON has no NaN or infinity."""
+        """One message (see encode_message)."""
         self._sequence += 1
-        nanoseconds = int(round(max(time, 0.0) * 1e9))
-        try:
-            data = json.dumps(message, allow_nan=False)
-        except ValueError:
-            data = json.dumps(finite_json(message), allow_nan=False)
+        nanoseconds = log_time(time)
         self._writer.add_message(
             channel_id=self._channels[topic], log_time=nanoseconds,
             publish_time=nanoseconds, sequence=self._sequence,
-            data=data.encode())
+            data=encode_message(message))
 
     def flush(self):
         self._stream.flush()

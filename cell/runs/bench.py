@@ -5,6 +5,7 @@ run so their ratios can be compared on a noisy machine."""
 import dataclasses
 import importlib.metadata
 import os
+from pathlib import Path
 import platform
 import resource
 import subprocess
@@ -207,6 +208,66 @@ def peak_memory_mb(scenario_path, overrides, cycles):
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
     peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     return max(peak, before) / 1024.0       # Linux reports kB
+
+
+def _start(command, banner):
+    """A child `hrc-cell` process, once it has printed `banner`."""
+    child = subprocess.Popen([sys.executable, "-m", "cell.cli", *command],
+                             stdout=subprocess.PIPE,
+                             stderr=subprocess.DEVNULL, text=True)
+    line = child.stdout.readline()
+    if banner not in line:
+        child.kill()
+        raise RuntimeError(f"{command[0]} did not start: {line}")
+    return child
+
+
+def real_time_rows(scenario_path, seconds, host):
+    """The real-time path's rows: control-loop jitter and frame-to-command
+    latency of `hrc-cell run` for `seconds` against `hrc-cell
+    ur-emulator` on `host`, the Kinects in-process, then as two
+    kinect-nodes over ZeroMQ; every program in a process of its own on
+    this machine (a lab has the robot and the trackers elsewhere)."""
+    import json
+    import tempfile
+    rows = []
+    for networked in (False, True):
+        children = [_start(["ur-emulator", str(scenario_path), "--host",
+                            host], "UR3 emulator")]
+        options = []
+        try:
+            if networked:
+                endpoints = [f"tcp://{host}:{port}" for port in (5901, 5902)]
+                epoch = time.time() + 3.0
+                children += [_start(
+                    ["kinect-node", str(scenario_path), "--sensor", sensor,
+                     "--simulate", "--publish", where, "--epoch",
+                     str(epoch)], "kinect-node")
+                    for sensor, where in zip(("master", "slave"),
+                                             endpoints)]
+                options = ["--skeletons", *endpoints]
+            with tempfile.TemporaryDirectory() as out:
+                summary = Path(out) / "run.json"
+                subprocess.run(
+                    [sys.executable, "-m", "cell.cli", "run",
+                     str(scenario_path), "--robot", host, "-q",
+                     "--duration", str(seconds), "--json", str(summary),
+                     *options], check=True, stdout=subprocess.DEVNULL)
+                result = json.loads(summary.read_text())
+        finally:
+            for child in children:
+                child.terminate()
+                child.wait()
+        kinects = "2 kinect-nodes" if networked else "Kinects in-process"
+        for name, key, budget in (
+                ("loop jitter", "control_loop_jitter", 2e-3),
+                ("frame->speedJ", "frame_to_command_latency", 0.1)):
+            rows.append(dict(
+                name=f"RTDE run, {kinects}: {name}",
+                median_us=result[f"{key}_median"] * 1e6,
+                p99_us=result[f"{key}_p99"] * 1e6, budget_us=budget * 1e6,
+                rtf=result["real_time_factor"]))
+    return rows
 
 
 def format_table(rows):

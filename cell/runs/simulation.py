@@ -7,7 +7,7 @@ import time
 
 from pydrake.systems.analysis import Simulator
 
-from cell.logs.recording import McapLog
+from cell.logs.recording import McapLog, TeeLog
 from cell.runs.diagram import build_cell
 from cell.runs.scenario import dump_scenario
 from cell.task.monitor import completed_cycles, summarize
@@ -28,7 +28,7 @@ class Run:
 
 def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
              meshcat=None, html_path=None, realtime=False, duration=None,
-             recording=None, go_home=False, skeletons=None):
+             recording=None, go_home=False, skeletons=None, live=None):
     """Simulates `cycles` assembly cycles (default: scenario.cycles).
 
     progress(sim_time, cycles_done, cycles_wanted) is called after every
@@ -41,15 +41,18 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
     recording: replay this replay.Recording instead of simulating the
     operator and the Kinects; go_home: a robot over RTDE that is not at
     home is moved there (else refused); skeletons: FrameReceivers of
-    networked Kinects (body_stream.py) instead of the simulated ones.
+    networked Kinects (body_stream.py) instead of the simulated ones;
+    live: a live_view.FoxgloveLiveView to serve the log's channels on (as
+    they are made; the caller closes it).
     Raises RunTimeout when the cycles take longer than
     scenario.max_cycle_time each. The log is closed (readable) whatever
     happens.
     """
     wanted = cycles or scenario.cycles
     log = McapLog(log_path, dump_scenario(scenario)) if log_path else None
+    sink = log if live is None else TeeLog(log, live)
     try:
-        cell = build_cell(scenario, log, meshcat, recording, go_home,
+        cell = build_cell(scenario, sink, meshcat, recording, go_home,
                           skeletons)
         simulator = Simulator(cell.diagram)
         if realtime:
