@@ -17,6 +17,7 @@ import numpy as np
 
 from cell.core.errors import CellInputError
 from cell.core.skeleton import NUM_KINECT_JOINTS, BodyFrame
+from cell.logs.recording import read_log
 from cell.perception.body_stream import (
     FramePublisher,
     FrameReceiver,
@@ -24,7 +25,7 @@ from cell.perception.body_stream import (
     decode_frame,
     encode_frame,
 )
-from cell.runs.kinect_node import simulated_frames, stream
+from cell.runs.kinect_node import replayed_frames, simulated_frames, stream
 from cell.runs.scenario import load_scenario
 from cell.runs.simulation import simulate
 from cell.task.monitor import COLUMNS
@@ -186,6 +187,55 @@ class TestStream(unittest.TestCase):
         create_keys(keys, ["master"])
         with self.assertRaisesRegex(CellInputError, "slave"):
             FrameReceiver(endpoint(), "slave", keys)
+
+
+class TestReplayNode(unittest.TestCase):
+    """kinect-node --replay: a log's sensor channel sent at its times."""
+
+    def test_a_logs_frames_go_out_as_recorded_at_their_times(self):
+        scenario = load_scenario(SCENARIO)
+        with tempfile.TemporaryDirectory() as out:
+            log = Path(out) / "run.mcap"
+            simulate(scenario, duration=1.0, log_path=log)
+            # Each sample once: before the sensor's first sample the log
+            # holds frames with no time (null), and a frame handed over
+            # twice is in it twice.
+            recorded, last = [], -np.inf
+            for t, m in read_log(log)[0]["/kinect/slave/body"]:
+                if m["sample_time"] is not None and m["sample_time"] > last:
+                    recorded.append((t, m))
+                    last = m["sample_time"]
+            frames = list(replayed_frames(log, scenario, 1))
+        self.assertEqual([t for t, _ in frames], [t for t, _ in recorded])
+        for (_, got), (_, message) in zip(frames, recorded):
+            self.assertEqual(got.sensor, "slave")
+            self.assertEqual(got.sample_time, message["sample_time"])
+            np.testing.assert_array_equal(got.positions,
+                                          message["positions"])
+            np.testing.assert_array_equal(got.tracking, message["tracking"])
+        # Sent at epoch + the recorded delivery times, received in order.
+        where = endpoint()
+        publisher = FramePublisher(where, "slave")
+        self.addCleanup(publisher.close)
+        receiver = FrameReceiver(where, "slave")
+        self.addCleanup(receiver.close)
+        time.sleep(0.3)                       # the subscription is up
+        epoch = time.time() + 0.1
+        got = []
+        reader = threading.Thread(target=lambda: got.extend(
+            f for f in (receive(receiver, epoch, 0.2) for _ in range(40))
+            if f is not None))
+        reader.start()
+        sent, skipped = stream(iter(frames), publisher, epoch)
+        reader.join()
+        self.assertEqual((sent, skipped), (len(frames), 0))
+        delivered = [f.sample_time for _, f in frames if f.body_tracked]
+        received = [f.sample_time for f in got if f.body_tracked]
+        # Each one of the log's (to the microsecond), in order.
+        self.assertTrue(np.all(np.diff(received) > 0))
+        self.assertLess(max(np.abs(np.array(delivered) - r).min()
+                            for r in received), 1e-6)
+        self.assertGreater(len(received), 0.8 * len(delivered))
 
 
 class TestStalledStream(unittest.TestCase):

@@ -32,7 +32,11 @@ _HANDSHAKE_FAILURES = (zmq.EVENT_HANDSHAKE_FAILED_AUTH |
 
 def encode_frame(frame, sequence, send_time, epoch):
     """The wire message of a BodyFrame whose times are `epoch` [Unix s]
-    plus its own; non-finite joint positions go as null."""
+    plus its own; non-finite joint positions go as null. A frame without
+    a sample time (none sampled yet) is refused: ValueError."""
+    if not math.isfinite(frame.sample_time + epoch):
+        raise ValueError(f"{frame.sensor}: a frame without a sample time "
+                         "cannot be sent")
     data = frame.to_dict()
     data["positions"] = [[v if math.isfinite(v) else None for v in joint]
                          for joint in data["positions"]]

@@ -79,11 +79,14 @@ def simulated_frames(scenario, index):
 
 def replayed_frames(path, scenario, index):
     """(delivery time [s after the log's start], BodyFrame) of the sensor's
-    channel in an MCAP log. A frame that cannot be used is skipped, counted
-    and logged once (as `replay` does)."""
+    channel in an MCAP log, each sample once (the log repeats a frame the
+    sensor lost, or one handed over twice), from its first sample on. A
+    frame that cannot be used is skipped, counted and logged once (as
+    `replay` does)."""
     name = scenario.kinects[index].name
     messages = load_recording(path).messages[f"/kinect/{ROLES[index]}/body"]
     skipped = 0
+    last = -math.inf
     for t, message in messages:
         try:
             frame = BodyFrame.from_dict(nulls_to(message, -np.inf))
@@ -96,7 +99,9 @@ def replayed_frames(path, scenario, index):
         if frame.sensor != name:
             raise CellInputError(path, f"/kinect/{ROLES[index]}/body holds "
                                  f"{frame.sensor!r} frames, not {name!r}'s")
-        yield t, frame
+        if frame.sample_time > last:
+            last = frame.sample_time
+            yield t, frame
 
 
 def stream(frames, publisher, epoch, duration=None):
