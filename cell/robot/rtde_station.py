@@ -12,8 +12,8 @@ stops sending. The robot's protective stop is read and counted (output
 limit_stops, as the simulated station's joint-limit stop); its mode and
 safety status are an output. A control program that stops under the
 running cell (UR's watchdog, the pendant) ends the run: RobotProgramStopped.
-The 2F-85 is not driven over RTDE (it has
-its own socket): gripper_opening repeats the command."""
+The 2F-85 is not driven over RTDE (it has its own socket): gripper_opening
+repeats the command."""
 
 import logging
 import time
@@ -77,7 +77,7 @@ class RtdeArm(LeafSystem):
     control instant; the command goes out SEND_DELAY after it.
     `receive` and `control`: connected RTDEReceiveInterface and
     RTDEControlInterface. UR's RTDE watchdog (the program stops when no
-    input arrives for 1 / watchdog_frequency) is set at the first update,
+    input arrives for 1 / watchdog_frequency) is set at the first read,
     so that building the diagram does not trip it.
     """
 

@@ -62,11 +62,11 @@ class Cell:
         self.monitor.reset_log(context)
 
 
-# Networked sensors: each control period, the streams are read NETWORK_LEAD
-# before the control tick, the fusion runs NETWORK_STEP after that and the
-# human-motion filter NETWORK_STEP later still.
+# The human-motion filter runs this long after each fusion step [s].
+FILTER_DELAY = 0.0005
+# Networked sensors: the streams are read this long before each control
+# instant, and the fusion runs FILTER_DELAY after that [s].
 NETWORK_LEAD = 0.004
-NETWORK_STEP = 0.0005
 
 
 def perception_schedule(scenario, networked=False):
@@ -77,7 +77,7 @@ def perception_schedule(scenario, networked=False):
     that a frame waits at most one control period for the controller."""
     if networked:
         return (FrameClock(CONTROL_PERIOD, CONTROL_PERIOD - NETWORK_LEAD),
-                NETWORK_STEP)
+                FILTER_DELAY)
     return (FrameClock.of(scenario.kinects[0], 0, scenario.seed),
             scenario.kinects[1].trigger_delay +
             scenario.fusion.processing_delay)
@@ -258,7 +258,7 @@ def build_cell(scenario, log=None, meshcat=None, recording=None,
     # The human-motion filter runs just after each fusion step.
     human = builder.AddNamedSystem("human_motion", HumanMotionEstimator(
         scenario.safety.kalman_acceleration_noise,
-        offset=fusion_offset + NETWORK_STEP, period=clock.period))
+        offset=fusion_offset + FILTER_DELAY, period=clock.period))
     builder.Connect(fusion.GetOutputPort("fused"),
                     human.GetInputPort("fused"))
     sensor_latency = min(sensor_latencies(scenario)) + \
