@@ -3,6 +3,7 @@ sensor's body frames, simulated or replayed from a log, sent over the
 network (body_stream.FramePublisher) at the wall-clock times they are
 delivered."""
 
+import itertools
 import logging
 import math
 import time
@@ -68,7 +69,7 @@ def simulated_frames(scenario, index):
     context = kinect.GetMyContextFromRoot(simulator.get_context())
     port = kinect.GetOutputPort("body_frame")
     last = -math.inf
-    for k in range(0, 2**62):
+    for k in itertools.count():
         tick = kinect.clock.phase + k * kinect.clock.period
         simulator.AdvanceTo(tick + 1e-6)
         frame = port.Eval(context)
