@@ -435,7 +435,9 @@ class TestRun(unittest.TestCase):
         # reported left home by more than 10 cm.
         tcp = np.array([m["actual"] for _, m in messages["/robot/tcp"]])
         self.assertGreater(np.linalg.norm(tcp - tcp[0], axis=1).max(), 0.1)
-        self.assertEqual(summary["contacts_while_moving"]["count"], 0)
+        # Trackers give no ground truth: the run claims no clearance (and
+        # so no contact count can be checked here).
+        self.assertIsNone(summary["min_clearance"])
 
     def test_sigterm_stops_the_robot_and_closes_the_log(self):
         with tempfile.TemporaryDirectory() as out:
