@@ -102,11 +102,12 @@ class TestJacobians(unittest.TestCase):
                 np.testing.assert_allclose(
                     result.point_jacobians[:, :, j], fd, atol=1e-6)
 
-    def test_capsule_ends_and_jacobians_match_drakes_own(self):
-        # The kinematics compute all points of a frame in one Drake call
-        # and split the result by capsule: each capsule's ends and
-        # Jacobians computed on their own must be the same, and locate()
-        # (no Jacobians) must agree with evaluate().
+    def test_compiled_kinematics_match_drakes_own(self):
+        # The kinematics run their own compiled chain built from the
+        # plant's joint frames: the TCP pose and spatial Jacobian, every
+        # control point and each capsule's ends and Jacobians must be what
+        # Drake computes for the same frames, and locate() (no Jacobians)
+        # must agree with evaluate().
         station = make_ur3_station(RobotConfig(), DEFAULT_DIRECTIVES,
                                    np.zeros(6))
         capsules = station.GetSubsystemByName("robot_pose").capsules
@@ -114,9 +115,31 @@ class TestJacobians(unittest.TestCase):
         kinematics = ArmKinematics(plant, capsules=capsules)
         context, world = plant.CreateDefaultContext(), plant.world_frame()
         self.assertEqual(len(capsules), 11)
+        tcp = plant.GetFrameByName("tcp")
         for q in self._configurations():
             result = kinematics.evaluate(q)
             plant.SetPositions(context, q)
+            np.testing.assert_allclose(
+                result.X_WT.GetAsMatrix4(),
+                tcp.CalcPoseInWorld(context).GetAsMatrix4(), atol=1e-12)
+            spatial = plant.CalcJacobianSpatialVelocity(
+                context, JacobianWrtVariable.kV, tcp, np.zeros(3), world,
+                world)
+            np.testing.assert_allclose(
+                result.tcp_jacobian, np.vstack([spatial[3:], spatial[:3]]),
+                atol=1e-12)
+            for i, point in enumerate(kinematics.control_points):
+                frame = plant.GetFrameByName(point.body)
+                np.testing.assert_allclose(
+                    result.points[i], plant.CalcPointsPositions(
+                        context, frame, np.asarray(point.offset, float),
+                        world).ravel(), atol=1e-12)
+                np.testing.assert_allclose(
+                    result.point_jacobians[i],
+                    plant.CalcJacobianTranslationalVelocity(
+                        context, JacobianWrtVariable.kV, frame,
+                        np.asarray(point.offset, float), world, world),
+                    atol=1e-12)
             for i, capsule in enumerate(capsules):
                 frame = plant.GetBodyByName(
                     capsule.body, plant.GetModelInstanceByName(capsule.model)

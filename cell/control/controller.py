@@ -4,7 +4,9 @@ equations (1)-(4)), as a 62.5 Hz Drake system that commands UR speedj."""
 import copy
 import dataclasses
 import enum
+import math
 
+import numba
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.common.value import AbstractValue
@@ -32,6 +34,12 @@ NUM_CLUSTERS = 5
 REFERENCE_SIZE = 13
 
 
+@numba.njit(cache=True)
+def _repulsive_speeds(distance, v_max, rho, alpha):
+    exponent = np.minimum((2.0 * np.abs(distance) / rho - 1.0) * alpha, 700)
+    return v_max / (1.0 + np.exp(exponent))
+
+
 def repulsive_speed(distance, v_max=0.3, rho=0.4, alpha=5.0):
     """Equation (1): the magnitude of the repulsive velocity [m/s] at a
     human-robot distance [m],
@@ -39,8 +47,9 @@ def repulsive_speed(distance, v_max=0.3, rho=0.4, alpha=5.0):
     Accepts arrays. With the paper's V_MAX = 0.3 m/s, rho = 0.4 m and
     alpha = 5 it is 0.298 at 0, 0.150 at rho / 2 and 0.002 at rho.
     """
-    exponent = np.minimum((2.0 * np.abs(distance) / rho - 1.0) * alpha, 700)
-    return v_max / (1.0 + np.exp(exponent))
+    distance = np.asarray(distance, dtype=float)
+    return _repulsive_speeds(distance.ravel(), v_max, rho, alpha).reshape(
+        distance.shape)
 
 
 def make_reference(X_WT, v_task=np.zeros(6)):
@@ -51,18 +60,25 @@ def make_reference(X_WT, v_task=np.zeros(6)):
                            v_task])
 
 
-def reference_pose_error(reference, X_WT):
-    """kinematics.pose_error of the reference's desired pose against X_WT,
-    read straight from the reference vector (position, unit quaternion w,
-    x, y, z) in numpy: [position; axis * angle of R_desired R_actual^T]."""
+@numba.njit(cache=True)
+def _reference_pose_error(reference, X_WT):
     w, x, y, z = reference[3:7] / np.linalg.norm(reference[3:7])
     R_desired = np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-    return np.concatenate([
-        reference[:3] - X_WT.translation(),
-        rotation_vector(R_desired @ X_WT.rotation().matrix().T)])
+    error = np.empty(6)
+    error[:3] = reference[:3] - X_WT[:3, 3]
+    error[3:] = rotation_vector(R_desired @ X_WT[:3, :3].T.copy())
+    return error
+
+
+def reference_pose_error(reference, X_WT):
+    """kinematics.pose_error of the reference's desired pose against X_WT,
+    read straight from the reference vector (position, unit quaternion w,
+    x, y, z): [position; axis * angle of R_desired R_actual^T]."""
+    return _reference_pose_error(np.asarray(reference, dtype=float),
+                                 X_WT.GetAsMatrix4())
 
 
 def damped_pseudoinverse(J, damping, threshold):
@@ -73,20 +89,93 @@ def damped_pseudoinverse(J, damping, threshold):
                                  threshold)[0]
 
 
+@numba.njit(cache=True)
+def _damped_pseudoinverses(J, ranks, damping, threshold):
+    inverses = np.zeros((J.shape[0], J.shape[2], J.shape[1]))
+    for b in range(J.shape[0]):
+        U, sigma, Vt = np.linalg.svd(J[b], full_matrices=False)
+        rank = min(ranks[b], sigma.shape[0])
+        smallest = sigma[rank - 1]
+        lam2 = (1.0 - (smallest / threshold) ** 2) * damping ** 2 \
+            if smallest < threshold else 0.0
+        for k in range(rank):
+            gain = sigma[k] / max(sigma[k] ** 2 + lam2, 1e-300)
+            for row in range(J.shape[2]):
+                for column in range(J.shape[1]):
+                    inverses[b, row, column] += gain * Vt[k, row] * \
+                        U[column, k]
+    return inverses
+
+
 def damped_pseudoinverses(J, ranks, damping, threshold):
-    """damped_pseudoinverse of a stack of matrices J (b, r, c) at once (one
-    batched SVD). ranks (b,): how many leading columns of each matrix are
-    its own (the partial Jacobian of a point on link k has k columns; the
-    zero columns after them get zero rows in its pseudo-inverse)."""
-    U, sigma, Vt = np.linalg.svd(J, full_matrices=False)
-    ranks = np.minimum(np.asarray(ranks), sigma.shape[1])
-    smallest = sigma[np.arange(len(ranks)), ranks - 1]
-    lam2 = np.where(smallest < threshold,
-                    (1.0 - (smallest / threshold) ** 2) * damping ** 2, 0.0)
-    own = np.arange(sigma.shape[1])[None] < ranks[:, None]
-    gain = np.where(own, sigma / np.maximum(sigma ** 2 + lam2[:, None],
-                                            1e-300), 0.0)
-    return (Vt.transpose(0, 2, 1) * gain[:, None]) @ U.transpose(0, 2, 1)
+    """damped_pseudoinverse of a stack of matrices J (b, r, c) at once.
+    ranks (b,): how many leading columns of each matrix are its own (the
+    partial Jacobian of a point on link k has k columns; the zero columns
+    after them get zero rows in its pseudo-inverse)."""
+    return _damped_pseudoinverses(np.ascontiguousarray(J, dtype=float),
+                                  np.asarray(ranks, dtype=np.int64),
+                                  damping, threshold)
+
+
+@numba.njit(cache=True)
+def nearest_joints(points, joints):
+    """The paper's knnsearch: for each point (n, 3) the index of its
+    nearest joint (m, 3), the distance and the vector joint -> point."""
+    n = points.shape[0]
+    nearest = np.zeros(n, dtype=np.int64)
+    distances = np.full(n, np.inf)
+    vectors = np.zeros((n, 3))
+    for i in range(n):
+        for j in range(joints.shape[0]):
+            x, y, z = points[i, 0] - joints[j, 0], \
+                points[i, 1] - joints[j, 1], points[i, 2] - joints[j, 2]
+            distance = math.sqrt(x * x + y * y + z * z)
+            if distance < distances[i]:
+                distances[i], nearest[i] = distance, j
+                vectors[i, 0], vectors[i, 1], vectors[i, 2] = x, y, z
+    return nearest, distances, vectors
+
+
+@numba.njit(cache=True)
+def _potential_field(points, point_jacobians, tcp_jacobian, X_WT, joints,
+                     clusters, counts, reference, K, v_max, rho, alpha,
+                     damping, threshold):
+    """Equations (1)-(4) for one update, compiled: the nearest joint of
+    every control point (the paper's knnsearch), each cluster's nearest
+    point, its repulsive velocity, the TCP's resultant task velocity and
+    the joint velocity command (not yet saturated). Returns (nearest,
+    point distances, cluster points, cluster distances, repulsive,
+    tcp_resultant, command)."""
+    n = points.shape[0]
+    nearest, point_distances, d_vectors = nearest_joints(points, joints)
+    num_clusters = clusters.max()
+    cluster_points = np.zeros(num_clusters, dtype=np.int64)
+    d = np.full(num_clusters, np.inf)
+    for i in range(n):
+        c = clusters[i] - 1
+        if point_distances[i] < d[c]:
+            d[c], cluster_points[c] = point_distances[i], i
+    speeds = _repulsive_speeds(d, v_max, rho, alpha)
+    repulsive = np.empty((num_clusters, 3))                 # eq. (2)
+    for c in range(num_clusters):
+        repulsive[c] = speeds[c] * d_vectors[cluster_points[c]] / \
+            max(d[c], 1e-9)
+    tcp_resultant = reference[7:13] + K * _reference_pose_error(
+        reference, X_WT)                                    # eq. (3)
+    tcp_resultant[:3] += repulsive[num_clusters - 1]
+    tcp_inverse = _damped_pseudoinverses(
+        tcp_jacobian.reshape(1, 6, tcp_jacobian.shape[1]),
+        np.array([min(tcp_jacobian.shape)]), damping, threshold)[0]
+    command = tcp_inverse @ tcp_resultant                   # eq. (4)
+    # The other clusters' partial pseudo-inverses: their Jacobians'
+    # columns beyond the joints moving the point are zero.
+    chosen = cluster_points[:num_clusters - 1]
+    partial = _damped_pseudoinverses(point_jacobians[chosen], counts[chosen],
+                                     damping, threshold)
+    for c in range(num_clusters - 1):
+        command += partial[c] @ repulsive[c]
+    return nearest, point_distances, cluster_points, d, repulsive, \
+        tcp_resultant, command
 
 
 @dataclasses.dataclass
@@ -216,8 +305,6 @@ class PotentialFieldController(LeafSystem):
             speedj_acceleration, CONTROL_PERIOD, sensor_latency) \
             if robot_capsules else None
         clusters = self._kinematics.clusters
-        self._members = [np.flatnonzero(clusters == c)
-                         for c in range(1, NUM_CLUSTERS + 1)]
         self._counts = self._kinematics.joint_counts
         self._K = np.array([config.gain_position] * 3 +
                            [config.gain_orientation] * 3)
@@ -323,33 +410,17 @@ class PotentialFieldController(LeafSystem):
             return self._stop(time, n, StopReason.SKELETON_STALE)
         kinematics = self._kinematics.evaluate(q)
         points = kinematics.points
-        # knnsearch: the nearest skeleton joint of every control point. For
-        # 9 x 15 points a vectorized search is 3x faster than building and
-        # querying a k-d tree (`hrc-cell bench` measures both).
-        offsets = points[:, None, :] - fused.positions[None, :, :]
-        distances = np.linalg.norm(offsets, axis=2)
-        nearest = np.argmin(distances, axis=1)
-        point_distances = distances[np.arange(n), nearest]
-        d_vectors = offsets[np.arange(n), nearest]   # human -> robot
-        # One point per cluster: the nearest of its points.
-        cluster_points = np.array([m[np.argmin(point_distances[m])]
-                                   for m in self._members])
-        d = point_distances[cluster_points]
-        speeds = repulsive_speed(d, config.v_max, config.rho, config.alpha)
-        directions = d_vectors[cluster_points] / np.maximum(d, 1e-9)[:, None]
-        repulsive = speeds[:, None] * directions                # eq. (2)
-        error = reference_pose_error(reference, kinematics.X_WT)
-        tcp_resultant = reference[7:13] + self._K * error       # eq. (3)
-        tcp_resultant[:3] += repulsive[4]
-        command = damped_pseudoinverse(
-            kinematics.tcp_jacobian, config.damping,
-            config.singular_threshold) @ tcp_resultant           # eq. (4)
-        # The other clusters' partial pseudo-inverses in one batch: their
-        # Jacobians' columns beyond the joints moving the point are zero.
-        chosen = cluster_points[:4]
-        command += np.einsum("bjk,bk->j", damped_pseudoinverses(
-            kinematics.point_jacobians[chosen], self._counts[chosen],
-            config.damping, config.singular_threshold), repulsive[:4])
+        # knnsearch: for 9 x 15 points a direct compiled search is faster
+        # than building and querying a k-d tree (`hrc-cell bench` measures
+        # both).
+        nearest, point_distances, cluster_points, d, repulsive, \
+            tcp_resultant, command = _potential_field(
+                points, kinematics.point_jacobians, kinematics.tcp_jacobian,
+                kinematics.tcp_pose, fused.positions,
+                self._kinematics.clusters, self._counts,
+                np.asarray(reference, dtype=float), self._K, config.v_max,
+                config.rho, config.alpha, config.damping,
+                config.singular_threshold)
         # Saturate at the joint limits, keeping the direction.
         scale = np.max(np.abs(command) / VELOCITY_LIMITS)
         if scale > 1.0:

@@ -9,10 +9,12 @@ period ahead. Evaluated for every (body capsule, robot capsule) pair at
 once, each pair with its own distance, directions and speeds."""
 
 import dataclasses
+import math
 
+import numba
 import numpy as np
 
-from cell.core.geometry import closest_points
+from cell.core.geometry import closest_pair
 from cell.core.skeleton import BODY_CAPSULES, UPPER_BODY, ImmutableValue
 
 SAFETY_MODES = ("paper", "ssm")
@@ -116,9 +118,7 @@ class SsmResult(ImmutableValue):
     @staticmethod
     def unknown():
         """No skeleton to measure against."""
-        nan = float("nan")
-        return SsmResult(float("inf"), nan, {k: nan for k in TERMS}, -1, -1,
-                         nan, nan, nan, nan, False, 0.0)
+        return _UNKNOWN
 
     def to_dict(self):
         return {"separation": self.separation,
@@ -133,42 +133,94 @@ class SsmResult(ImmutableValue):
                 "speed_scale": self.speed_scale}
 
 
+_NAN = float("nan")
+_UNKNOWN = SsmResult(float("inf"), _NAN, {k: _NAN for k in TERMS}, -1, -1,
+                     _NAN, _NAN, _NAN, _NAN, False, 0.0)
+
+
+@numba.njit(cache=True)
 def human_travel(start, growth, cap, horizon):
     """How far [m] a body point can move toward the robot in `horizon` [s]
     when its speed starts at `start` and grows at `growth` [m/s^2] up to
     `cap` [m/s] (a start above the cap is kept): the integral of
-    min(max(cap, start), start + growth tau). Arrays broadcast."""
-    top = np.maximum(cap, start)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        reach = np.where(np.greater(growth, 0), (top - start) / growth,
-                         np.inf)
-    accelerating = np.minimum(reach, horizon)
+    min(max(cap, start), start + growth tau)."""
+    top = max(cap, start)
+    reach = (top - start) / growth if growth > 0 else np.inf
+    accelerating = min(reach, horizon)
     return start * accelerating + 0.5 * growth * accelerating ** 2 + \
         top * (horizon - accelerating)
 
 
-def _at(values, i, j):
-    """values[i, j] of an array broadcast to the pairs (or a scalar)."""
-    values = np.asarray(values)
-    if values.ndim == 0:
-        return float(values)
-    return float(values[i if values.shape[0] > 1 else 0,
-                        j if values.shape[1] > 1 else 0])
-
-
+@numba.njit(cache=True)
 def largest_scale(a, b, c):
-    """The largest s in [0, 1] with a s^2 + b s <= c (a, b >= 0), per
-    element; 0 where even s = 0 fails (c < 0)."""
-    a, b, c = np.asarray(a, float), np.asarray(b, float), np.asarray(c, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        quadratic = (-b + np.sqrt(b * b + 4 * a * np.maximum(c, 0))) / (2 * a)
-        linear = np.where(b > 0, c / b, np.inf)
-    s = np.where(a > 1e-12, quadratic, linear)
-    return np.where(c < 0, 0.0, np.clip(s, 0.0, 1.0))
+    """The largest s in [0, 1] with a s^2 + b s <= c (a, b >= 0); 0 where
+    even s = 0 fails (c < 0)."""
+    if c < 0:
+        return 0.0
+    if a > 1e-12:
+        s = (-b + math.sqrt(b * b + 4 * a * c)) / (2 * a)
+    else:
+        s = c / b if b > 0 else np.inf
+    return min(max(s, 0.0), 1.0)
+
+
+@numba.njit(cache=True)
+def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
+                      measured, growth, cap, joint_z, starts, ends,
+                      robot_radii, end_velocity, constant, T_r, delay, lead,
+                      lead_command, horizon, ahead_time, margin):
+    """SeparationMonitor.evaluate's work for every pair (body capsule h,
+    robot capsule m), in one compiled loop. end_velocity (m, 2, 2, 3):
+    the velocities of each robot capsule's two ends at the measured
+    (index 0 of the third axis) and the commanded joint velocities.
+    Returns (S, h and m of the critical pair, [S_p, S_h, S_r, S_s, v_r]
+    of that pair, violation, speed scale)."""
+    best, critical_h, critical_m = np.inf, 0, 0
+    least_margin, critical = np.inf, np.zeros(5)
+    violation, stoppable, scale = False, True, 1.0
+    for h in range(a.shape[0]):
+        for m in range(starts.shape[0]):
+            distance, s, t = closest_pair(a[h], b[h], starts[m], ends[m])
+            separation = distance - body_radii[h] - robot_radii[m]
+            v_measured = v_command = toward_human = 0.0
+            for k in range(3):
+                normal = ((starts[m, k] + t * (ends[m, k] - starts[m, k])) -
+                          (a[h, k] + s * (b[h, k] - a[h, k]))) / \
+                    max(distance, 1e-9)                 # human -> robot
+                v_measured -= normal * (end_velocity[m, 0, 0, k] + t * (
+                    end_velocity[m, 1, 0, k] - end_velocity[m, 0, 0, k]))
+                v_command -= normal * (end_velocity[m, 0, 1, k] + t * (
+                    end_velocity[m, 1, 1, k] - end_velocity[m, 0, 1, k]))
+                toward_human += normal * (velocity_a[h, k] + s * (
+                    velocity_b[h, k] - velocity_a[h, k]))
+            v_measured, v_command = max(v_measured, 0.0), max(v_command, 0.0)
+            start = start_extra[h] + (max(toward_human, 0.0) if measured
+                                      else 0.0)
+            S_h = human_travel(start, growth, cap[h], T_r + delay + lead)
+            S_r = v_measured * T_r
+            S_s = v_measured * (delay + lead / 2)
+            protective = S_h + S_r + S_s + joint_z[h] + constant
+            best = min(best, separation)
+            violation |= separation < protective
+            if separation - protective < least_margin:
+                least_margin = separation - protective
+                critical_h, critical_m = h, m
+                critical[:] = (protective, S_h, S_r, S_s, v_measured)
+            v_h = min(cap[h], start + growth * horizon)
+            room = separation - (v_h + max(v_measured, v_command)) * \
+                ahead_time - margin
+            stoppable &= room >= protective
+            fixed = human_travel(start, growth, cap[h], T_r + delay) + \
+                joint_z[h] + constant
+            scale = min(scale, largest_scale(
+                v_command * lead_command / 2,
+                v_h * lead_command + v_command * (T_r + delay), room - fixed))
+    return best, critical_h, critical_m, critical, violation, \
+        scale if stoppable else 0.0
 
 
 class SeparationMonitor:
-    """Computes S, S_p and the speed scale (pure numpy, no Drake state).
+    """Computes S, S_p and the speed scale (no Drake state).
 
     robot_radii: the radii of the robot's capsules (in the order of the
     capsule ends given to evaluate); acceleration: the speedj acceleration
@@ -186,29 +238,12 @@ class SeparationMonitor:
         self._latency = float(sensor_latency)
         self._constant = config.intrusion_distance + config.robot_uncertainty
         self._iso_speed = np.where(_LIMB, config.hand_speed,
-                                   config.body_speed)[:, None]
+                                   config.body_speed).astype(float)
 
     def reaction_time(self, age):
         """T_r: the data's age (at least the sensors' latency) plus the
         control period in which the next decision takes effect."""
         return max(age, self._latency) + self._period
-
-    def _human_speed(self, human, s, normal):
-        """(speed, growth) of each pair's body point toward the robot: the
-        ISO constant and no growth, or the measured directed speed plus
-        velocity_sigmas of its uncertainty, growing at max_acceleration."""
-        config = self._config
-        if config.speed_policy == "iso":
-            return self._iso_speed, 0.0
-        velocity = human.velocities
-        point_velocity = velocity[_CAPSULE_A][:, None] + s[..., None] * (
-            velocity[_CAPSULE_B] - velocity[_CAPSULE_A])[:, None]
-        toward = np.maximum(0.0, np.einsum("hmk,hmk->hm", point_velocity,
-                                           normal))
-        sigma = np.maximum(human.velocity_sigma[_CAPSULE_A],
-                           human.velocity_sigma[_CAPSULE_B])
-        return (toward + (config.velocity_sigmas * sigma)[:, None],
-                config.max_acceleration)
 
     def evaluate(self, time, human, capsule_ends, capsule_jacobians,
                  qdot, command, margin=0.0):
@@ -216,84 +251,61 @@ class SeparationMonitor:
         ends (m, 2, 3) and their Jacobians (m, 2, 3, 6) from the
         kinematics, the measured joint velocities qdot and the unscaled
         command (6,). `margin` [m] is demanded on top of S_p (the resume
-        hysteresis). Returns SsmResult."""
+        hysteresis). Returns SsmResult.
+
+        For each pair, at its closest points: S; the human's speed toward
+        the robot (speed_policy "iso": the ISO constant, not growing;
+        "measured": the directed speed plus velocity_sigmas of its
+        uncertainty, growing at max_acceleration; both capped at the ISO
+        speed unless already above it); v_r, the robot's speed toward the
+        human at the measured joint velocity; S_p with T_r and T_s =
+        stop_delay + the speedj ramp's braking time. Its speed scale is
+        the largest s that keeps S_p(s) <= A s^2 + B s + C0 within the
+        room left one lookahead ahead, at the faster of the measured and
+        the commanded motion (0 when the current motion could not stop in
+        that room)."""
         config = self._config
         if not human.valid:
             return SsmResult.unknown()
         positions = human.positions
-        a, b = positions[_CAPSULE_A], positions[_CAPSULE_B]
-        starts, ends = capsule_ends[:, 0], capsule_ends[:, 1]
-        distance, s, t = closest_points(a[:, None], b[:, None],
-                                        starts[None], ends[None])
-        separation = distance - _CAPSULE_RADII[:, None] - \
-            self._robot_radii[None]
-        human_point = a[:, None] + s[..., None] * (b - a)[:, None]
-        robot_point = starts[None] + t[..., None] * (ends - starts)[None]
-        gap = robot_point - human_point
-        normal = gap / np.maximum(distance, 1e-9)[..., None]  # human->robot
-
-        # The robot's speed toward the human at each pair's closest point,
-        # at the measured (column 0) and the commanded (1) joint velocity.
-        ends_velocity = capsule_jacobians @ np.stack([qdot, command], axis=1)
-        point_velocity = ends_velocity[None, :, 0] + t[..., None, None] * (
-            ends_velocity[None, :, 1] - ends_velocity[None, :, 0])
-        toward = np.maximum(0.0, -np.einsum("hmkv,hmk->hmv", point_velocity,
-                                            normal))
-        v_measured, v_command = toward[..., 0], toward[..., 1]
+        ends_velocity = np.einsum("mekj,jv->mevk", capsule_jacobians,
+                                  np.stack([qdot, command], axis=1))
         T_r = self.reaction_time(human.age(time))
         delay = config.stop_delay
         lead = float(np.max(np.abs(qdot))) / self._acceleration
         lead_command = float(np.max(np.abs(command))) / self._acceleration
-        T_s = delay + lead
-        start, growth = self._human_speed(human, s, normal)
-        cap = self._iso_speed
+        measured = config.speed_policy == "measured"
+        if measured:
+            sigma = human.velocity_sigma
+            start_extra = config.velocity_sigmas * np.maximum(
+                sigma[_CAPSULE_A], sigma[_CAPSULE_B])
+        else:
+            start_extra = self._iso_speed
+        velocity = human.velocities
         # Z_d: the joints' uncertainty, grown at the hand speed while unseen.
         joint_z = config.uncertainty_sigmas * human.position_sigma + \
             config.hand_speed * np.minimum(human.unseen, 10.0)
-        z_d = np.maximum(joint_z[_CAPSULE_A], joint_z[_CAPSULE_B])[:, None]
-        terms = {
-            "S_h": human_travel(start, growth, cap, T_r + T_s),
-            "S_r": v_measured * T_r,
-            "S_s": v_measured * (delay + lead / 2),
-            "C": config.intrusion_distance,
-            "Z_d": z_d,
-            "Z_r": config.robot_uncertainty,
-        }
-        protective = terms["S_h"] + terms["S_r"] + terms["S_s"] + z_d + \
-            self._constant
-        critical = np.unravel_index(np.argmin(separation - protective),
-                                    separation.shape)
-        # The human's speed at the end of the longest horizon considered
-        # (it only grows): what S_h gains per second of stopping time.
+        z_d = np.maximum(joint_z[_CAPSULE_A], joint_z[_CAPSULE_B])
         horizon = T_r + delay + max(lead, lead_command) + \
             self._period * config.lookahead_periods
-        v_h = np.minimum(cap, start + growth * horizon)
-        # One control period ahead, at the faster of the measured and the
-        # commanded motion: the current motion must still be stoppable...
-        ahead = (v_h + np.maximum(v_measured, v_command)) * self._period * \
-            config.lookahead_periods
-        room = separation - ahead - margin
-        stoppable = np.all(room >= protective)
-        # ... and the commanded one, scaled by s, must keep
-        # S_p(s) <= A s^2 + B s + C0 within the room left.
-        fixed = human_travel(start, growth, cap, T_r + delay) + z_d + \
-            self._constant
-        scale = largest_scale(
-            v_command * lead_command / 2,
-            v_h * lead_command + v_command * (T_r + delay),
-            room - fixed)
-        speed_scale = float(np.min(scale)) if stoppable else 0.0
-        i, j = critical
+        separation, i, j, critical, violation, scale = _separation_pairs(
+            positions[_CAPSULE_A], positions[_CAPSULE_B], _CAPSULE_RADII,
+            velocity[_CAPSULE_A], velocity[_CAPSULE_B], start_extra,
+            measured, config.max_acceleration if measured else 0.0,
+            self._iso_speed, z_d, capsule_ends[:, 0], capsule_ends[:, 1],
+            self._robot_radii, ends_velocity, self._constant, T_r, delay,
+            lead, lead_command, horizon,
+            self._period * config.lookahead_periods, margin)
+        protective, S_h, S_r, S_s, v_r = critical
+        T_s = delay + lead
         return SsmResult(
-            separation=float(np.min(separation)),
-            protective_distance=float(protective[i, j]),
-            terms={k: _at(v, i, j) for k, v in terms.items()},
-            body_part=int(i), robot_part=int(j), reaction_time=float(T_r),
-            stopping_time=float(T_s),
-            human_speed=_at(terms["S_h"], i, j) / (T_r + T_s),
-            robot_speed=float(v_measured[i, j]),
-            violation=bool(np.any(separation < protective)),
-            speed_scale=speed_scale)
+            separation=separation, protective_distance=protective,
+            terms={"S_h": S_h, "S_r": S_r, "S_s": S_s,
+                   "C": config.intrusion_distance, "Z_d": float(z_d[i]),
+                   "Z_r": config.robot_uncertainty},
+            body_part=i, robot_part=j, reaction_time=float(T_r),
+            stopping_time=T_s, human_speed=S_h / (T_r + T_s),
+            robot_speed=v_r, violation=violation, speed_scale=scale)
 
 
 # Power and force limiting (ISO/TS 15066:2016, Annex A): for each of our

@@ -1,51 +1,112 @@
-"""Vectorized segment and capsule distances: the true human-robot clearance
-and the Kinects' lines of sight."""
+"""Segment and capsule distances: the true human-robot clearance, the
+separation the safety layer monitors and the Kinects' lines of sight.
 
+The per-pair work is compiled with numba (one scalar routine, after
+Ericson, Real-Time Collision Detection §5.1.9, looped over the pairs): in
+numpy each of its few dozen operations on arrays of 10 to 200 elements
+costs about a microsecond, and the cell runs them every control period
+(`hrc-cell bench`)."""
+
+import math
+
+import numba
 import numpy as np
 
 _EPS = 1e-12
 
 
-def _unit_clip(x):
-    return np.minimum(np.maximum(x, 0.0), 1.0)
+@numba.njit(cache=True, inline="always")
+def _clip(x):
+    return min(max(x, 0.0), 1.0)
+
+
+@numba.njit(cache=True)
+def closest_pair(p1, q1, p2, q2):
+    """(distance, s, t) between the segments [p1, q1] and [p2, q2] (3-vector
+    arrays), the closest points being p1 + s (q1 - p1) and p2 + t (q2 -
+    p2), s and t in [0, 1]; degenerate (point) segments handled."""
+    a = e = f = c = b = 0.0
+    for k in range(3):
+        d1, d2, r = q1[k] - p1[k], q2[k] - p2[k], p1[k] - p2[k]
+        a += d1 * d1
+        e += d2 * d2
+        f += d2 * r
+        c += d1 * r
+        b += d1 * d2
+    if a <= _EPS and e <= _EPS:
+        s = t = 0.0
+    elif a <= _EPS:
+        s, t = 0.0, _clip(f / e)
+    elif e <= _EPS:
+        s, t = _clip(-c / a), 0.0
+    else:
+        denom = a * e - b * b
+        s = 0.0 if denom <= _EPS * max(a * e, _EPS) else \
+            _clip((b * f - c * e) / denom)
+        t = (b * s + f) / e
+        if t < 0.0:
+            s, t = _clip(-c / a), 0.0
+        elif t > 1.0:
+            s, t = _clip((b - c) / a), 1.0
+    gap = 0.0
+    for k in range(3):
+        g = (p1[k] + s * (q1[k] - p1[k])) - (p2[k] + t * (q2[k] - p2[k]))
+        gap += g * g
+    return math.sqrt(gap), s, t
+
+
+@numba.njit(cache=True)
+def _closest_flat(p1, q1, p2, q2):
+    n = p1.shape[0]
+    distance, s, t = np.empty(n), np.empty(n), np.empty(n)
+    for i in range(n):
+        distance[i], s[i], t[i] = closest_pair(p1[i], q1[i], p2[i], q2[i])
+    return distance, s, t
+
+
+@numba.njit(cache=True)
+def segment_grid(a0, a1, b0, b1):
+    """closest_points of every segment [a0[i], a1[i]] (n, 3) against every
+    [b0[j], b1[j]] (m, 3): (distance, s, t), each (n, m)."""
+    n, m = a0.shape[0], b0.shape[0]
+    distance, s, t = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            distance[i, j], s[i, j], t[i, j] = closest_pair(
+                a0[i], a1[i], b0[j], b1[j])
+    return distance, s, t
 
 
 def segment_distances(p1, q1, p2, q2):
     """Distances between segments [p1, q1] and [p2, q2] (arrays (..., 3),
-    broadcast against each other), after Ericson, Real-Time Collision
-    Detection §5.1.9, with the degenerate (point) cases handled."""
+    broadcast against each other)."""
     return closest_points(p1, q1, p2, q2)[0]
 
 
 def closest_points(p1, q1, p2, q2):
     """segment_distances with the closest points' parameters: (distance,
     s, t), the closest points being p1 + s (q1 - p1) and p2 + t (q2 - p2),
-    s and t in [0, 1]."""
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a = np.einsum("...k,...k->...", d1, d1)
-    e = np.einsum("...k,...k->...", d2, d2)
-    f = np.einsum("...k,...k->...", d2, r)
-    c = np.einsum("...k,...k->...", d1, r)
-    b = np.einsum("...k,...k->...", d1, d2)
-    a_safe = np.where(a > _EPS, a, 1.0)
-    e_safe = np.where(e > _EPS, e, 1.0)
-    denom = a * e - b * b
-    parallel = denom <= _EPS * np.maximum(a * e, _EPS)
-    s = np.where(parallel, 0.0,
-                 _unit_clip((b * f - c * e) / np.where(parallel, 1.0, denom)))
-    t = (b * s + f) / e_safe
-    s = np.where(t < 0.0, _unit_clip(-c / a_safe),
-                 np.where(t > 1.0, _unit_clip((b - c) / a_safe), s))
-    t = _unit_clip(t)
-    # Degenerate segments (points).
-    first_point = a <= _EPS
-    second_point = e <= _EPS
-    s = np.where(first_point, 0.0,
-                 np.where(second_point, _unit_clip(-c / a_safe), s))
-    t = np.where(second_point, 0.0,
-                 np.where(first_point, _unit_clip(f / e_safe), t))
-    gap = (p1 + d1 * s[..., None]) - (p2 + d2 * t[..., None])
-    return np.sqrt(np.einsum("...k,...k->...", gap, gap)), s, t
+    s and t in [0, 1] (closest_pair over the broadcast pairs)."""
+    arrays = np.broadcast_arrays(*(np.asarray(x, dtype=float)
+                                   for x in (p1, q1, p2, q2)))
+    shape = arrays[0].shape[:-1]
+    flat = (np.ascontiguousarray(x).reshape(-1, 3) for x in arrays)
+    return tuple(x.reshape(shape) for x in _closest_flat(*flat))
+
+
+@numba.njit(cache=True)
+def _witness(a0, a1, ra, b0, b1, rb):
+    best, best_i, best_j, best_s, best_t = np.inf, 0, 0, 0.0, 0.0
+    for i in range(a0.shape[0]):
+        for j in range(b0.shape[0]):
+            distance, s, t = closest_pair(a0[i], a1[i], b0[j], b1[j])
+            clearance = distance - ra[i] - rb[j]
+            if clearance < best:
+                best, best_i, best_j, best_s, best_t = clearance, i, j, s, t
+    gap = (b0[best_j] + best_t * (b1[best_j] - b0[best_j])) - \
+        (a0[best_i] + best_s * (a1[best_i] - a0[best_i]))
+    normal = gap / max(math.sqrt(np.sum(gap * gap)), 1e-12)
+    return best, best_i, best_j, best_t, normal
 
 
 def capsule_clearance(capsules_a, capsules_b):
@@ -61,41 +122,54 @@ def capsule_witness(capsules_a, capsules_b):
     between the closest points of the two segments."""
     if len(capsules_a.radii) == 0 or len(capsules_b.radii) == 0:
         return np.inf, (-1, -1), 0.0, np.zeros(3)
-    a0, a1 = capsules_a.starts[:, None], capsules_a.ends[:, None]
-    b0, b1 = capsules_b.starts[None], capsules_b.ends[None]
-    distance, s, t = closest_points(a0, a1, b0, b1)
-    d = distance - capsules_a.radii[:, None] - capsules_b.radii[None]
-    i, j = np.unravel_index(np.argmin(d), d.shape)
-    gap = (b0[0, j] + t[i, j] * (b1[0, j] - b0[0, j])) - \
-        (a0[i, 0] + s[i, j] * (a1[i, 0] - a0[i, 0]))
-    normal = gap / max(float(np.linalg.norm(gap)), 1e-12)
-    return float(d[i, j]), (int(i), int(j)), float(t[i, j]), normal
+    clearance, i, j, t, normal = _witness(
+        capsules_a.starts, capsules_a.ends, capsules_a.radii,
+        capsules_b.starts, capsules_b.ends, capsules_b.radii)
+    return clearance, (i, j), t, normal
+
+
+@numba.njit(cache=True)
+def _blocked(eye, targets, starts, ends, radii, skip):
+    hit = np.zeros(targets.shape[0], dtype=np.bool_)
+    for i in range(targets.shape[0]):
+        for j in range(starts.shape[0]):
+            if not skip[i, j] and closest_pair(
+                    eye, targets[i], starts[j], ends[j])[0] < radii[j]:
+                hit[i] = True
+                break
+    return hit
 
 
 def sight_blocked(eye, targets, capsules, skip=None):
     """For each target point (n, 3), whether the line of sight from `eye`
     passes through a capsule. `skip` (n, m) bool marks target-capsule pairs
     to ignore (a joint is never hidden by the limb it belongs to)."""
-    if len(capsules.radii) == 0:
-        return np.zeros(len(targets), dtype=bool)
-    eye = np.broadcast_to(eye, targets.shape)
-    d = segment_distances(eye[:, None], targets[:, None],
-                          capsules.starts[None], capsules.ends[None])
-    hit = d < capsules.radii[None]
-    if skip is not None:
-        hit &= ~skip
-    return np.any(hit, axis=1)
+    if skip is None:
+        skip = np.zeros((len(targets), len(capsules.radii)), dtype=bool)
+    return _blocked(np.asarray(eye, dtype=float),
+                    np.asarray(targets, dtype=float), capsules.starts,
+                    capsules.ends, capsules.radii, skip)
+
+
+@numba.njit(cache=True)
+def _point_distances(points, starts, ends, radii):
+    distances = np.empty((points.shape[0], starts.shape[0]))
+    for j in range(starts.shape[0]):
+        ax, ay, az = ends[j, 0] - starts[j, 0], ends[j, 1] - starts[j, 1], \
+            ends[j, 2] - starts[j, 2]
+        length = max(ax * ax + ay * ay + az * az, _EPS)
+        for i in range(points.shape[0]):
+            ox, oy, oz = points[i, 0] - starts[j, 0], \
+                points[i, 1] - starts[j, 1], points[i, 2] - starts[j, 2]
+            t = _clip((ox * ax + oy * ay + oz * az) / length)
+            gx, gy, gz = ox - t * ax, oy - t * ay, oz - t * az
+            distances[i, j] = math.sqrt(gx * gx + gy * gy + gz * gz) - \
+                radii[j]
+    return distances
 
 
 def point_capsule_distances(points, capsules):
     """Surface distance (n, m) from each point to each capsule (the point
     projected onto each capsule's segment)."""
-    starts, axes = capsules.starts[None], (capsules.ends - capsules.starts)[
-        None]
-    offsets = points[:, None] - starts
-    lengths = np.einsum("...k,...k->...", axes, axes)
-    t = _unit_clip(np.einsum("...k,...k->...", offsets, axes) /
-                   np.maximum(lengths, _EPS))
-    gap = offsets - t[..., None] * axes
-    return np.sqrt(np.einsum("...k,...k->...", gap, gap)) - \
-        capsules.radii[None]
+    return _point_distances(np.asarray(points, dtype=float),
+                            capsules.starts, capsules.ends, capsules.radii)

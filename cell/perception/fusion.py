@@ -15,7 +15,9 @@ mean until a step moves no joint by more than the tolerance.
 
 import dataclasses
 import logging
+import math
 
+import numba
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
@@ -34,6 +36,11 @@ from cell.perception.kinect import KINECT_PERIOD
 from cell.perception.kinect_errors import MIRROR
 
 _log = logging.getLogger(__name__)
+# The tracking states as module constants: an enum member's attribute
+# lookup costs about a microsecond on Python 3.11, and these run per frame.
+_NOT_TRACKED = TrackingState.NotTracked
+_INFERRED = TrackingState.Inferred
+_TRACKED = TrackingState.Tracked
 # Fused joint velocities used for the time alignment are capped here [m/s]
 # (a hand's peak speed in reaching is about 2 m/s).
 _MAX_SPEED = 3.0
@@ -279,24 +286,24 @@ class SkeletonFusion(LeafSystem):
                 last_positions[s] = frame.positions
             if frozen[s]:
                 continue
-            tracking[~finite] = TrackingState.NotTracked
+            tracking[~finite] = _NOT_TRACKED
             p_C[~finite] = 0.0
             p_W = p_C @ self._R[s].T + self._p[s]
             if self._confused(previous.fused, p_W, tracking):
                 p_W, tracking = p_W[_MIRROR], tracking[_MIRROR]
                 swapped += 1
             misplaced = self._gate_bones(previous, p_W, tracking)
-            tracking[misplaced] = TrackingState.NotTracked
+            tracking[misplaced] = _NOT_TRACKED
             bone_outliers += len(misplaced)
             positions.append(p_W)
-            weights.append(np.select(
-                [tracking == TrackingState.Tracked,
-                 tracking == TrackingState.Inferred],
-                [config.weight_tracked, config.weight_inferred], 0.0))
-            sigmas.append(np.select(
-                [tracking == TrackingState.Tracked,
-                 tracking == TrackingState.Inferred],
-                [self._sigma_tracked, config.sigma_inferred], np.inf))
+            is_tracked = tracking == _TRACKED
+            is_inferred = tracking == _INFERRED
+            weights.append(np.where(
+                is_tracked, config.weight_tracked,
+                np.where(is_inferred, config.weight_inferred, 0.0)))
+            sigmas.append(np.where(
+                is_tracked, self._sigma_tracked,
+                np.where(is_inferred, config.sigma_inferred, np.inf)))
             stamps.append(frame.sample_time)
             used.append(s)
         memory = (tuple(last_samples), tuple(last_positions), tuple(frozen),
@@ -350,7 +357,7 @@ class SkeletonFusion(LeafSystem):
         against the last fused skeleton on the joints it tracks."""
         if not previous.valid:
             return False
-        tracked = tracking == TrackingState.Tracked
+        tracked = tracking == _TRACKED
         both = tracked & tracked[_MIRROR]
         if np.count_nonzero(both) < 4:
             return False
@@ -418,7 +425,7 @@ class SkeletonFusion(LeafSystem):
         if not len(bones):
             return []
         a, b = bones[:, 0], bones[:, 1]
-        tracked = tracking == TrackingState.Tracked
+        tracked = tracking == _TRACKED
         off = np.abs(np.linalg.norm(p_W[a] - p_W[b], axis=1) - lengths) > \
             self._config.bone_gate
         bad = off & tracked[a] & tracked[b]
@@ -484,7 +491,10 @@ class SkeletonFusion(LeafSystem):
             / total[key, None]
         across = mean[0] - mean[1]                 # right -> left shoulder
         up = mean[3] - mean[2]
-        normal = np.cross(across, up)              # the chest faces this way
+        normal = np.array([                        # the chest faces this way
+            across[1] * up[2] - across[2] * up[1],
+            across[2] * up[0] - across[0] * up[2],
+            across[0] * up[1] - across[1] * up[0]])
         normal /= max(np.linalg.norm(normal), 1e-9)
         chest = mean[3]
         result = []
@@ -510,29 +520,47 @@ class SkeletonFusion(LeafSystem):
         bones, lengths = _learnt_bones(bone_sums, bone_counts)
         if not len(bones):
             return mean
-        lam = self._config.bone_weight
-        a, b = bones[:, 0], bones[:, 1]
-        rows = np.arange(len(bones))[:, None]
-        columns_a = 3 * a[:, None] + np.arange(3)
-        columns_b = 3 * b[:, None] + np.arange(3)
         # A joint no sensor sees is held where it was: pinned, so that the
         # bone terms alone cannot slide it around.
-        data = np.repeat(np.where(total > 0, total, _PINNED), 3) + 1e-6
-        x = mean.copy()
-        for _ in range(self._config.iterations):
+        data = np.where(total > 0, total, _PINNED) + 1e-6
+        return _gauss_newton(mean, data, bones, lengths,
+                             self._config.bone_weight,
+                             self._config.iterations, self._config.tolerance)
+
+
+@numba.njit(cache=True)
+def _gauss_newton(mean, data, bones, lengths, lam, iterations, tolerance):
+    """Minimizes sum_j data_j |x_j - mean_j|^2 + lam sum_b (|x_a - x_b| -
+    L_b)^2 over x (n, 3) by Gauss-Newton steps from the mean, until a step
+    moves no joint by more than `tolerance` or after `iterations` steps.
+    The normal equations are assembled bone by bone (each bone's residual
+    depends only on its two joints)."""
+    n = mean.shape[0]
+    x = mean.copy()
+    for _ in range(iterations):
+        H = np.zeros((3 * n, 3 * n))
+        gradient = np.zeros(3 * n)
+        for j in range(n):
+            for k in range(3):
+                H[3 * j + k, 3 * j + k] = data[j]
+                gradient[3 * j + k] = data[j] * (x[j, k] - mean[j, k])
+        for i in range(bones.shape[0]):
+            a, b = bones[i, 0], bones[i, 1]
             delta = x[a] - x[b]
-            length = np.linalg.norm(delta, axis=1)
-            u = delta / np.maximum(length, 1e-9)[:, None]
-            # Jacobian of the bone residuals |x_a - x_b| - L_b.
-            jacobian = np.zeros((len(bones), 3 * _N))
-            jacobian[rows, columns_a] = u
-            jacobian[rows, columns_b] = -u
-            H = lam * jacobian.T @ jacobian
-            H[np.diag_indices_from(H)] += data
-            gradient = data * (x - mean).ravel() + lam * jacobian.T @ (
-                length - lengths)
-            step = np.linalg.solve(H, gradient).reshape(_N, 3)
-            x = x - step
-            if np.max(np.abs(step)) <= self._config.tolerance:
-                break
-        return x
+            length = math.sqrt(np.sum(delta * delta))
+            u = delta / max(length, 1e-9)
+            residual = length - lengths[i]
+            for k in range(3):
+                gradient[3 * a + k] += lam * u[k] * residual
+                gradient[3 * b + k] -= lam * u[k] * residual
+                for m in range(3):
+                    block = lam * u[k] * u[m]
+                    H[3 * a + k, 3 * a + m] += block
+                    H[3 * b + k, 3 * b + m] += block
+                    H[3 * a + k, 3 * b + m] -= block
+                    H[3 * b + k, 3 * a + m] -= block
+        step = np.linalg.solve(H, gradient).reshape(n, 3)
+        x = x - step
+        if np.max(np.abs(step)) <= tolerance:
+            break
+    return x

@@ -26,6 +26,11 @@ from cell.perception.kinect_errors import TrackerErrors, TrackerMemory
 
 KINECT_PERIOD = 1.0 / 30.0
 SYNC_MODES = ("free_running", "triggered")
+# The tracking states as module constants: an enum member's attribute
+# lookup costs about a microsecond on Python 3.11, and these run per frame.
+_NOT_TRACKED = TrackingState.NotTracked
+_INFERRED = TrackingState.Inferred
+_TRACKED = TrackingState.Tracked
 
 
 @dataclasses.dataclass
@@ -323,17 +328,14 @@ class KinectSensor(LeafSystem):
                    (depth <= self._config.max_range) &
                    (np.abs(p_C[:, 0]) <= self._tan_h * safe_depth) &
                    (np.abs(p_C[:, 1]) <= self._tan_v * safe_depth))
-        # A body capsule hides a joint only if the joint is not on it; the
-        # robot's and the body's capsules are tested in one go.
+        # The robot's capsules hide any joint; a body capsule only the
+        # joints that are not on it.
         own = _OWN_CAPSULES | (point_capsule_distances(p_W, body) < 0.02)
-        skip = np.hstack([np.zeros((len(p_W), len(robot.radii)), bool), own])
-        blockers = Capsules(np.vstack([robot.starts, body.starts]),
-                            np.vstack([robot.ends, body.ends]),
-                            np.concatenate([robot.radii, body.radii]))
-        hidden = sight_blocked(self._eye, p_W, blockers, skip=skip)
-        return np.where(visible, np.where(hidden, TrackingState.Inferred,
-                                          TrackingState.Tracked),
-                        TrackingState.NotTracked).astype(np.int8)
+        hidden = sight_blocked(self._eye, p_W, robot) | sight_blocked(
+            self._eye, p_W, body, skip=own)
+        return np.where(visible, np.where(hidden, _INFERRED,
+                                          _TRACKED),
+                        _NOT_TRACKED).astype(np.int8)
 
     def observe_marker(self, p_W, robot, rng, sigma, samples):
         """A calibration marker at p_W (3,) located in the depth image,
@@ -368,13 +370,13 @@ class KinectSensor(LeafSystem):
             p_C = faults.distort(p_W, self.X_WC, time)
         if any(a <= time < b for a, b in config.blackouts) or \
                 faults.blind(time):
-            tracking[:] = TrackingState.NotTracked
+            tracking[:] = _NOT_TRACKED
         positions, tracking, body_tracked, memory = self._errors.apply(
             p_C, p_W, tracking, self._eye, self._R_CW, rng, time, memory)
         if faults:
             positions = faults.corrupt(positions, time)
         if not body_tracked:
-            tracking = np.full_like(tracking, TrackingState.NotTracked)
+            tracking = np.full_like(tracking, _NOT_TRACKED)
         stamp = time + faults.sample_time_offset(time) + \
             config.stamp_jitter * rng.standard_normal()
         return BodyFrame(config.name, positions, tracking, stamp, trigger,

@@ -22,6 +22,11 @@ from cell.core.skeleton import (
 )
 
 J = JointType
+# The tracking states as module constants: an enum member's attribute
+# lookup costs about a microsecond on Python 3.11, and these run per frame.
+_NOT_TRACKED = TrackingState.NotTracked
+_INFERRED = TrackingState.Inferred
+_TRACKED = TrackingState.Tracked
 # Joint groups: the SDK is steadiest on the torso and noisiest on the
 # extremities (Wang et al. 2015; Otte et al. 2016).
 HANDS = (J.WristLeft, J.HandLeft, J.HandTipLeft, J.ThumbLeft, J.WristRight,
@@ -62,11 +67,16 @@ def _cross(a, b):
                      a[0] * b[1] - a[1] * b[0]])
 
 
+_SHOULDER_LEFT, _SHOULDER_RIGHT, _SPINE_SHOULDER, _SPINE_BASE, _SPINE_MID = (
+    int(j) for j in (J.ShoulderLeft, J.ShoulderRight, J.SpineShoulder,
+                     J.SpineBase, J.SpineMid))
+
+
 def body_axes(p_W):
     """The body's frame in W from its true joints: columns forward (where
     the chest faces), left and up."""
-    left = p_W[J.ShoulderLeft] - p_W[J.ShoulderRight]
-    up = p_W[J.SpineShoulder] - p_W[J.SpineBase]
+    left = p_W[_SHOULDER_LEFT] - p_W[_SHOULDER_RIGHT]
+    up = p_W[_SPINE_SHOULDER] - p_W[_SPINE_BASE]
     forward = _cross(left, up)
     forward /= max(np.linalg.norm(forward), 1e-9)
     up = up / max(np.linalg.norm(up), 1e-9)
@@ -128,7 +138,7 @@ class TrackerErrors:
         per-joint body-frame offsets, grown by bias_view_gain from a
         frontal view to a view from the side or the back."""
         axes = body_axes(p_W)
-        to_eye = eye - p_W[J.SpineShoulder]
+        to_eye = eye - p_W[_SPINE_SHOULDER]
         facing = float(axes[:, 0] @ to_eye) / max(np.linalg.norm(to_eye),
                                                   1e-9)
         scale = 1.0 + self._config.bias_view_gain * (1.0 - max(facing, 0.0))
@@ -156,8 +166,8 @@ class TrackerErrors:
                                                           3))
         measured = truth + jitter * self.noise_scale(p_C[:, 2])[:, None]
         # Hidden joints: the SDK's guesses, one per hiding episode.
-        hidden = tracking == TrackingState.Inferred
-        starts = hidden & (memory.tracking != TrackingState.Inferred)
+        hidden = tracking == _INFERRED
+        starts = hidden & (memory.tracking != _INFERRED)
         guess = np.where(starts, np.searchsorted(
             self._guess_cdf, rng.uniform(size=NUM_KINECT_JOINTS)),
             memory.guess).astype(np.int8)
@@ -172,7 +182,7 @@ class TrackerErrors:
             positions = self._guess(positions, hidden, guess, near, held,
                                     p_W, R_CW)
         # Joints outside the view: the last reported position, held.
-        outside = tracking == TrackingState.NotTracked
+        outside = tracking == _NOT_TRACKED
         positions[outside] = held[outside]
         reported = positions
         confused_until, lost_until, body_id = (
@@ -193,7 +203,7 @@ class TrackerErrors:
             lost_until = time + config.reacquire_time
             body_id += 1
         upper_tracked = np.count_nonzero(
-            tracking[:21] == TrackingState.Tracked)
+            tracking[:21] == _TRACKED)
         body_tracked = time >= lost_until and \
             upper_tracked >= config.min_tracked_joints
         memory = TrackerMemory(jitter, reported, memory_tracking, guess,
@@ -222,7 +232,7 @@ class TrackerErrors:
         """Each joint as its counterpart reflected through the body's
         sagittal plane (the SDK puts a hidden arm where the other is)."""
         left_C = R_CW @ body_axes(p_W)[:, 1]
-        centre = measured[J.SpineMid]
+        centre = measured[_SPINE_MID]
         other = measured[MIRROR]
         distance = (other - centre) @ left_C
         return other - 2.0 * distance[:, None] * left_C[None, :]

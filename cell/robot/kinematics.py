@@ -5,7 +5,9 @@ paper's Figure 6 with their partial Jacobians."""
 import dataclasses
 import math
 
+import numba
 import numpy as np
+from pydrake.math import RigidTransform
 from pydrake.multibody.tree import JacobianWrtVariable
 
 # (a [m], d [m], alpha [rad]) of the CB3 UR3, standard DH, theta_i = q_i.
@@ -105,7 +107,8 @@ class RobotCapsule:
 class ArmKinematicsResult:
     """Kinematics of one configuration, all in the world frame W.
 
-    X_WT: TCP pose (RigidTransform).
+    tcp_pose: (4, 4) the TCP pose as a homogeneous matrix; X_WT: the same
+        as a RigidTransform.
     tcp_jacobian: (6, 6) geometric Jacobian of the TCP, rows [v; omega].
     points: (n, 3) control-point positions.
     point_jacobians: (n, 3, 6) translational Jacobians; the columns of the
@@ -117,12 +120,96 @@ class ArmKinematicsResult:
         capsule's segment is the same blend of its ends' velocities.
     """
 
-    X_WT: object
+    tcp_pose: np.ndarray
     tcp_jacobian: np.ndarray
     points: np.ndarray
     point_jacobians: np.ndarray
     capsule_ends: np.ndarray = None
     capsule_jacobians: np.ndarray = None
+
+    @property
+    def X_WT(self):
+        return RigidTransform(self.tcp_pose)
+
+
+@numba.njit(cache=True)
+def _compose(A, B):
+    """A B of two 4x4 rigid transforms (rotation and translation only)."""
+    C = np.zeros((4, 4))
+    C[3, 3] = 1.0
+    for i in range(3):
+        for j in range(4):
+            value = A[i, 3] if j == 3 else 0.0
+            for k in range(3):
+                value += A[i, k] * B[k, j]
+            C[i, j] = value
+    return C
+
+
+@numba.njit(cache=True)
+def _revolute(axis, angle):
+    """The 4x4 rotation by `angle` about the unit `axis` (Rodrigues)."""
+    x, y, z = axis[0], axis[1], axis[2]
+    c, s = math.cos(angle), math.sin(angle)
+    t = 1.0 - c
+    R = np.zeros((4, 4))
+    R[0, 0], R[0, 1], R[0, 2] = t * x * x + c, t * x * y - s * z, \
+        t * x * z + s * y
+    R[1, 0], R[1, 1], R[1, 2] = t * x * y + s * z, t * y * y + c, \
+        t * y * z - s * x
+    R[2, 0], R[2, 1], R[2, 2] = t * x * z - s * y, t * y * z + s * x, \
+        t * z * z + c
+    R[3, 3] = 1.0
+    return R
+
+
+@numba.njit(cache=True)
+def _chain(q, X_W_base, X_PF, axes, X_MC, links, offsets, X_LT, tcp_link,
+           jacobians):
+    """Forward kinematics of a serial chain of revolute joints: the pose
+    of link k is X_W_base X_PF[0] R(axes[0], q[0]) X_MC[0] ... up to joint
+    k (Drake's joint frames F on the parent, M on the child). Returns the
+    points offsets[i] of links[i] (-1: the base) in W, (n, 3); their
+    translational Jacobians z_j x (p - o_j) for the joints j that move
+    them (n, 3, 6) when `jacobians`; X_WT (4, 4) of the frame X_LT on link
+    tcp_link and its spatial Jacobian, rows [v; omega] (6, 6)."""
+    num = q.shape[0]
+    poses = np.empty((num, 4, 4))
+    origins, z = np.empty((num, 3)), np.empty((num, 3))
+    X = X_W_base
+    for k in range(num):
+        X_WF = _compose(X, X_PF[k])
+        for i in range(3):
+            origins[k, i] = X_WF[i, 3]
+            z[k, i] = X_WF[i, 0] * axes[k, 0] + X_WF[i, 1] * axes[k, 1] + \
+                X_WF[i, 2] * axes[k, 2]
+        X = _compose(_compose(X_WF, _revolute(axes[k], q[k])), X_MC[k])
+        poses[k] = X
+    n = offsets.shape[0]
+    points = np.empty((n, 3))
+    point_jacobians = np.zeros((n if jacobians else 0, 3, num))
+    for p in range(n):
+        L = links[p]
+        X_WL = X_W_base if L < 0 else poses[L]
+        for i in range(3):
+            points[p, i] = X_WL[i, 3] + X_WL[i, 0] * offsets[p, 0] + \
+                X_WL[i, 1] * offsets[p, 1] + X_WL[i, 2] * offsets[p, 2]
+        if jacobians:
+            for j in range(L + 1):
+                r = points[p] - origins[j]
+                point_jacobians[p, 0, j] = z[j, 1] * r[2] - z[j, 2] * r[1]
+                point_jacobians[p, 1, j] = z[j, 2] * r[0] - z[j, 0] * r[2]
+                point_jacobians[p, 2, j] = z[j, 0] * r[1] - z[j, 1] * r[0]
+    X_WT = _compose(poses[tcp_link], X_LT)
+    tcp_jacobian = np.zeros((6, num))
+    if jacobians:
+        for j in range(tcp_link + 1):
+            r = X_WT[:3, 3] - origins[j]
+            tcp_jacobian[0, j] = z[j, 1] * r[2] - z[j, 2] * r[1]
+            tcp_jacobian[1, j] = z[j, 2] * r[0] - z[j, 0] * r[2]
+            tcp_jacobian[2, j] = z[j, 0] * r[1] - z[j, 1] * r[0]
+            tcp_jacobian[3:, j] = z[j]
+    return points, point_jacobians, X_WT, tcp_jacobian
 
 
 class ArmKinematics:
@@ -155,8 +242,8 @@ class ArmKinematics:
                 np.count_nonzero(self.clusters == 5) != 1:
             raise ValueError("control points must cover clusters 1-5 with "
                              "exactly one TCP point (cluster 5)")
-        # Every point (control points, then each capsule's two ends),
-        # grouped by frame so that each frame costs one Drake call.
+        # Every point (control points, then each capsule's two ends), as
+        # an offset in the frame of the arm link that carries it.
         located = [(plant.GetFrameByName(p.body), p.offset)
                    for p in self.control_points]
         for capsule in self.capsules:
@@ -164,26 +251,92 @@ class ArmKinematics:
                 capsule.body, plant.GetModelInstanceByName(capsule.model)
             ).body_frame()
             located += [(frame, capsule.start), (frame, capsule.end)]
-        self._num_points = len(located)
-        self._groups = []
-        frames = {}
-        for i, (frame, _) in enumerate(located):
-            frames.setdefault(int(frame.index()), (frame, []))[1].append(i)
-        for frame, indices in frames.values():
-            offsets = np.array([located[i][1] for i in indices],
-                               dtype=float).T
-            self._groups.append((frame, np.array(indices), offsets))
-        # The same groups restricted to the capsule ends (for locate()).
+        self._chain = self._serial_chain(plant, robot_instance)
+        self._links, self._offsets = self._on_links(
+            plant, robot_instance, located)
+        self._tcp_link, X_LT = self._on_links(plant, robot_instance,
+                                              [(self._tcp, np.zeros(3))])
+        if self._tcp_link[0] < 0:
+            raise ValueError("the TCP frame does not move with the arm")
+        self._tcp_link = int(self._tcp_link[0])
+        self._X_LT = (RigidTransform(self._link_pose(
+            plant, robot_instance, self._tcp_link).inverse().multiply(
+                self._tcp.CalcPoseInWorld(self._context)))).GetAsMatrix4()
         first_end = len(self.control_points)
-        self._capsule_groups = [
-            (frame, indices[indices >= first_end],
-             offsets[:, indices >= first_end])
-            for frame, indices, offsets in self._groups
-            if np.any(indices >= first_end)]
-        self.joint_counts = np.array([
-            self._joints_moving(plant, robot_instance,
-                                plant.GetFrameByName(p.body).body())
-            for p in self.control_points])
+        self._capsule_links = np.ascontiguousarray(self._links[first_end:])
+        self._capsule_offsets = np.ascontiguousarray(
+            self._offsets[first_end:])
+        self.joint_counts = self._links[:first_end] + 1
+        self._check_against_plant(plant)
+
+    def _serial_chain(self, plant, robot_instance):
+        """The arm's joints as a chain for the compiled kinematics: the
+        base body's pose in W, and per joint the fixed poses of its frames
+        F (in the parent body) and M^-1 (in the child) and its axis."""
+        X_PF, axes, X_MC = [], [], []
+        parent = None
+        for name in JOINT_NAMES:
+            joint = plant.GetJointByName(name, robot_instance)
+            if joint.type_name() != "revolute" or (
+                    parent is not None and
+                    joint.parent_body().index() != parent.index()):
+                raise ValueError("the arm kinematics expect the UR3's six "
+                                 "revolute joints in one serial chain")
+            X_PF.append(joint.frame_on_parent().GetFixedPoseInBodyFrame()
+                        .GetAsMatrix4())
+            X_MC.append(joint.frame_on_child().GetFixedPoseInBodyFrame()
+                        .inverse().GetAsMatrix4())
+            axes.append(joint.revolute_axis())
+            parent = joint.child_body()
+        base = plant.GetJointByName(JOINT_NAMES[0],
+                                    robot_instance).parent_body()
+        X_W_base = plant.EvalBodyPoseInWorld(self._context, base)
+        return (X_W_base.GetAsMatrix4(), np.array(X_PF), np.array(axes),
+                np.array(X_MC))
+
+    def _link_pose(self, plant, robot_instance, link):
+        """X_W of arm link `link` (0-5, the child of joint link; -1: the
+        base) in the scratch context."""
+        name = JOINT_NAMES[max(link, 0)]
+        joint = plant.GetJointByName(name, robot_instance)
+        body = joint.child_body() if link >= 0 else joint.parent_body()
+        return plant.EvalBodyPoseInWorld(self._context, body)
+
+    def _on_links(self, plant, robot_instance, located):
+        """For each (frame, offset): the index of the arm link it moves
+        with (-1: fixed to the base) and the offset in that link's frame."""
+        links, offsets = [], []
+        for frame, offset in located:
+            link = self._joints_moving(plant, robot_instance,
+                                       frame.body()) - 1
+            p_W = frame.CalcPoseInWorld(self._context).multiply(
+                np.asarray(offset, dtype=float))
+            links.append(link)
+            offsets.append(self._link_pose(plant, robot_instance, link)
+                           .inverse().multiply(p_W))
+        return np.array(links, dtype=np.int64), np.array(offsets).reshape(
+            -1, 3)
+
+    def _check_against_plant(self, plant):
+        """Fails the construction if the compiled chain disagrees with the
+        plant at a test configuration (a joint or frame the chain does not
+        model, such as a non-rigid attachment)."""
+        q = np.linspace(-1.0, 1.3, NUM_JOINTS)
+        self._set_positions(q)
+        world = plant.world_frame()
+        result = self.evaluate(q)
+        for i, p in enumerate(self.control_points):
+            truth = plant.CalcPointsPositions(
+                self._context, plant.GetFrameByName(p.body),
+                np.asarray(p.offset, dtype=float), world).ravel()
+            if not np.allclose(truth, result.points[i], atol=1e-9):
+                raise ValueError(f"the compiled arm kinematics disagree "
+                                 f"with the plant at control point {i}")
+        if not np.allclose(self._tcp.CalcPoseInWorld(
+                self._context).GetAsMatrix4(), result.X_WT.GetAsMatrix4(),
+                atol=1e-9):
+            raise ValueError("the compiled arm kinematics disagree with the "
+                             "plant at the TCP")
 
     @staticmethod
     def _joints_moving(plant, robot_instance, body):
@@ -199,10 +352,7 @@ class ArmKinematics:
     def _set_positions(self, q):
         """Sets q in the scratch context; raises ValueError on a wrong size
         or a non-finite entry instead of handing it to Drake."""
-        q = np.asarray(q, dtype=float)
-        if q.shape != (NUM_JOINTS,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"joint positions must be 6 finite numbers: {q}")
-        self._plant.SetPositions(self._context, q)
+        self._plant.SetPositions(self._context, self._validated(q))
 
     def joint_axis(self, q, name):
         """The unit axis of the arm's revolute joint `name` in W at joint
@@ -212,40 +362,32 @@ class ArmKinematics:
         X_WM = joint.frame_on_child().CalcPoseInWorld(self._context)
         return X_WM.rotation().multiply(joint.revolute_axis())
 
+    def _validated(self, q):
+        q = np.asarray(q, dtype=float)
+        if q.shape != (NUM_JOINTS,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"joint positions must be 6 finite numbers: {q}")
+        return q
+
     def locate(self, q):
         """(X_WT, capsule_ends (m, 2, 3)) at joint positions q: the TCP
         pose and the capsules' segment ends, without Jacobians (what the
-        station's outputs need, at about a third of evaluate()'s cost)."""
-        self._set_positions(q)
-        plant, context, world = self._plant, self._context, self._world
-        ends = np.empty((len(self.capsules) * 2, 3))
-        first_end = len(self.control_points)
-        for frame, indices, offsets in self._capsule_groups:
-            ends[indices - first_end] = plant.CalcPointsPositions(
-                context, frame, offsets, world).T
-        return (self._tcp.CalcPoseInWorld(context),
-                ends.reshape(len(self.capsules), 2, 3))
+        station's outputs need)."""
+        ends, _, X_WT, _ = _chain(
+            self._validated(q), *self._chain, self._capsule_links,
+            self._capsule_offsets, self._X_LT, self._tcp_link, False)
+        return RigidTransform(X_WT), ends.reshape(len(self.capsules), 2, 3)
 
     def evaluate(self, q):
-        """Kinematics at joint positions q (6,); raises ValueError on a
-        wrong size or a non-finite entry instead of handing it to Drake."""
-        self._set_positions(q)
-        plant, context, world = self._plant, self._context, self._world
-        points = np.empty((self._num_points, 3))
-        jacobians = np.empty((self._num_points, 3, NUM_JOINTS))
-        for frame, indices, offsets in self._groups:
-            points[indices] = plant.CalcPointsPositions(
-                context, frame, offsets, world).T
-            jv = plant.CalcJacobianTranslationalVelocity(
-                context, JacobianWrtVariable.kV, frame, offsets, world, world)
-            jacobians[indices] = jv.reshape(len(indices), 3, NUM_JOINTS)
-        spatial = plant.CalcJacobianSpatialVelocity(
-            context, JacobianWrtVariable.kV, self._tcp, np.zeros(3), world,
-            world)
+        """Kinematics at joint positions q (6,), compiled (_chain) from the
+        plant's joint frames; raises ValueError on a wrong size or a
+        non-finite entry."""
+        points, jacobians, X_WT, tcp_jacobian = _chain(
+            self._validated(q), *self._chain, self._links, self._offsets,
+            self._X_LT, self._tcp_link, True)
         n, m = len(self.control_points), len(self.capsules)
         return ArmKinematicsResult(
-            X_WT=self._tcp.CalcPoseInWorld(context),
-            tcp_jacobian=np.vstack([spatial[3:], spatial[:3]]),
+            tcp_pose=X_WT,
+            tcp_jacobian=tcp_jacobian,
             points=points[:n],
             point_jacobians=jacobians[:n],
             capsule_ends=points[n:].reshape(m, 2, 3),
@@ -331,8 +473,9 @@ def pose_error(X_desired, X_actual):
     return np.concatenate([position, rotation_vector(R)])
 
 
+@numba.njit(cache=True)
 def rotation_vector(R):
-    """Axis * angle of a rotation matrix, robust near 0 and pi."""
+    """Axis * angle of a rotation matrix (3, 3), robust near 0 and pi."""
     cos_angle = max(-1.0, min(1.0, (np.trace(R) - 1.0) / 2.0))
     angle = math.acos(cos_angle)
     skew = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
@@ -342,7 +485,7 @@ def rotation_vector(R):
         # (R + R^T)/2 - cos(angle) I = (1 - cos(angle)) a a^T; the sign of
         # the axis does not matter at pi.
         M = (R + R.T) / 2.0 - cos_angle * np.eye(3)
-        i = int(np.argmax(np.diag(M)))
+        i = np.argmax(np.diag(M))
         axis = M[i] / math.sqrt(M[i, i])
         return axis / np.linalg.norm(axis) * angle
     return skew * angle / (2.0 * math.sin(angle))
