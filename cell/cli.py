@@ -127,6 +127,18 @@ def _run(scenario, quiet, **options):
         progress.close()
 
 
+def _warm_up(scenario):
+    """warm_up (cell/runs/simulation.py) before a real-time program, with
+    a line on stderr saying how long it took."""
+    from cell.runs.simulation import warm_up
+    print("loading the compiled kernels (one simulated second; the first "
+          "run after an install or a code change compiles them: about 30 "
+          "s)...",
+          file=sys.stderr, flush=True)
+    print(f"compiled kernels ready in {warm_up(scenario):.1f} s",
+          file=sys.stderr, flush=True)
+
+
 def _log_path(args, scenario):
     """Where --log writes: the given file, or runs/NAME-seedS-TIME.mcap."""
     if args.log is None:
@@ -874,6 +886,7 @@ def command_run(args):
     scenario = _load(args.scenario, args)
     if args.keys and not args.skeletons:
         raise CellInputError(args.keys, "--keys secures --skeletons")
+    _warm_up(scenario)
     receivers = None
     if args.skeletons:
         receivers = [FrameReceiver(endpoint, kinect.name, args.keys)
@@ -940,6 +953,7 @@ def command_kinect_node(args):
     )
     scenario = _load(args.scenario, args)
     index = sensor_index(scenario, args.sensor)
+    _warm_up(scenario)
     frames = (simulated_frames(scenario, index) if args.simulate else
               replayed_frames(args.replay, scenario, index))
     publisher = FramePublisher(args.publish, args.sensor, args.keys)
@@ -985,6 +999,7 @@ def command_ur_emulator(args):
     )
     from cell.runs.diagram import home_configuration
     scenario = _load(args.scenario, args)
+    _warm_up(scenario)
     emulator = UrEmulator(scenario.robot,
                           scenario.resolve(scenario.model_directives),
                           home_configuration(scenario), args.host)

@@ -71,10 +71,11 @@ def setUpModule():
          "--duration", "600"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
         text=True)
-    banner = EMULATOR.stdout.readline()
-    if "UR3 emulator" not in banner:
+    # The compiled kernels' warm-up prints two lines (stderr) first.
+    lines = [EMULATOR.stdout.readline() for _ in range(3)]
+    if "UR3 emulator" not in lines[-1]:
         EMULATOR.kill()
-        raise RuntimeError(f"the emulator did not start: {banner}")
+        raise RuntimeError(f"the emulator did not start: {lines}")
 
 
 def tearDownModule():

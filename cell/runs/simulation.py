@@ -105,3 +105,17 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
     summary.wall_time = wall
     summary.real_time_factor = context.get_time() / wall
     return Run(summary, cell, context)
+
+
+def warm_up(scenario, seconds=1.0):
+    """Simulates `seconds` of the scenario's cell, robot and Kinects
+    simulated, and discards it: the cell's compiled kernels (numba) are
+    then loaded from their cache, or compiled on a fresh install, before a
+    real-time program starts, whose first control periods would otherwise
+    stall for that long (UR's watchdog stops the robot after 100 ms).
+    Returns the wall time it took [s]."""
+    start = time.perf_counter()
+    simulated = dataclasses.replace(scenario, robot=dataclasses.replace(
+        scenario.robot, interface="sim"))
+    simulate(simulated, duration=seconds)
+    return time.perf_counter() - start
