@@ -16,7 +16,12 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from scipy.spatial import cKDTree
 
-from cell.control.controller import CONTROL_PERIOD, PotentialFieldController
+from cell.control.controller import (
+    CONTROL_PERIOD,
+    PotentialFieldController,
+    nearest_joints,
+)
+from cell.core.geometry import segment_grid
 from cell.core.skeleton import body_capsules
 from cell.human.operator import OperatorModel
 from cell.perception.fusion import SkeletonFusion
@@ -42,6 +47,23 @@ def _time_calls(function, repeats):
         samples[i] = time.perf_counter() - start
     return (float(np.median(samples) * 1e6),
             float(np.percentile(samples, 99) * 1e6))
+
+
+def _numpy_closest_points(p1, q1, p2, q2):
+    """The segment-segment closest points (Ericson §5.1.9) as numpy
+    broadcasts, without the degenerate cases: the baseline that the
+    compiled cell.core.geometry.closest_pair is measured against."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e = np.sum(d1 * d1, axis=-1), np.sum(d2 * d2, axis=-1)
+    b, c, f = (np.sum(d1 * d2, axis=-1), np.sum(d1 * r, axis=-1),
+               np.sum(d2 * r, axis=-1))
+    s = np.clip((b * f - c * e) / np.maximum(a * e - b * b, 1e-12), 0, 1)
+    t = (b * s + f) / e
+    s = np.where(t < 0, np.clip(-c / a, 0, 1),
+                 np.where(t > 1, np.clip((b - c) / a, 0, 1), s))
+    t = np.clip(t, 0, 1)
+    gap = p1 + d1 * s[..., None] - p2 - d2 * t[..., None]
+    return np.sqrt(np.sum(gap * gap, axis=-1)), s, t
 
 
 def _real_time_factor(diagram, initialize, duration):
@@ -138,8 +160,9 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
                                  np.zeros(6), reference,
                                  human=human.human), repeats)))))
 
-    # The paper's knnsearch for 9 points against 15 joints: a vectorized
-    # search (what the controller uses) against SciPy's k-d tree.
+    # The paper's knnsearch for 9 points against 15 joints: numpy's
+    # vectorized search and SciPy's k-d tree against the compiled loop the
+    # controller uses.
     points = kinematics.evaluate(q_home).points
 
     def vectorized(i):
@@ -150,6 +173,23 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
     rows.append(dict(name="nearest joints, SciPy k-d tree", **dict(
         zip(("median_us", "p99_us"), _time_calls(
             lambda i: cKDTree(fused.positions).query(points), repeats)))))
+    rows.append(dict(name="nearest joints, compiled (numba)", **dict(
+        zip(("median_us", "p99_us"), _time_calls(
+            lambda i: nearest_joints(points, fused.positions), repeats)))))
+    # The separation's pair geometry, body capsules x robot capsules: the
+    # numpy broadcast of the previous rounds against the compiled loop.
+    ends = ssm_controller.kinematics.evaluate(q_home).capsule_ends
+    pairs = f"({len(body.radii)} x {len(ends)})"
+    rows.append(dict(name=f"capsule pairs {pairs}, numpy", **dict(zip(
+        ("median_us", "p99_us"), _time_calls(
+            lambda i: _numpy_closest_points(
+                body.starts[:, None], body.ends[:, None],
+                ends[None, :, 0], ends[None, :, 1]), repeats)))))
+    rows.append(dict(name=f"capsule pairs {pairs}, compiled (numba)",
+                     **dict(zip(("median_us", "p99_us"), _time_calls(
+                         lambda i: segment_grid(body.starts, body.ends,
+                                                ends[:, 0], ends[:, 1]),
+                         repeats)))))
 
     def station_rtf(time_step):
         config = dataclasses.replace(scenario.robot, time_step=time_step)
