@@ -17,6 +17,7 @@ from cell.control.controller import (
     make_reference,
     reference_pose_error,
     repulsive_speed,
+    symmetric_eigen,
 )
 from cell.core.faults import Fault, wrist_tilt
 from cell.core.skeleton import FusedSkeleton
@@ -35,6 +36,20 @@ START, END = [0.3, -0.12, 0.3], [0.3, 0.12, 0.3]
 
 
 class TestDampedPseudoinverses(unittest.TestCase):
+    def test_jacobi_eigenpairs_equal_lapacks(self):
+        rng = np.random.default_rng(8)
+        for n in (3, 6):
+            for _ in range(20):
+                J = rng.normal(size=(n, 6))
+                values, vectors = symmetric_eigen(J @ J.T)
+                expected = np.linalg.eigvalsh(J @ J.T)[::-1]
+                np.testing.assert_allclose(values, expected, atol=1e-12)
+                np.testing.assert_allclose(
+                    vectors @ np.diag(values) @ vectors.T, J @ J.T,
+                    atol=1e-12)
+                np.testing.assert_allclose(vectors.T @ vectors, np.eye(n),
+                                           atol=1e-12)
+
     def test_batch_equals_each_partial_jacobians_own_inverse(self):
         # Zero-padded partial Jacobians (3 x 6, k own columns) in one batch:
         # each equals numpy's pinv of its 3 x k block away from

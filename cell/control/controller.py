@@ -67,9 +67,14 @@ def _reference_pose_error(reference, X_WT):
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    R = np.empty((3, 3))                       # R_desired R_actual^T
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = R_desired[i, 0] * X_WT[j, 0] + \
+                R_desired[i, 1] * X_WT[j, 1] + R_desired[i, 2] * X_WT[j, 2]
     error = np.empty(6)
     error[:3] = reference[:3] - X_WT[:3, 3]
-    error[3:] = rotation_vector(R_desired @ X_WT[:3, :3].T.copy())
+    error[3:] = rotation_vector(R)
     return error
 
 
@@ -90,20 +95,77 @@ def damped_pseudoinverse(J, damping, threshold):
 
 
 @numba.njit(cache=True)
+def symmetric_eigen(A):
+    """Eigenvalues (descending) and unit eigenvectors (columns) of a small
+    symmetric matrix, by cyclic Jacobi rotations (Golub & Van Loan §8.5):
+    for the 3 x 3 and 6 x 6 Gram matrices of the Jacobians it is several
+    times faster than LAPACK's call overhead."""
+    n = A.shape[0]
+    A = A.copy()
+    V = np.eye(n)
+    scale = np.sum(A * A)
+    for _ in range(60):
+        off = 0.0
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                off += A[p, q] * A[p, q]
+        if off <= 1e-32 * scale:
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                if A[p, q] == 0.0:
+                    continue
+                theta = (A[q, q] - A[p, p]) / (2.0 * A[p, q])
+                t = (1.0 if theta >= 0 else -1.0) / (
+                    abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):
+                    akp, akq = A[k, p], A[k, q]
+                    A[k, p], A[k, q] = c * akp - s * akq, s * akp + c * akq
+                for k in range(n):
+                    apk, aqk = A[p, k], A[q, k]
+                    A[p, k], A[q, k] = c * apk - s * aqk, s * apk + c * aqk
+                for k in range(n):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p], V[k, q] = c * vkp - s * vkq, s * vkp + c * vkq
+    values = np.diag(A).copy()
+    order = np.argsort(-values)
+    return values[order], V[:, order]
+
+
+@numba.njit(cache=True)
 def _damped_pseudoinverses(J, ranks, damping, threshold):
-    inverses = np.zeros((J.shape[0], J.shape[2], J.shape[1]))
-    for b in range(J.shape[0]):
-        U, sigma, Vt = np.linalg.svd(J[b], full_matrices=False)
-        rank = min(ranks[b], sigma.shape[0])
-        smallest = sigma[rank - 1]
+    """J^T sum_k u_k u_k^T / (sigma_k^2 + lambda^2) over each matrix's own
+    singular directions (sigma_k^2, u_k: the eigenpairs of J J^T), which is
+    the damped sum_k sigma_k / (sigma_k^2 + lambda^2) v_k u_k^T."""
+    batch, rows, columns = J.shape
+    inverses = np.zeros((batch, columns, rows))
+    for b in range(batch):
+        gram = np.zeros((rows, rows))
+        for i in range(rows):
+            for j in range(i, rows):
+                value = 0.0
+                for k in range(columns):
+                    value += J[b, i, k] * J[b, j, k]
+                gram[i, j] = gram[j, i] = value
+        sigma2, U = symmetric_eigen(gram)
+        rank = min(ranks[b], rows, columns)
+        smallest = math.sqrt(max(sigma2[rank - 1], 0.0))
         lam2 = (1.0 - (smallest / threshold) ** 2) * damping ** 2 \
             if smallest < threshold else 0.0
+        projector = np.zeros((rows, rows))
         for k in range(rank):
-            gain = sigma[k] / max(sigma[k] ** 2 + lam2, 1e-300)
-            for row in range(J.shape[2]):
-                for column in range(J.shape[1]):
-                    inverses[b, row, column] += gain * Vt[k, row] * \
-                        U[column, k]
+            gain = 1.0 / max(sigma2[k] + lam2, 1e-300)
+            for i in range(rows):
+                for j in range(rows):
+                    projector[i, j] += gain * U[i, k] * U[j, k]
+        for c in range(columns):
+            for i in range(rows):
+                value = 0.0
+                for j in range(rows):
+                    value += J[b, j, c] * projector[j, i]
+                inverses[b, c, i] = value
     return inverses
 
 
@@ -166,14 +228,18 @@ def _potential_field(points, point_jacobians, tcp_jacobian, X_WT, joints,
     tcp_inverse = _damped_pseudoinverses(
         tcp_jacobian.reshape(1, 6, tcp_jacobian.shape[1]),
         np.array([min(tcp_jacobian.shape)]), damping, threshold)[0]
-    command = tcp_inverse @ tcp_resultant                   # eq. (4)
-    # The other clusters' partial pseudo-inverses: their Jacobians'
-    # columns beyond the joints moving the point are zero.
+    # Equation (4); the other clusters' partial pseudo-inverses: their
+    # Jacobians' columns beyond the joints moving the point are zero.
     chosen = cluster_points[:num_clusters - 1]
     partial = _damped_pseudoinverses(point_jacobians[chosen], counts[chosen],
                                      damping, threshold)
-    for c in range(num_clusters - 1):
-        command += partial[c] @ repulsive[c]
+    command = np.zeros(tcp_inverse.shape[0])
+    for j in range(command.shape[0]):
+        for k in range(6):
+            command[j] += tcp_inverse[j, k] * tcp_resultant[k]
+        for c in range(num_clusters - 1):
+            for k in range(3):
+                command[j] += partial[c, j, k] * repulsive[c, k]
     return nearest, point_distances, cluster_points, d, repulsive, \
         tcp_resultant, command
 

@@ -219,6 +219,56 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
         scale if stoppable else 0.0
 
 
+@numba.njit(cache=True)
+def _monitor(positions, velocities, position_sigma, velocity_sigma, unseen,
+             capsule_a, capsule_b, body_radii, iso_speed, capsule_ends,
+             capsule_jacobians, robot_radii, qdot, command, measured,
+             velocity_sigmas, max_acceleration, uncertainty_sigmas,
+             hand_speed, constant, T_r, delay, acceleration, ahead_time,
+             margin):
+    """SeparationMonitor.evaluate from the human state's arrays and the
+    robot's capsule ends and Jacobians: the per-capsule inputs of
+    _separation_pairs, then its result with Z_d of the critical pair and
+    the leading joint's braking time."""
+    h = capsule_a.shape[0]
+    a, b = np.empty((h, 3)), np.empty((h, 3))
+    velocity_a, velocity_b = np.empty((h, 3)), np.empty((h, 3))
+    start_extra, z_d = np.empty(h), np.empty(h)
+    for i in range(h):
+        ja, jb = capsule_a[i], capsule_b[i]
+        a[i], b[i] = positions[ja], positions[jb]
+        velocity_a[i], velocity_b[i] = velocities[ja], velocities[jb]
+        start_extra[i] = velocity_sigmas * max(
+            velocity_sigma[ja], velocity_sigma[jb]) if measured \
+            else iso_speed[i]
+        # Z_d: the joints' uncertainty, grown at the hand speed while
+        # unseen.
+        z_d[i] = max(uncertainty_sigmas * position_sigma[ja] +
+                     hand_speed * min(unseen[ja], 10.0),
+                     uncertainty_sigmas * position_sigma[jb] +
+                     hand_speed * min(unseen[jb], 10.0))
+    m = capsule_ends.shape[0]
+    end_velocity = np.zeros((m, 2, 2, 3))
+    for i in range(m):
+        for e in range(2):
+            for k in range(3):
+                for j in range(qdot.shape[0]):
+                    end_velocity[i, e, 0, k] += capsule_jacobians[
+                        i, e, k, j] * qdot[j]
+                    end_velocity[i, e, 1, k] += capsule_jacobians[
+                        i, e, k, j] * command[j]
+    lead = np.max(np.abs(qdot)) / acceleration
+    lead_command = np.max(np.abs(command)) / acceleration
+    horizon = T_r + delay + max(lead, lead_command) + ahead_time
+    separation, i, j, critical, violation, scale = _separation_pairs(
+        a, b, body_radii, velocity_a, velocity_b, start_extra, measured,
+        max_acceleration if measured else 0.0, iso_speed, z_d,
+        capsule_ends[:, 0], capsule_ends[:, 1], robot_radii, end_velocity,
+        constant, T_r, delay, lead, lead_command, horizon, ahead_time,
+        margin)
+    return separation, i, j, critical, violation, scale, z_d[i], lead
+
+
 class SeparationMonitor:
     """Computes S, S_p and the speed scale (no Drake state).
 
@@ -267,41 +317,24 @@ class SeparationMonitor:
         config = self._config
         if not human.valid:
             return SsmResult.unknown()
-        positions = human.positions
-        ends_velocity = np.einsum("mekj,jv->mevk", capsule_jacobians,
-                                  np.stack([qdot, command], axis=1))
         T_r = self.reaction_time(human.age(time))
         delay = config.stop_delay
-        lead = float(np.max(np.abs(qdot))) / self._acceleration
-        lead_command = float(np.max(np.abs(command))) / self._acceleration
-        measured = config.speed_policy == "measured"
-        if measured:
-            sigma = human.velocity_sigma
-            start_extra = config.velocity_sigmas * np.maximum(
-                sigma[_CAPSULE_A], sigma[_CAPSULE_B])
-        else:
-            start_extra = self._iso_speed
-        velocity = human.velocities
-        # Z_d: the joints' uncertainty, grown at the hand speed while unseen.
-        joint_z = config.uncertainty_sigmas * human.position_sigma + \
-            config.hand_speed * np.minimum(human.unseen, 10.0)
-        z_d = np.maximum(joint_z[_CAPSULE_A], joint_z[_CAPSULE_B])
-        horizon = T_r + delay + max(lead, lead_command) + \
-            self._period * config.lookahead_periods
-        separation, i, j, critical, violation, scale = _separation_pairs(
-            positions[_CAPSULE_A], positions[_CAPSULE_B], _CAPSULE_RADII,
-            velocity[_CAPSULE_A], velocity[_CAPSULE_B], start_extra,
-            measured, config.max_acceleration if measured else 0.0,
-            self._iso_speed, z_d, capsule_ends[:, 0], capsule_ends[:, 1],
-            self._robot_radii, ends_velocity, self._constant, T_r, delay,
-            lead, lead_command, horizon,
-            self._period * config.lookahead_periods, margin)
+        separation, i, j, critical, violation, scale, z_d, lead = _monitor(
+            human.positions, human.velocities, human.position_sigma,
+            human.velocity_sigma, human.unseen, _CAPSULE_A, _CAPSULE_B,
+            _CAPSULE_RADII, self._iso_speed, capsule_ends,
+            capsule_jacobians, self._robot_radii, qdot, command,
+            config.speed_policy == "measured", config.velocity_sigmas,
+            config.max_acceleration, config.uncertainty_sigmas,
+            config.hand_speed, self._constant, T_r, delay,
+            self._acceleration, self._period * config.lookahead_periods,
+            margin)
         protective, S_h, S_r, S_s, v_r = critical
         T_s = delay + lead
         return SsmResult(
             separation=separation, protective_distance=protective,
             terms={"S_h": S_h, "S_r": S_r, "S_s": S_s,
-                   "C": config.intrusion_distance, "Z_d": float(z_d[i]),
+                   "C": config.intrusion_distance, "Z_d": z_d,
                    "Z_r": config.robot_uncertainty},
             body_part=i, robot_part=j, reaction_time=float(T_r),
             stopping_time=T_s, human_speed=S_h / (T_r + T_s),

@@ -318,29 +318,19 @@ class SkeletonFusion(LeafSystem):
                 memory[4])
         stamp = max(stamps)
         velocities = self._velocities(previous, stamp)
-        positions, weights, sigmas = self._align(
-            np.array(positions), np.array(weights), np.array(sigmas),
-            stamp - np.array(stamps), velocities)
-        outliers = previous.fused.rejected_outliers + bone_outliers + \
-            self._gate_outliers(previous.fused, positions, weights)
-        weights = weights * self._view_weights(positions, weights,
-                                               used)[:, None]
-        total = weights.sum(axis=0)
-        seen = total > 0
-        mean = np.zeros((_N, 3))
-        mean[seen] = (np.einsum("sj,sjk->jk", weights, positions)[seen] /
-                      total[seen, None])
-        if not np.all(seen):
-            # Joints no sensor sees: hold the last estimate if there is one,
-            # else the mean of the raw guesses; their confidence is zero.
-            fallback = (previous.fused.positions if previous.fused.valid
-                        else positions.mean(axis=0))
-            mean[~seen] = fallback[~seen]
-        bone_sums, bone_counts = self._learn_bones(previous, mean, total)
+        prior = previous.fused
+        positions, weights, sigmas, dropped, mean, total, seen, bone_sums, \
+            bone_counts, disagreement, uncertainty = _combine(
+                np.array(positions), np.array(weights), np.array(sigmas),
+                stamp - np.array(stamps), velocities, self._eyes[used],
+                prior.valid, prior.positions if prior.valid else
+                np.zeros((_N, 3)), previous.bone_sums, previous.bone_counts,
+                previous.disagreement, config.alignment_speed_sigma,
+                config.outlier_gate, config.min_view_weight,
+                config.disagreement_smoothing)
+        outliers = prior.rejected_outliers + bone_outliers + dropped
         x = self._optimize(mean, total, bone_sums, bone_counts)
         confidence = total / (total + 0.5)
-        disagreement, uncertainty = self._uncertainty(
-            previous.disagreement, positions, sigmas, seen)
         uncertainty = np.where(seen, uncertainty,
                                self._unseen_uncertainty(previous.fused,
                                                         stamp))
@@ -357,16 +347,8 @@ class SkeletonFusion(LeafSystem):
         against the last fused skeleton on the joints it tracks."""
         if not previous.valid:
             return False
-        tracked = tracking == _TRACKED
-        both = tracked & tracked[_MIRROR]
-        if np.count_nonzero(both) < 4:
-            return False
-        straight = np.linalg.norm(p_W - previous.positions, axis=1)[both]
-        crossed = np.linalg.norm(p_W[_MIRROR] - previous.positions,
-                                 axis=1)[both]
-        config = self._config
-        return straight.mean() >= config.swap_distance and \
-            crossed.mean() < config.swap_ratio * straight.mean()
+        return _swapped(p_W, tracking, previous.positions,
+                        self._config.swap_distance, self._config.swap_ratio)
 
     def _velocities(self, previous, stamp):
         """The fused joints' velocity to align frames with (zero without a
@@ -390,19 +372,6 @@ class SkeletonFusion(LeafSystem):
         new = new * np.minimum(1.0, _MAX_SPEED / np.maximum(speed, 1e-9))
         return np.where(seen[:, None], new, 0.0)
 
-    def _align(self, positions, weights, sigmas, lags, velocities):
-        """Each sensor's joints predicted over its lag behind the newest
-        frame [s]; their uncertainty grown with the velocity's error and
-        their weight scaled down by the variance ratio."""
-        grown = np.sqrt(np.square(sigmas) + np.square(
-            lags[:, None] * self._config.alignment_speed_sigma))
-        finite = np.isfinite(sigmas)
-        ratio = np.where(finite, np.square(np.where(finite, sigmas, 1.0) /
-                                           np.where(finite, grown, 1.0)),
-                         0.0)
-        moved = positions + lags[:, None, None] * velocities[None]
-        return moved, weights * ratio, grown
-
     def _unseen_uncertainty(self, previous, stamp):
         """Where no sensor sees a joint: the uncertainty it had, grown at
         unseen_speed since the last fused skeleton (at least an Inferred
@@ -424,96 +393,10 @@ class SkeletonFusion(LeafSystem):
                                        previous.bone_counts)
         if not len(bones):
             return []
-        a, b = bones[:, 0], bones[:, 1]
-        tracked = tracking == _TRACKED
-        off = np.abs(np.linalg.norm(p_W[a] - p_W[b], axis=1) - lengths) > \
-            self._config.bone_gate
-        bad = off & tracked[a] & tracked[b]
-        if not np.any(bad):
-            return []
-        jump = np.linalg.norm(p_W - previous.fused.positions, axis=1) \
-            if previous.fused.valid else np.zeros(_N)
-        dropped = []
-        while np.any(bad):
-            votes = np.bincount(a[bad], minlength=_N) + \
-                np.bincount(b[bad], minlength=_N)
-            worst = np.flatnonzero(votes == votes.max())
-            joint = int(worst[np.argmax(jump[worst])])
-            dropped.append(joint)
-            bad &= (a != joint) & (b != joint)
-        return dropped
-
-    def _gate_outliers(self, previous, positions, weights):
-        """Where two sensors see a joint more than outlier_gate apart, one
-        of them is wrong (a body part mistaken for another, a bridge's
-        bug): keep the one nearer the last fused estimate, zero the other's
-        weight (in place). Returns how many joints were dropped."""
-        if len(positions) < 2 or not previous.valid:
-            return 0
-        both = (weights[0] > 0) & (weights[1] > 0)
-        gap = np.linalg.norm(positions[0] - positions[1], axis=1)
-        wrong = both & (gap > self._config.outlier_gate)
-        if not np.any(wrong):
-            return 0
-        jump = np.linalg.norm(positions - previous.positions[None], axis=2)
-        joints = np.flatnonzero(wrong)
-        weights[np.argmax(jump[:, joints], axis=0), joints] = 0.0
-        return len(joints)
-
-    def _uncertainty(self, disagreement, positions, sigmas, seen):
-        """Each joint's per-axis standard deviation: the larger of the
-        sensors' believed noise combined (1 / sigma^2 = sum 1 / sigma_s^2)
-        and the variance the sensors' running disagreement implies; 0 for
-        joints no sensor sees. Returns (new disagreement, uncertainty)."""
-        observed = np.isfinite(sigmas)
-        count = observed.sum(axis=0)
-        both = count >= 2
-        disagreement = disagreement.copy()
-        if len(positions) >= 2 and np.any(both):
-            gap = positions[0] - positions[1]
-            beta = self._config.disagreement_smoothing
-            disagreement[both] = (1 - beta) * disagreement[both] + \
-                beta * np.einsum("jk,jk->j", gap, gap)[both] / 12.0
-        precision = np.sum(1.0 / np.square(sigmas), axis=0)
-        prior = 1.0 / np.maximum(precision, 1e-30)
-        variance = np.maximum(prior, disagreement * 2.0 /
-                              np.maximum(count, 1))
-        return disagreement, np.where(seen, np.sqrt(variance), 0.0)
-
-    def _view_weights(self, positions, weights, used):
-        """cos of the angle between the operator's chest normal and the
-        direction to each sensor, floored at min_view_weight."""
-        total = weights.sum(axis=0)
-        key = [_SHOULDER_LEFT, _SHOULDER_RIGHT, _SPINE_BASE, _SPINE_SHOULDER]
-        if np.any(total[key] <= 0):
-            return np.ones(len(used))
-        mean = np.einsum("sj,sjk->jk", weights[:, key], positions[:, key]) \
-            / total[key, None]
-        across = mean[0] - mean[1]                 # right -> left shoulder
-        up = mean[3] - mean[2]
-        normal = np.array([                        # the chest faces this way
-            across[1] * up[2] - across[2] * up[1],
-            across[2] * up[0] - across[0] * up[2],
-            across[0] * up[1] - across[1] * up[0]])
-        normal /= max(np.linalg.norm(normal), 1e-9)
-        chest = mean[3]
-        result = []
-        for s in used:
-            to_sensor = self._eyes[s] - chest
-            to_sensor /= np.linalg.norm(to_sensor)
-            result.append(max(self._config.min_view_weight,
-                              float(normal @ to_sensor)))
-        return np.array(result)
-
-    @staticmethod
-    def _learn_bones(previous, mean, total):
-        """Running mean of each bone's length over frames where both of its
-        joints are seen as Tracked by a sensor facing the operator."""
-        a, b = _BONES[:, 0], _BONES[:, 1]
-        good = (total[a] >= 0.5) & (total[b] >= 0.5)
-        lengths = np.linalg.norm(mean[a] - mean[b], axis=1)
-        return (previous.bone_sums + np.where(good, lengths, 0.0),
-                previous.bone_counts + good)
+        prior = previous.fused
+        return list(_misplaced(p_W, tracking, bones, lengths,
+                               self._config.bone_gate,
+                               prior.positions if prior.valid else None))
 
     def _optimize(self, mean, total, bone_sums, bone_counts):
         """Gauss-Newton on the fusion cost from the weighted mean."""
@@ -564,3 +447,162 @@ def _gauss_newton(mean, data, bones, lengths, lam, iterations, tolerance):
         if np.max(np.abs(step)) <= tolerance:
             break
     return x
+
+
+@numba.njit(cache=True)
+def _combine(positions, weights, sigmas, lags, velocities, eyes, prior_valid,
+             prior, bone_sums, bone_counts, disagreement, alignment_sigma,
+             outlier_gate, min_view_weight, smoothing):
+    """The fusion's array work over the used sensors' frames in W,
+    positions (s, n, 3) with their weights and sigmas (s, n) (inf: not
+    seen), lagging the newest frame by lags (s,) [s]:
+
+    - time alignment: each frame predicted over its lag with the fused
+      velocities; its per-axis sigma grown by alignment_sigma x lag and
+      its weight scaled by the variance ratio;
+    - outlier gate: where two sensors see a joint more than outlier_gate
+      apart, the one farther from the prior fused joint gets no weight;
+    - view weights: cos of the angle between the chest's normal (from the
+      weighted shoulders and spine) and the direction to each sensor,
+      floored at min_view_weight;
+    - the weighted mean of each joint (the prior, else the mean of the raw
+      guesses, where no sensor sees it);
+    - the bones' running length sums over frames where both of a bone's
+      joints are well seen (total weight >= 0.5);
+    - each joint's per-axis uncertainty: the larger of the sensors'
+      combined sigma and what their running disagreement implies (0 where
+      no sensor sees it).
+
+    Returns (aligned positions, weights, grown sigmas, joints dropped by
+    the gate, mean, total weight, seen, bone sums, bone counts,
+    disagreement, uncertainty)."""
+    count, n = positions.shape[0], positions.shape[1]
+    aligned = positions.copy()
+    weights = weights.copy()
+    grown = np.empty_like(sigmas)
+    for s in range(count):
+        for j in range(n):
+            grown[s, j] = math.sqrt(sigmas[s, j] ** 2 +
+                                    (lags[s] * alignment_sigma) ** 2)
+            weights[s, j] *= (sigmas[s, j] / grown[s, j]) ** 2 \
+                if np.isfinite(sigmas[s, j]) else 0.0
+            aligned[s, j] += lags[s] * velocities[j]
+    dropped = 0
+    if count >= 2 and prior_valid:
+        for j in range(n):
+            if weights[0, j] > 0 and weights[1, j] > 0 and np.linalg.norm(
+                    aligned[0, j] - aligned[1, j]) > outlier_gate:
+                jumps = np.array([np.linalg.norm(aligned[s, j] - prior[j])
+                                  for s in range(count)])
+                weights[np.argmax(jumps), j] = 0.0
+                dropped += 1
+    total = weights.sum(axis=0)
+    key = np.array([_SHOULDER_LEFT, _SHOULDER_RIGHT, _SPINE_BASE,
+                    _SPINE_SHOULDER])
+    if np.all(total[key] > 0):
+        landmarks = np.zeros((4, 3))
+        for i in range(4):
+            for s in range(count):
+                landmarks[i] += weights[s, key[i]] * aligned[s, key[i]]
+            landmarks[i] /= total[key[i]]
+        across = landmarks[0] - landmarks[1]       # right -> left shoulder
+        up = landmarks[3] - landmarks[2]
+        normal = np.array([                        # the chest faces this way
+            across[1] * up[2] - across[2] * up[1],
+            across[2] * up[0] - across[0] * up[2],
+            across[0] * up[1] - across[1] * up[0]])
+        normal /= max(np.linalg.norm(normal), 1e-9)
+        for s in range(count):
+            to_sensor = eyes[s] - landmarks[3]
+            to_sensor /= np.linalg.norm(to_sensor)
+            weights[s] *= max(min_view_weight, np.sum(normal * to_sensor))
+        total = weights.sum(axis=0)
+    seen = total > 0
+    mean = np.zeros((n, 3))
+    for j in range(n):
+        if seen[j]:
+            for s in range(count):
+                mean[j] += weights[s, j] * aligned[s, j]
+            mean[j] /= total[j]
+        elif prior_valid:
+            mean[j] = prior[j]
+        else:
+            for s in range(count):
+                mean[j] += aligned[s, j]
+            mean[j] /= count
+    bone_sums, bone_counts = bone_sums.copy(), bone_counts.copy()
+    for i in range(_BONES.shape[0]):
+        a, b = _BONES[i, 0], _BONES[i, 1]
+        if total[a] >= 0.5 and total[b] >= 0.5:
+            bone_sums[i] += np.linalg.norm(mean[a] - mean[b])
+            bone_counts[i] += 1
+    disagreement = disagreement.copy()
+    uncertainty = np.zeros(n)
+    for j in range(n):
+        observed, precision = 0, 0.0
+        for s in range(count):
+            if np.isfinite(grown[s, j]):
+                observed += 1
+                precision += 1.0 / grown[s, j] ** 2
+        if count >= 2 and observed >= 2:
+            gap = aligned[0, j] - aligned[1, j]
+            disagreement[j] = (1 - smoothing) * disagreement[j] + \
+                smoothing * np.sum(gap * gap) / 12.0
+        if seen[j]:
+            uncertainty[j] = math.sqrt(max(
+                1.0 / max(precision, 1e-30),
+                disagreement[j] * 2.0 / max(observed, 1)))
+    return aligned, weights, grown, dropped, mean, total, seen, bone_sums, \
+        bone_counts, disagreement, uncertainty
+
+
+@numba.njit(cache=True)
+def _swapped(p_W, tracking, prior, swap_distance, swap_ratio):
+    """SkeletonFusion._confused against the prior fused joints: on the
+    joints tracked on both sides (at least 4), the mean distance to the
+    prior is at least swap_distance and with left and right swapped it
+    is below swap_ratio times that."""
+    straight = crossed = 0.0
+    count = 0
+    for j in range(p_W.shape[0]):
+        if tracking[j] == _TRACKED and tracking[_MIRROR[j]] == _TRACKED:
+            straight += np.linalg.norm(p_W[j] - prior[j])
+            crossed += np.linalg.norm(p_W[_MIRROR[j]] - prior[j])
+            count += 1
+    if count < 4:
+        return False
+    return straight / count >= swap_distance and \
+        crossed / count < swap_ratio * straight / count
+
+
+@numba.njit(cache=True)
+def _misplaced(p_W, tracking, bones, lengths, gate, prior):
+    """SkeletonFusion._gate_bones's joints, compiled: prior is the last
+    fused estimate (None: no tie-break by jump)."""
+    n = p_W.shape[0]
+    bad = np.zeros(bones.shape[0], dtype=np.bool_)
+    for i in range(bones.shape[0]):
+        a, b = bones[i, 0], bones[i, 1]
+        bad[i] = tracking[a] == _TRACKED and tracking[b] == _TRACKED and \
+            abs(np.linalg.norm(p_W[a] - p_W[b]) - lengths[i]) > gate
+    jump = np.zeros(n)
+    if prior is not None:
+        for j in range(n):
+            jump[j] = np.linalg.norm(p_W[j] - prior[j])
+    dropped = []
+    while bad.any():
+        votes = np.zeros(n, dtype=np.int64)
+        for i in range(bones.shape[0]):
+            if bad[i]:
+                votes[bones[i, 0]] += 1
+                votes[bones[i, 1]] += 1
+        most = votes.max()
+        joint = -1
+        for j in range(n):
+            if votes[j] == most and (joint < 0 or jump[j] > jump[joint]):
+                joint = j
+        dropped.append(joint)
+        for i in range(bones.shape[0]):
+            if bones[i, 0] == joint or bones[i, 1] == joint:
+                bad[i] = False
+    return np.array(dropped, dtype=np.int64)

@@ -11,6 +11,7 @@ sensor's seeded generators, so a run repeats exactly for a seed.
 import dataclasses
 import math
 
+import numba
 import numpy as np
 
 from cell.core.skeleton import (
@@ -44,13 +45,14 @@ PARENT = np.arange(NUM_KINECT_JOINTS)
 for _parent, _child in BONES:
     PARENT[int(_child)] = int(_parent)
 # The joints, parents before children (BONES runs down the tree).
-_TREE_ORDER = [int(child) for _, child in BONES]
+_TREE_ORDER = np.array([int(child) for _, child in BONES])
 # Joints whose hidden position the SDK may hold, snap or mirror (the
 # limbs'; a hidden torso joint is guessed from the body's shape).
 _GUESSABLE = np.zeros(NUM_KINECT_JOINTS, dtype=bool)
 _GUESSABLE[[int(j) for j in HANDS + LIMBS]] = True
 # The SDK's guesses for a hidden joint, in KinectConfig.inferred_guesses.
 GUESSES = ("near", "hold", "snap", "mirror")
+_NEAR, _HOLD, _SNAP, _MIRROR_GUESS = (GUESSES.index(g) for g in GUESSES)
 
 
 def group_values(torso, limbs, hands):
@@ -61,17 +63,18 @@ def group_values(torso, limbs, hands):
     return values
 
 
-def _cross(a, b):
-    """a x b of two 3-vectors (numpy's cross costs ~20 us a call here)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
-
-
 _SHOULDER_LEFT, _SHOULDER_RIGHT, _SPINE_SHOULDER, _SPINE_BASE, _SPINE_MID = (
     int(j) for j in (J.ShoulderLeft, J.ShoulderRight, J.SpineShoulder,
                      J.SpineBase, J.SpineMid))
 
 
+@numba.njit(cache=True)
+def _cross(a, b):
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+@numba.njit(cache=True)
 def body_axes(p_W):
     """The body's frame in W from its true joints: columns forward (where
     the chest faces), left and up."""
@@ -81,7 +84,71 @@ def body_axes(p_W):
     forward /= max(np.linalg.norm(forward), 1e-9)
     up = up / max(np.linalg.norm(up), 1e-9)
     left = _cross(up, forward)
-    return np.column_stack([forward, left, up])
+    axes = np.empty((3, 3))
+    axes[:, 0], axes[:, 1], axes[:, 2] = forward, left, up
+    return axes
+
+
+@numba.njit(cache=True)
+def _frame_errors(p_C, p_W, tracking, eye, R_CW, bias_B, view_gain, sigma,
+                  reference_depth, depth_exponent, keep, last_jitter,
+                  z_jitter, u_guess, guess_cdf, last_tracking, last_guess,
+                  z_near, noise_inferred, last_reported):
+    """TrackerErrors.apply's array work, compiled, from its random draws
+    (z_jitter and z_near standard normal (25, 3), u_guess uniform (25,)):
+    returns (positions before any left/right swap, guess, jitter,
+    facing)."""
+    n = p_C.shape[0]
+    axes = body_axes(p_W)
+    to_eye = eye - p_W[_SPINE_SHOULDER]
+    facing = (axes[0, 0] * to_eye[0] + axes[1, 0] * to_eye[1] +
+              axes[2, 0] * to_eye[2]) / max(np.linalg.norm(to_eye), 1e-9)
+    # Systematic offsets: body frame -> W -> camera, grown from a frontal
+    # view to a view from the side or the back.
+    scale = 1.0 + view_gain * (1.0 - max(facing, 0.0))
+    R_CB = R_CW @ axes
+    truth = p_C + (bias_B @ R_CB.T) * scale
+    # Correlated jitter: an AR(1) of unit variance, scaled by depth.
+    jitter = keep * last_jitter + math.sqrt(1.0 - keep ** 2) * z_jitter
+    measured = truth.copy()
+    for j in range(n):
+        factor = min(max(max(p_C[j, 2], 0.1) / reference_depth, 0.5),
+                     4.0) ** depth_exponent
+        measured[j] += jitter[j] * sigma[j] * factor
+    near = truth + z_near * noise_inferred
+    # Held where last reported (near the truth before the first report).
+    held = np.where(np.isnan(last_reported), near, last_reported)
+    # Hidden joints: the SDK's guesses, one per hiding episode.
+    guess = np.zeros(n, dtype=np.int8)
+    positions = measured.copy()
+    for j in range(n):
+        if tracking[j] != _INFERRED:
+            continue
+        # A hidden torso joint is guessed near the truth (from the body's
+        # shape); a limb's guess is drawn when its hiding starts.
+        if _GUESSABLE[j]:
+            guess[j] = np.searchsorted(guess_cdf, u_guess[j]) \
+                if last_tracking[j] != _INFERRED else last_guess[j]
+        if guess[j] == _NEAR:
+            positions[j] = near[j]
+        elif guess[j] == _HOLD:
+            positions[j] = held[j]
+        elif guess[j] == _MIRROR_GUESS:
+            # The counterpart reflected through the sagittal plane (the
+            # SDK puts a hidden arm where the other is).
+            left_C = R_CB[:, 1]
+            other = measured[MIRROR[j]]
+            distance = np.sum((other - measured[_SPINE_MID]) * left_C)
+            positions[j] = other - 2.0 * distance * left_C
+    # Snapped onto the parent as reported (itself perhaps a guess).
+    for joint in _TREE_ORDER:
+        if tracking[joint] == _INFERRED and guess[joint] == _SNAP:
+            positions[joint] = positions[PARENT[joint]]
+    # Joints outside the view: the last reported position, held.
+    for j in range(n):
+        if tracking[j] == _NOT_TRACKED:
+            positions[j] = held[j]
+    return positions, guess, jitter, facing
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -133,57 +200,30 @@ class TrackerErrors:
         weights = np.array(config.inferred_guesses, dtype=float)
         self._guess_cdf = np.cumsum(weights / weights.sum())
 
-    def offsets(self, p_W, eye, R_CW):
-        """Each joint's systematic offset in the camera frame (25, 3): the
-        per-joint body-frame offsets, grown by bias_view_gain from a
-        frontal view to a view from the side or the back."""
-        axes = body_axes(p_W)
-        to_eye = eye - p_W[_SPINE_SHOULDER]
-        facing = float(axes[:, 0] @ to_eye) / max(np.linalg.norm(to_eye),
-                                                  1e-9)
-        scale = 1.0 + self._config.bias_view_gain * (1.0 - max(facing, 0.0))
-        return (self._bias_B @ axes.T @ R_CW.T) * scale, facing
-
-    def noise_scale(self, depth):
-        """Per-joint standard deviation at each joint's depth [m]."""
-        config = self._config
-        factor = np.clip(np.maximum(depth, 0.1) / config.noise_reference_depth,
-                         0.5, 4.0) ** config.noise_depth_exponent
-        return self._sigma * factor
-
     def apply(self, p_C, p_W, tracking, eye, R_CW, rng, time, memory):
         """The reported positions and tracking states of one frame and the
         new TrackerMemory: p_C (25, 3) the true joints in the camera frame,
         tracking the visibility states (NotTracked outside the view,
         Inferred when hidden). Returns (positions, tracking, tracked body,
-        memory)."""
+        memory).
+
+        Per joint: the systematic offset, grown by bias_view_gain from a
+        frontal view to a view from the side or the back; the correlated
+        jitter scaled by the depth; for a hidden joint the SDK's guess
+        (drawn once per hiding episode: near the truth, held where last
+        reported, snapped onto its parent or mirrored); a joint outside
+        the view held where last reported (near the truth before the
+        first report)."""
         config = self._config
-        offsets, facing = self.offsets(p_W, eye, R_CW)
-        truth = p_C + offsets
-        # Correlated jitter: an AR(1) of unit variance, scaled by depth.
-        jitter = self._keep * memory.jitter + math.sqrt(
-            1.0 - self._keep ** 2) * rng.standard_normal((NUM_KINECT_JOINTS,
-                                                          3))
-        measured = truth + jitter * self.noise_scale(p_C[:, 2])[:, None]
-        # Hidden joints: the SDK's guesses, one per hiding episode.
-        hidden = tracking == _INFERRED
-        starts = hidden & (memory.tracking != _INFERRED)
-        guess = np.where(starts, np.searchsorted(
-            self._guess_cdf, rng.uniform(size=NUM_KINECT_JOINTS)),
-            memory.guess).astype(np.int8)
-        guess[~_GUESSABLE] = 0
-        near = truth + rng.standard_normal((NUM_KINECT_JOINTS, 3)) * \
-            config.noise_inferred
-        # Held where it was last reported (near the truth before the
-        # first report).
-        held = np.where(np.isnan(memory.reported), near, memory.reported)
-        positions = measured                  # a fresh array: no copy
-        if hidden.any():
-            positions = self._guess(positions, hidden, guess, near, held,
-                                    p_W, R_CW)
-        # Joints outside the view: the last reported position, held.
-        outside = tracking == _NOT_TRACKED
-        positions[outside] = held[outside]
+        z_jitter = rng.standard_normal((NUM_KINECT_JOINTS, 3))
+        u_guess = rng.uniform(size=NUM_KINECT_JOINTS)
+        z_near = rng.standard_normal((NUM_KINECT_JOINTS, 3))
+        positions, guess, jitter, facing = _frame_errors(
+            p_C, p_W, tracking, eye, R_CW, self._bias_B,
+            config.bias_view_gain, self._sigma, config.noise_reference_depth,
+            config.noise_depth_exponent, self._keep, memory.jitter,
+            z_jitter, u_guess, self._guess_cdf, memory.tracking, memory.guess,
+            z_near, config.noise_inferred, memory.reported)
         reported = positions
         confused_until, lost_until, body_id = (
             memory.confused_until, memory.lost_until, memory.body_id)
@@ -209,30 +249,3 @@ class TrackerErrors:
         memory = TrackerMemory(jitter, reported, memory_tracking, guess,
                                confused_until, lost_until, body_id)
         return positions, tracking, body_tracked, memory
-
-    def _guess(self, measured, hidden, guess, near, held, p_W, R_CW):
-        """The reported positions with each hidden joint's guess."""
-        positions = measured.copy()
-        for name, values in (("near", near), ("hold", held)):
-            chosen = hidden & (guess == GUESSES.index(name))
-            positions[chosen] = values[chosen]
-        chosen = hidden & (guess == GUESSES.index("mirror"))
-        if chosen.any():
-            positions[chosen] = self._mirrored(measured, p_W, R_CW)[chosen]
-        # Snapped onto the parent as reported (itself perhaps a guess).
-        snap = hidden & (guess == GUESSES.index("snap"))
-        if snap.any():
-            for joint in _TREE_ORDER:
-                if snap[joint]:
-                    positions[joint] = positions[PARENT[joint]]
-        return positions
-
-    @staticmethod
-    def _mirrored(measured, p_W, R_CW):
-        """Each joint as its counterpart reflected through the body's
-        sagittal plane (the SDK puts a hidden arm where the other is)."""
-        left_C = R_CW @ body_axes(p_W)[:, 1]
-        centre = measured[_SPINE_MID]
-        other = measured[MIRROR]
-        distance = (other - centre) @ left_C
-        return other - 2.0 * distance[:, None] * left_C[None, :]
