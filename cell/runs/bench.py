@@ -66,14 +66,20 @@ def _numpy_closest_points(p1, q1, p2, q2):
     return np.sqrt(np.sum(gap * gap, axis=-1)), s, t
 
 
-def _real_time_factor(diagram, initialize, duration):
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    initialize(context)
-    simulator.Initialize()
-    start = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    return duration / (time.perf_counter() - start)
+def _real_time_factor(diagram, initialize, duration, repeats=3):
+    """Simulated over wall time of `duration` simulated seconds, the best
+    of `repeats` runs: the least disturbed one on a shared machine (a
+    neighbour's load only ever slows a run down)."""
+    best = 0.0
+    for _ in range(repeats):
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        initialize(context)
+        simulator.Initialize()
+        start = time.perf_counter()
+        simulator.AdvanceTo(duration)
+        best = max(best, duration / (time.perf_counter() - start))
+    return best
 
 
 def machine():
