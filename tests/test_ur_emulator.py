@@ -29,7 +29,11 @@ import rtde_receive
 from cell.core.errors import CellInputError
 from cell.logs.recording import log_is_complete, read_log
 from cell.robot import rtde_protocol as rtde
-from cell.robot.rtde_station import RobotProgramStopped, make_rtde_station
+from cell.robot.rtde_station import (
+    RobotProgramStopped,
+    connect_ur3,
+    make_rtde_station,
+)
 from cell.robot.ur_emulator import DASHBOARD_PORT, RTDE_PORT
 from cell.runs.diagram import home_configuration
 from cell.runs.scenario import load_scenario
@@ -341,6 +345,25 @@ class TestRtdeStation(unittest.TestCase):
         self.addCleanup(receive.disconnect)
         self.assertTrue(wait_until(
             lambda: np.abs(receive.getActualQd()).max() < 1e-3, 0.5))
+
+    def test_a_stopped_program_is_playing_once_connected(self):
+        # After a program stop (as the previous run leaves it) the receive
+        # interface reports "stopped" for a packet or two after the
+        # control interface restarted the script; the station's first
+        # command judges the program by it, so connect_ur3 returns only
+        # once it says playing.
+        for _ in range(5):
+            with socket.create_connection((HOST, DASHBOARD_PORT), 2) as s:
+                dashboard = s.makefile("rw")
+                dashboard.readline()                # the greeting
+                dashboard.write("stop\n")
+                dashboard.flush()
+                self.assertIn("Stopped", dashboard.readline())
+            receive, control = connect_ur3(HOST, HOME)
+            state = receive.getRuntimeState()
+            control.disconnect()
+            receive.disconnect()
+            self.assertEqual(state, rtde.RUNTIME_PLAYING)
 
     def test_it_refuses_a_robot_away_from_home_unless_told_to_go(self):
         control = rtde_control.RTDEControlInterface(HOST)

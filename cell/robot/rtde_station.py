@@ -41,6 +41,8 @@ CONTROL_PERIOD = 0.016
 # README, "The real cell") [s].
 READ_LEAD = 0.0005
 SEND_DELAY = 0.003
+# How long connect_ur3 waits for the robot's program to report playing [s].
+PROGRAM_START_TIMEOUT = 2.0
 # State vector layout of RtdeArm.
 _Q, _QD = slice(0, 6), slice(6, 12)
 (_REJECTED, _STAMP, _SEEN, _TRIPS, _STOPS, _PROTECTIVE, _MOVING, _MODE,
@@ -238,6 +240,21 @@ def connect_ur3(host, q_home, go_home=False, tolerance=0.01):
     except RuntimeError as e:
         raise CellInputError(f"robot.host {host}", f"no UR controller "
                              f"reached over RTDE: {e}") from None
+    # The control interface has started its script; the receive
+    # interface's state lags by a packet or two. The station's first
+    # command judges the program by that state, so wait for it (a run
+    # test saw "stopped" from the program before).
+    deadline = time.monotonic() + PROGRAM_START_TIMEOUT
+    while receive.getRuntimeState() != RUNTIME_PLAYING:
+        if time.monotonic() > deadline:
+            control.disconnect()
+            receive.disconnect()
+            raise CellInputError(
+                f"robot.host {host}", "the robot's control program did not "
+                f"start within {PROGRAM_START_TIMEOUT:.0f} s (RTDE runtime "
+                f"state {receive.getRuntimeState()}); is the robot in "
+                "remote control, brakes released?")
+        time.sleep(0.002)
     q = np.array(receive.getActualQ())
     off = np.abs(q - q_home)
     if off.max() > tolerance:
