@@ -67,6 +67,16 @@ SCENARIO = ROOT / "diagrams" / "responsive.yaml"
 HOME = home_configuration(load_scenario(SCENARIO))
 
 
+def dashboard(command):
+    """The UR dashboard server's answer to one command."""
+    with socket.create_connection((HOST, DASHBOARD_PORT), 2) as s:
+        server = s.makefile("rw")
+        server.readline()                           # the greeting
+        server.write(command + "\n")
+        server.flush()
+        return server.readline()
+
+
 def setUpModule():
     global EMULATOR
     EMULATOR = subprocess.Popen(
@@ -215,11 +225,7 @@ class TestUrEmulator(unittest.TestCase):
         self.assertLess(np.abs(self.qd()).max(), 1e-3)
         # Commands are refused until the stop is released.
         self.assertFalse(self.control.moveJ(list(q0), 1.0, 2.0))
-        with socket.create_connection((HOST, DASHBOARD_PORT), 2) as s:
-            stream = s.makefile("rwb", buffering=0)
-            stream.readline()
-            stream.write(b"unlock protective stop\n")
-            self.assertIn(b"releasing", stream.readline())
+        self.assertIn("releasing", dashboard("unlock protective stop"))
         self.assertTrue(wait_until(
             lambda: not self.receive.isProtectiveStopped(), 0.5))
         self.control.disconnect()
@@ -333,12 +339,7 @@ class TestRtdeStation(unittest.TestCase):
     def test_a_program_stopped_under_the_cell_ends_the_run(self):
         station, simulator = self.station_simulator([0.15, 0, 0, 0, 0, 0])
         simulator.AdvanceTo(0.5)
-        with socket.create_connection((HOST, DASHBOARD_PORT), 2) as s:
-            dashboard = s.makefile("rw")
-            dashboard.readline()                    # the greeting
-            dashboard.write("stop\n")
-            dashboard.flush()
-            self.assertIn("Stopped", dashboard.readline())
+        self.assertIn("Stopped", dashboard("stop"))
         with self.assertRaisesRegex(RobotProgramStopped, "not running"):
             simulator.AdvanceTo(1.0)
         receive = rtde_receive.RTDEReceiveInterface(HOST)
@@ -353,12 +354,7 @@ class TestRtdeStation(unittest.TestCase):
         # command judges the program by it, so connect_ur3 returns only
         # once it says playing.
         for _ in range(5):
-            with socket.create_connection((HOST, DASHBOARD_PORT), 2) as s:
-                dashboard = s.makefile("rw")
-                dashboard.readline()                # the greeting
-                dashboard.write("stop\n")
-                dashboard.flush()
-                self.assertIn("Stopped", dashboard.readline())
+            self.assertIn("Stopped", dashboard("stop"))
             receive, control = connect_ur3(HOST, HOME)
             state = receive.getRuntimeState()
             control.disconnect()
