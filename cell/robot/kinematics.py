@@ -254,11 +254,11 @@ class ArmKinematics:
         self._chain = self._serial_chain(plant, robot_instance)
         self._links, self._offsets = self._on_links(
             plant, robot_instance, located)
-        self._tcp_link, X_LT = self._on_links(plant, robot_instance,
-                                              [(self._tcp, np.zeros(3))])
-        if self._tcp_link[0] < 0:
+        tcp_links, _ = self._on_links(plant, robot_instance,
+                                      [(self._tcp, np.zeros(3))])
+        self._tcp_link = int(tcp_links[0])
+        if self._tcp_link < 0:
             raise ValueError("the TCP frame does not move with the arm")
-        self._tcp_link = int(self._tcp_link[0])
         self._X_LT = (RigidTransform(self._link_pose(
             plant, robot_instance, self._tcp_link).inverse().multiply(
                 self._tcp.CalcPoseInWorld(self._context)))).GetAsMatrix4()
