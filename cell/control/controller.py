@@ -86,14 +86,6 @@ def reference_pose_error(reference, X_WT):
                                  X_WT.GetAsMatrix4())
 
 
-def damped_pseudoinverse(J, damping, threshold):
-    """J^T (J J^T + lambda^2 I)^-1 with lambda growing from 0 as the
-    smallest singular value falls below `threshold` (Nakamura & Hanafusa;
-    Chiaverini): exact away from singularities, bounded near them."""
-    return damped_pseudoinverses(J[None], [min(J.shape)], damping,
-                                 threshold)[0]
-
-
 @numba.njit(cache=True)
 def symmetric_eigen(A):
     """Eigenvalues (descending) and unit eigenvectors (columns) of a small
@@ -170,10 +162,13 @@ def _damped_pseudoinverses(J, ranks, damping, threshold):
 
 
 def damped_pseudoinverses(J, ranks, damping, threshold):
-    """damped_pseudoinverse of a stack of matrices J (b, r, c) at once.
-    ranks (b,): how many leading columns of each matrix are its own (the
-    partial Jacobian of a point on link k has k columns; the zero columns
-    after them get zero rows in its pseudo-inverse)."""
+    """J^T (J J^T + lambda^2 I)^-1 of each matrix of a stack J (b, r, c),
+    with lambda growing from 0 as its smallest singular value falls below
+    `threshold` (Nakamura & Hanafusa; Chiaverini): exact away from
+    singularities, bounded near them. ranks (b,): how many leading columns
+    of each matrix are its own (the partial Jacobian of a point on link k
+    has k columns; the zero columns after them get zero rows in its
+    pseudo-inverse)."""
     return _damped_pseudoinverses(np.ascontiguousarray(J, dtype=float),
                                   np.asarray(ranks, dtype=np.int64),
                                   damping, threshold)
