@@ -41,6 +41,7 @@ HAND = int(JointType.HandRight)
 def noise_free(**overrides):
     config = KinectConfig(position=[0.0, 0.0, 1.0], look_at=[2.0, 0.0, 0.5],
                           noise_torso=0.0, noise_limbs=0.0, noise_hands=0.0,
+                          bias_torso=0.0, bias_limbs=0.0, bias_hands=0.0,
                           noise_inferred=0.0, drop_probability=0.0,
                           latency_frames=2, min_tracked_joints=0, phase=0.0,
                           stamp_jitter=0.0, confusion_rate=0.0,
@@ -311,9 +312,10 @@ class TestCampaign(unittest.TestCase):
         self.assertTrue(row["recovered"])
 
     def test_every_fault_under_speed_and_separation_monitoring(self):
-        # From 2 s: the SSM robot's first motion, at 3.0 s (it moves first
-        # at 17.8 s from the default 15 s; this saves a minute of suite).
-        rows = campaign("ssm.yaml", "--time", "2")
+        # In the layout where the SSM robot works (in ssm.yaml the
+        # operator's hands keep it stopped); from 2 s, its first motion
+        # then (the default 15 s would cost a minute of suite).
+        rows = campaign("ssm-spaced.yaml", "--time", "2")
         self.assert_every_fault_measured(rows)
         for name, row in rows.items():
             self.assertTrue(row["safe"], name)

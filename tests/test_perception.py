@@ -340,15 +340,6 @@ class TestFreeRunningSensors(unittest.TestCase):
         self.assertNotEqual(phases[1], phases[2])
 
 
-def with_offsets(scenario):
-    """The scenario with the published systematic joint offsets on (they
-    are off by default; README, "Perception as the sensors behave")."""
-    for kinect in scenario.kinects:
-        kinect.bias_torso, kinect.bias_limbs, kinect.bias_hands = \
-            0.015, 0.02, 0.025
-    return scenario
-
-
 _GROUPS = {"torso": [UPPER_BODY.index(j) for j in (
     JointType.SpineBase, JointType.SpineMid, JointType.SpineShoulder,
     JointType.Neck, JointType.Head, JointType.ShoulderLeft,
@@ -363,12 +354,13 @@ _GROUPS = {"torso": [UPPER_BODY.index(j) for j in (
 class TestFusion(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        # A whole cycle under the full sensor model (free-running clocks,
-        # offsets, correlated depth-dependent noise, the SDK's guesses),
+        # A whole cycle under the full sensor model, the default
+        # (free-running clocks, the published offsets, correlated
+        # depth-dependent noise, the SDK's guesses),
         # with the robot frozen where its gripper hides the right hand
         # from the master while the operator takes B (70 % of the way
         # along that line of sight).
-        scenario = with_offsets(load_scenario(SCENARIO))
+        scenario = load_scenario(SCENARIO)
         eye = np.array(scenario.kinects[0].position)
         hand_at_b = np.array([0.3, 0.0, 0.075])
         gripper_body = eye + 0.7 * (hand_at_b - eye)
@@ -580,7 +572,7 @@ class TestCalibration(unittest.TestCase):
                                    atol=1e-12)
 
     def test_calibration_without_ground_truth(self):
-        scenario = with_offsets(load_scenario(SCENARIO))
+        scenario = load_scenario(SCENARIO)
         results, pairing = calibrate(scenario, duration=8.0)
         print(f"\n  skeleton pairing: {pairing.samples} pairs, residual "
               f"{pairing.residual_rms * 100:.1f} cm, error "
@@ -599,7 +591,7 @@ class TestCalibration(unittest.TestCase):
         self.assertLess(pairing.position_error, 0.15)
 
     def test_a_sensor_blind_to_the_marker_is_placed_by_the_skeletons(self):
-        scenario = with_offsets(load_scenario(SCENARIO))
+        scenario = load_scenario(SCENARIO)
         results, pairing = calibrate(scenario, duration=8.0,
                                      marker_sensors=("master",))
         self.assertEqual([r.method for r in results],

@@ -59,6 +59,19 @@ class TestScenarioFiles(unittest.TestCase):
             for block in ("robot", "kinects", "fusion", "avoidance", "task"):
                 self.assertEqual(getattr(paper, block),
                                  getattr(other, block), block)
+        # ssm-spaced.yaml is ssm.yaml with the operator's work area 0.2 m
+        # farther from the robot, on the deeper table.
+        spaced = load_scenario(ROOT / "diagrams" / "ssm-spaced.yaml")
+        self.assertAlmostEqual(spaced.operator.position[0] -
+                               ssm.operator.position[0], 0.18)
+        for field in ("work_right", "work_left"):
+            self.assertAlmostEqual(getattr(spaced.operator, field)[0] -
+                                   getattr(ssm.operator, field)[0], 0.2)
+        spaced.operator = ssm.operator
+        spaced.model_directives = ssm.model_directives
+        spaced.name, spaced.description, spaced.source = (
+            ssm.name, ssm.description, ssm.source)
+        self.assertEqual(spaced, ssm)
         ssm.safety = paper.safety
         ssm.name, ssm.description, ssm.source = (paper.name,
                                                  paper.description,

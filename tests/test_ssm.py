@@ -1,8 +1,11 @@
-"""The whole cell under speed and separation monitoring, with operators who
-reach into the robot's path at up to 2.0 m/s: no S_p violation and no
-contact while the arm moves (measured: true capsule clearance and the
-arm's measured joint velocity), over 20 seeds each; the paper mode on the
-same operator counts its contacts, and that count is checked against
+"""The whole cell under speed and separation monitoring, with the Kinects'
+published joint offsets (the default sensor model) and operators who reach
+into the robot's path at up to 2.0 m/s: no S_p violation and no contact
+while the arm moves (measured: true capsule clearance and the arm's
+measured joint velocity), over 20 seeds each, in the layout where the
+robot works (diagrams/ssm-spaced.yaml; in the paper's, ssm.yaml, the
+operator's hands keep it stopped, README); the paper mode on the same
+operator counts its contacts, and that count is checked against
 independent geometry."""
 
 from pathlib import Path
@@ -19,6 +22,11 @@ from cell.task.monitor import COLUMNS
 ROOT = Path(__file__).resolve().parents[1]
 C = {name: i for i, name in enumerate(COLUMNS)}
 SEEDS = range(1, 21)
+# The operator's work area 0.2 m back, as in diagrams/ssm-spaced.yaml.
+SPACED = ("model_directives=package://hrc_cell/cell-spaced.dmd.yaml",
+          "operator.position=[1.0, 0.0]",
+          "operator.work_right=[0.8, 0.12, 0.1]",
+          "operator.work_left=[0.8, -0.12, 0.1]")
 
 
 def window(path, seconds, *overrides):
@@ -53,16 +61,18 @@ class TestSsmHolds(unittest.TestCase):
         return closest, moving_share
 
     def test_ssm_scenario(self):
-        _, moving = self.check("ssm.yaml", 6.0, ())
-        self.assertGreater(np.mean(moving), 0.05)   # the robot did work
+        _, moving = self.check("ssm-spaced.yaml", 6.0, ())
+        self.assertGreater(np.mean(moving), 0.4)   # the robot did work
 
     def test_intruding_operator_at_2_m_per_s(self):
-        closest, _ = self.check(
+        closest, moving = self.check(
             "intrusions.yaml", 10.0,
-            ("safety.mode=ssm",
+            ("safety.mode=ssm", *SPACED,
              "operator.random_intrusions.rate_per_minute=20",
              "operator.random_intrusions.peak_hand_speed=[1.5, 2.0]"))
-        # The operator did reach the robot (touched it, standing still).
+        # The robot worked between the intrusions, and the operator did
+        # reach it (touched it, standing still).
+        self.assertGreater(np.mean(moving), 0.2)
         self.assertLess(min(closest), 0.02)
 
 
@@ -110,8 +120,8 @@ class TestPaperModeCountsContacts(unittest.TestCase):
 
 class TestSsmDeterminism(unittest.TestCase):
     def test_same_seed_same_records(self):
-        a = window("ssm.yaml", 5.0, "seed=3")[1]
-        b = window("ssm.yaml", 5.0, "seed=3")[1]
+        a = window("ssm-spaced.yaml", 5.0, "seed=3")[1]
+        b = window("ssm-spaced.yaml", 5.0, "seed=3")[1]
         np.testing.assert_array_equal(a, b)
 
 

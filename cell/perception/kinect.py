@@ -84,13 +84,13 @@ class KinectConfig:
     # optical-mocap joint centres, largely systematically (Wang et al.
     # 2015; Xu & McGorry 2015). bias_view_gain: how much they grow from a
     # frontal view to a side or back view (Wang et al. 2015: accuracy
-    # drops for non-frontal views). Off by default: with the published
-    # magnitudes (0.015 / 0.02 / 0.025) the SSM layer's margins stop the
-    # robot in the ssm scenario (README, "Perception as the sensors
-    # behave"); a study or a scenario turns them on.
-    bias_torso: float = 0.0
-    bias_limbs: float = 0.0
-    bias_hands: float = 0.0
+    # drops for non-frontal views). With them the SSM layer's margins keep
+    # the robot stopped in the paper's layout (diagrams/ssm.yaml); it works
+    # with the operator 0.2 m back (diagrams/ssm-spaced.yaml; README,
+    # "Perception as the sensors behave").
+    bias_torso: float = 0.015
+    bias_limbs: float = 0.02
+    bias_hands: float = 0.025
     bias_view_gain: float = 1.0
     # Inferred joints (hidden): the SDK guesses. Weights of its guesses
     # (kinect_errors.GUESSES): near the truth with noise_inferred [m],
