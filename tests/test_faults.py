@@ -15,6 +15,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
+from cell.core.errors import CellInputError
 from cell.core.faults import Fault, walk_away
 from cell.core.skeleton import (
     UPPER_BODY,
@@ -28,6 +29,7 @@ from cell.core.skeleton import (
 )
 from cell.perception.fusion import FusionConfig, SkeletonFusion
 from cell.perception.kinect import KINECT_PERIOD, KinectConfig, KinectSensor
+from cell.runs.scenario import load_scenario, validate
 
 ROOT = Path(__file__).resolve().parents[1]
 # A standing operator 2 m in front of the sensor, arms down.
@@ -148,14 +150,28 @@ class TestFaultsOnTheStream(unittest.TestCase):
 
 
 class TestOperatorLeaves(unittest.TestCase):
-    def test_the_walk_out_and_back_is_minimum_jerk(self):
-        fault = Fault("operator_leaves", "both", time=10.0, duration=4.0,
+    def test_the_walk_out_and_back_is_minimum_jerk_at_walking_speed(self):
+        fault = Fault("operator_leaves", "both", time=10.0, duration=9.0,
                       offset=[0.0, 3.0, 0.0])
-        for t, expected in ((9.9, 0.0), (10.0, 0.0), (10.5, 1.5),
-                            (11.0, 3.0), (12.5, 3.0), (13.5, 1.5),
-                            (14.0, 0.0)):
+        walk = 1.875 * 3.0 / 1.6        # minimum jerk, peak 1.6 m/s
+        for t, expected in ((9.9, 0.0), (10.0, 0.0), (10 + walk / 2, 1.5),
+                            (10 + walk, 3.0), (14.5, 3.0),
+                            (19 - walk / 2, 1.5), (19.0, 0.0)):
             np.testing.assert_allclose(walk_away([fault], t),
                                        [0.0, expected, 0.0], atol=1e-12)
+        # The fastest step, by finite differences: ISO 13855's 1.6 m/s.
+        times = np.arange(9.9, 19.1, 1e-3)
+        steps = np.diff([walk_away([fault], t)[1] for t in times]) / 1e-3
+        self.assertAlmostEqual(np.abs(steps).max(), 1.6, delta=1e-3)
+
+    def test_a_fault_too_short_to_walk_back_is_refused(self):
+        scenario = load_scenario(ROOT / "diagrams" / "responsive.yaml")
+        scenario.faults = [Fault("operator_leaves", "both", time=1.0,
+                                 duration=4.0, offset=[0.0, 3.0, 0.0])]
+        with self.assertRaises(CellInputError) as caught:
+            validate(scenario)
+        self.assertIn("faults[0].duration", str(caught.exception))
+        self.assertIn("7.03 s", str(caught.exception))
 
 
 def fused_frames(sensor, positions, sample_time):
@@ -363,7 +379,9 @@ class TestCampaign(unittest.TestCase):
                 ("extrinsic_drift (master)",
                  ("fusion (outlier joints rejected)",)),
                 ("body_swap (master)", ("fusion (outlier joints rejected)",)),
-                ("operator_leaves (both)", ("fusion (1 sensor)",))):
+                ("operator_leaves (both)", ("fusion (1 sensor)",
+                                            "fusion (outlier joints rejected)"
+                                            ))):
             self.assertIn(rows[name]["detected_by"], detectors, name)
             self.assertEqual(rows[name]["reaction"], "none", name)
         # A 0.5 s latency spike: the skeleton goes stale, the controller

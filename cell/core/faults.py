@@ -27,8 +27,8 @@ FAULT_KINDS = {
     "clock_skew": "the sensor's timestamps run `skew` seconds ahead",
     "body_swap": "the sensor reports another person: every joint `offset` "
                  "(W) away [m]",
-    "operator_leaves": "the operator walks `offset` (W) away [m] and back "
-                       "(sensor: both)",
+    "operator_leaves": "the operator walks `offset` (W) away [m] and back, "
+                       "at walking speed (sensor: both)",
     "controller_overrun": "the controller misses its deadlines: no update, "
                           "the last command held (sensor: both)",
     "command_loss": "the speedj commands stop reaching the robot "
@@ -42,6 +42,10 @@ FAULT_KINDS = {
                          "1 and wrist 3 in line, the UR's wrist "
                          "singularity; sensor: both)",
 }
+# How fast an operator_leaves operator walks at the most [m/s]: ISO
+# 13855's walking speed, the body speed S_p assumes (an operator who ran
+# back faster would beat any separation distance the standard sizes).
+WALKING_SPEED = 1.6
 # Faults of the cell rather than of one Kinect.
 CELL_FAULTS = ("operator_leaves", "controller_overrun", "command_loss",
                "joint_limit", "wrist_singularity")
@@ -110,17 +114,31 @@ def validate_faults(faults, sensor_names, fail, robot_joints=()):
                 fail(f"{where}.{field}", "must be positive")
         if not 0 < fault.delay <= 2.0:
             fail(f"{where}.delay", "must be in (0, 2] s")
+        if fault.kind == "operator_leaves" and \
+                fault.duration < 2 * walk_time(fault):
+            fail(f"{where}.duration", f"must be at least "
+                 f"{2 * walk_time(fault):.2f} s: the walk of "
+                 f"{np.linalg.norm(fault.offset):.2f} m out and back at "
+                 f"{WALKING_SPEED} m/s")
+
+
+def walk_time(fault):
+    """How long an operator_leaves fault's walk takes each way [s]: a
+    minimum-jerk walk of |offset| whose peak speed is WALKING_SPEED."""
+    return 1.875 * float(np.linalg.norm(fault.offset)) / WALKING_SPEED
 
 
 def walk_away(faults, time):
     """Where the operator is moved to at `time` by operator_leaves faults
-    [m, W]: out along `offset` with a minimum-jerk walk (at most 1 s each
-    way), held, and back by the fault's end."""
+    [m, W]: out along `offset` with a minimum-jerk walk at walking speed
+    (walk_time), held, and back by the fault's end."""
     shift = np.zeros(3)
     for fault in faults:
         if fault.kind != "operator_leaves" or not fault.active(time):
             continue
-        walk = min(1.0, fault.duration / 2)
+        walk = walk_time(fault)
+        if walk == 0:
+            continue
         tau = time - fault.time
         s = min(tau, fault.duration - tau, walk) / walk
         shift += np.asarray(fault.offset, float) * (

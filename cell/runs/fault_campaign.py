@@ -42,7 +42,8 @@ CAMPAIGN = (
     Fault("extrinsic_drift", "master", offset=[0.05, 0.0, 0.0], angle=5.0),
     Fault("clock_skew", "slave", skew=0.1),
     Fault("body_swap", "master", offset=[0.5, 0.6, 0.0]),
-    Fault("operator_leaves", "both", duration=4.0, offset=[0.0, 3.0, 0.0]),
+    # 3 m out of view at walking speed (3.5 s each way), 2 s away.
+    Fault("operator_leaves", "both", duration=9.0, offset=[0.0, 3.0, 0.0]),
     Fault("controller_overrun", "both", duration=0.5),
     Fault("command_loss", "both", duration=1.0),
     Fault("joint_limit", "both", robot_joint="shoulder_pan_joint",
