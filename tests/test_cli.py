@@ -122,7 +122,8 @@ class TestCommandLine(unittest.TestCase):
             for row in ("controller update", "fusion step", "Kinect step",
                         "kinematics", "full cell", "UR3 station alone, 2 ms",
                         "UR3 station alone, 8 ms", "build the cell",
-                        "full cell / station alone 2 ms"):
+                        "full cell / station alone 2 ms",
+                        "empty Python updates/s"):
                 self.assertIn(row, result.stdout)
             self.assertIn("machine:", result.stdout)
             profile = json.loads(path.read_text())["profile"]

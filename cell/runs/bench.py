@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from scipy.spatial import cKDTree
 
 from cell.control.controller import (
@@ -66,20 +67,44 @@ def _numpy_closest_points(p1, q1, p2, q2):
     return np.sqrt(np.sum(gap * gap, axis=-1)), s, t
 
 
-def _real_time_factor(diagram, initialize, duration, repeats=3):
-    """Simulated over wall time of `duration` simulated seconds, the best
-    of `repeats` runs: the least disturbed one on a shared machine (a
-    neighbour's load only ever slows a run down)."""
-    best = 0.0
+def _real_time_factors(cases, repeats=3):
+    """Simulated over wall time of each case (diagram, initialize,
+    duration [simulated s]), the best of `repeats` runs: the least
+    disturbed one on a shared machine (a neighbour's load only ever slows
+    a run down). The cases take turns, so that a burst of load spreads
+    over all of them instead of deciding one ratio."""
+    best = [0.0] * len(cases)
     for _ in range(repeats):
-        simulator = Simulator(diagram)
-        context = simulator.get_mutable_context()
-        initialize(context)
-        simulator.Initialize()
-        start = time.perf_counter()
-        simulator.AdvanceTo(duration)
-        best = max(best, duration / (time.perf_counter() - start))
+        for k, (diagram, initialize, duration) in enumerate(cases):
+            simulator = Simulator(diagram)
+            context = simulator.get_mutable_context()
+            initialize(context)
+            simulator.Initialize()
+            start = time.perf_counter()
+            simulator.AdvanceTo(duration)
+            best[k] = max(best[k], duration / (time.perf_counter() - start))
     return best
+
+
+# Empty Python systems beside the station, each updating at every plant
+# step: 11 at the CB3's 125 Hz make about as many Python callbacks as the
+# full cell makes per simulated second (about 1350: the profile's calls/s
+# column), without any of their work and without adding event instants.
+CALLBACK_FLOOR_SYSTEMS = 11
+
+
+class _EmptyUpdate(LeafSystem):
+    """A Python system whose periodic update does nothing: what Drake's call
+    into a Python callback costs, without the callback's work."""
+
+    def __init__(self, period):
+        super().__init__()
+        self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=period, offset_sec=0.0, update=self._Update)
+
+    def _Update(self, context, discrete_state):
+        pass
 
 
 def machine():
@@ -197,22 +222,32 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
                                                 ends[:, 0], ends[:, 1]),
                          repeats)))))
 
-    def station_rtf(time_step):
+    def station_case(time_step, empty_systems=0):
         config = dataclasses.replace(scenario.robot, time_step=time_step)
-        station = make_ur3_station(config, directives, q_home)
+        builder = DiagramBuilder()
+        station = builder.AddSystem(make_ur3_station(config, directives,
+                                                     q_home))
+        for _ in range(empty_systems):
+            builder.AddSystem(_EmptyUpdate(time_step))
+        diagram = builder.Build()
 
         def init_station(context):
             set_station_configuration(station, context, q_home)
-            station.GetInputPort("qdot_command").FixValue(context,
+            station_context = station.GetMyMutableContextFromRoot(context)
+            station.GetInputPort("qdot_command").FixValue(station_context,
                                                           np.zeros(6))
-            station.GetInputPort("gripper_command").FixValue(context,
-                                                             [0.085])
-        return _real_time_factor(station, init_station, plant_seconds)
+            station.GetInputPort("gripper_command").FixValue(
+                station_context, [0.085])
+        return diagram, init_station, plant_seconds
 
+    # The station at 2 ms and at the scenario's step, the full cell, and
+    # the floor under "full cell / station alone": the station with as
+    # many Python callbacks as the cell makes, each doing nothing.
     step = scenario.robot.time_step
-    e_series_rtf = station_rtf(0.002)
-    plant_rtf = e_series_rtf if step == 0.002 else station_rtf(step)
-    cell_rtf = _real_time_factor(cell.diagram, cell.initialize, cell_seconds)
+    e_series_rtf, plant_rtf, cell_rtf, floor_rtf = _real_time_factors([
+        station_case(0.002), station_case(step),
+        (cell.diagram, cell.initialize, cell_seconds),
+        station_case(step, CALLBACK_FLOOR_SYSTEMS)])
     rows.append(dict(name="UR3 station alone, 2 ms step", rtf=e_series_rtf))
     if step != 0.002:
         rows.append(dict(name=f"UR3 station alone, {step * 1e3:g} ms step",
@@ -222,6 +257,10 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
                      plant_rtf))
     rows.append(dict(name="full cell / station alone 2 ms",
                      ratio=cell_rtf / e_series_rtf))
+    rows.append(dict(name=f"station + {CALLBACK_FLOOR_SYSTEMS / step:.0f} "
+                          "empty Python updates/s", rtf=floor_rtf))
+    rows.append(dict(name="  the same / station alone",
+                     ratio=floor_rtf / plant_rtf))
     rows.append(dict(name="build the cell (parse, diagram)", **dict(zip(
         ("median_us", "p99_us"), _time_calls(
             lambda i: build_cell(scenario), build_repeats)))))
