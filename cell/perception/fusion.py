@@ -36,11 +36,13 @@ from cell.perception.kinect import KINECT_PERIOD
 from cell.perception.kinect_errors import MIRROR
 
 _log = logging.getLogger(__name__)
-# The tracking states as module constants: an enum member's attribute
-# lookup costs about a microsecond on Python 3.11, and these run per frame.
-_NOT_TRACKED = TrackingState.NotTracked
-_INFERRED = TrackingState.Inferred
-_TRACKED = TrackingState.Tracked
+# The tracking states as plain ints: an enum member's attribute lookup
+# costs about a microsecond on Python 3.11, and comparing an int8 array
+# with an IntEnum member 3-4 us (numpy converts the member each time);
+# these run per frame.
+_NOT_TRACKED = int(TrackingState.NotTracked)
+_INFERRED = int(TrackingState.Inferred)
+_TRACKED = int(TrackingState.Tracked)
 # Fused joint velocities used for the time alignment are capped here [m/s]
 # (a hand's peak speed in reaching is about 2 m/s).
 _MAX_SPEED = 3.0
@@ -247,6 +249,7 @@ class SkeletonFusion(LeafSystem):
         body_ids = list(previous.body_ids or (None,) * n)
         swapped = previous.fused.swapped
         ages = tuple(float(time - f.sample_time) for f in frames)
+        learnt = _learnt_bones(previous.bone_sums, previous.bone_counts)
         for s, frame in enumerate(frames):
             if not frame.body_tracked or \
                     time - frame.sample_time > config.max_age:
@@ -276,8 +279,8 @@ class SkeletonFusion(LeafSystem):
             if frame.sample_time > last_samples[s]:
                 rejected += int(np.count_nonzero(~finite))
                 last_samples[s] = frame.sample_time
-                same = last_positions[s] is not None and np.array_equal(
-                    frame.positions, last_positions[s], equal_nan=True)
+                same = last_positions[s] is not None and _repeats(
+                    frame.positions, last_positions[s])
                 if same and not frozen[s]:
                     _log.warning("fusion: %s repeats its last body exactly "
                                  "with a new timestamp (t = %.3f s): frozen "
@@ -292,7 +295,7 @@ class SkeletonFusion(LeafSystem):
             if self._confused(previous.fused, p_W, tracking):
                 p_W, tracking = p_W[_MIRROR], tracking[_MIRROR]
                 swapped += 1
-            misplaced = self._gate_bones(previous, p_W, tracking)
+            misplaced = self._gate_bones(previous, learnt, p_W, tracking)
             tracking[misplaced] = _NOT_TRACKED
             bone_outliers += len(misplaced)
             positions.append(p_W)
@@ -365,12 +368,9 @@ class SkeletonFusion(LeafSystem):
         dt = stamp - previous.fused.stamp
         if not previous.fused.valid or not 0.0 < dt <= self._config.max_age:
             return np.zeros((_N, 3))
-        beta = self._config.velocity_smoothing
-        new = (1 - beta) * velocities + beta * (
-            x - previous.fused.positions) / dt
-        speed = np.linalg.norm(new, axis=1, keepdims=True)
-        new = new * np.minimum(1.0, _MAX_SPEED / np.maximum(speed, 1e-9))
-        return np.where(seen[:, None], new, 0.0)
+        return _smoothed_velocities(velocities, x, previous.fused.positions,
+                                    dt, self._config.velocity_smoothing,
+                                    seen)
 
     def _unseen_uncertainty(self, previous, stamp):
         """Where no sensor sees a joint: the uncertainty it had, grown at
@@ -383,20 +383,20 @@ class SkeletonFusion(LeafSystem):
             stamp - previous.stamp, 0.0)
         return np.maximum(grown, config.sigma_inferred)
 
-    def _gate_bones(self, previous, p_W, tracking):
+    def _gate_bones(self, previous, learnt, p_W, tracking):
         """The Tracked joints of one sensor's body (W) that the learnt bone
-        lengths say are misplaced: while some bone between two Tracked
-        joints is off its learnt length by more than bone_gate, the joint
-        with the most such bones is dropped (ties: the one farther from
-        the last fused estimate). Returns their indices."""
-        bones, lengths = _learnt_bones(previous.bone_sums,
-                                       previous.bone_counts)
+        lengths (`learnt`: _learnt_bones of the previous state) say are
+        misplaced: while some bone between two Tracked joints is off its
+        learnt length by more than bone_gate, the joint with the most such
+        bones is dropped (ties: the one farther from the last fused
+        estimate). Returns their indices (an int array)."""
+        bones, lengths = learnt
         if not len(bones):
-            return []
+            return np.zeros(0, dtype=np.int64)
         prior = previous.fused
-        return list(_misplaced(p_W, tracking, bones, lengths,
-                               self._config.bone_gate,
-                               prior.positions if prior.valid else None))
+        return _misplaced(p_W, tracking, bones, lengths,
+                          self._config.bone_gate,
+                          prior.positions if prior.valid else None)
 
     def _optimize(self, mean, total, bone_sums, bone_counts):
         """Gauss-Newton on the fusion cost from the weighted mean."""
@@ -409,6 +409,33 @@ class SkeletonFusion(LeafSystem):
         return _gauss_newton(mean, data, bones, lengths,
                              self._config.bone_weight,
                              self._config.iterations, self._config.tolerance)
+
+
+@numba.njit(cache=True)
+def _smoothed_velocities(velocities, x, previous, dt, beta, seen):
+    """SkeletonFusion._update_velocities's arithmetic, compiled: each
+    joint's velocity smoothed toward (x - previous) / dt with weight beta,
+    capped at _MAX_SPEED, zero where `seen` is False."""
+    new = np.zeros_like(velocities)
+    for j in range(velocities.shape[0]):
+        if not seen[j]:
+            continue
+        v = (1 - beta) * velocities[j] + beta * (x[j] - previous[j]) / dt
+        speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        new[j] = v * min(1.0, _MAX_SPEED / max(speed, 1e-9))
+    return new
+
+
+@numba.njit(cache=True)
+def _repeats(a, b):
+    """Whether two frames' joint positions are the same numbers, NaN where
+    NaN (np.array_equal with equal_nan, compiled)."""
+    for j in range(a.shape[0]):
+        for k in range(a.shape[1]):
+            if a[j, k] != b[j, k] and not (np.isnan(a[j, k]) and
+                                           np.isnan(b[j, k])):
+                return False
+    return True
 
 
 @numba.njit(cache=True)
