@@ -46,6 +46,12 @@ class TrackingState(enum.IntEnum):
     Tracked = 2
 
 
+# The tracking states as plain ints, for the per-frame code: an enum
+# member's attribute lookup costs about a microsecond on Python 3.11, and
+# comparing an int8 array with an IntEnum member 3-4 us (numpy converts
+# the member every time).
+NOT_TRACKED, INFERRED, TRACKED = (int(state) for state in TrackingState)
+
 J = JointType
 NUM_KINECT_JOINTS = len(JointType)
 # The Kinect v2 body's bones (parent, child), as the SDK samples draw them.

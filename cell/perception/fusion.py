@@ -23,6 +23,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from cell.core.skeleton import (
+    INFERRED,
+    NOT_TRACKED,
+    TRACKED,
     UPPER_BODY,
     UPPER_BODY_BONES,
     UPPER_BODY_INDICES,
@@ -30,19 +33,11 @@ from cell.core.skeleton import (
     FusedSkeleton,
     ImmutableValue,
     JointType,
-    TrackingState,
 )
 from cell.perception.kinect import KINECT_PERIOD
 from cell.perception.kinect_errors import MIRROR
 
 _log = logging.getLogger(__name__)
-# The tracking states as plain ints: an enum member's attribute lookup
-# costs about a microsecond on Python 3.11, and comparing an int8 array
-# with an IntEnum member 3-4 us (numpy converts the member each time);
-# these run per frame.
-_NOT_TRACKED = int(TrackingState.NotTracked)
-_INFERRED = int(TrackingState.Inferred)
-_TRACKED = int(TrackingState.Tracked)
 # Fused joint velocities used for the time alignment are capped here [m/s]
 # (a hand's peak speed in reaching is about 2 m/s).
 _MAX_SPEED = 3.0
@@ -289,18 +284,18 @@ class SkeletonFusion(LeafSystem):
                 last_positions[s] = frame.positions
             if frozen[s]:
                 continue
-            tracking[~finite] = _NOT_TRACKED
+            tracking[~finite] = NOT_TRACKED
             p_C[~finite] = 0.0
             p_W = p_C @ self._R[s].T + self._p[s]
             if self._confused(previous.fused, p_W, tracking):
                 p_W, tracking = p_W[_MIRROR], tracking[_MIRROR]
                 swapped += 1
             misplaced = self._gate_bones(previous, learnt, p_W, tracking)
-            tracking[misplaced] = _NOT_TRACKED
+            tracking[misplaced] = NOT_TRACKED
             bone_outliers += len(misplaced)
             positions.append(p_W)
-            is_tracked = tracking == _TRACKED
-            is_inferred = tracking == _INFERRED
+            is_tracked = tracking == TRACKED
+            is_inferred = tracking == INFERRED
             weights.append(np.where(
                 is_tracked, config.weight_tracked,
                 np.where(is_inferred, config.weight_inferred, 0.0)))
@@ -592,7 +587,7 @@ def _swapped(p_W, tracking, prior, swap_distance, swap_ratio):
     straight = crossed = 0.0
     count = 0
     for j in range(p_W.shape[0]):
-        if tracking[j] == _TRACKED and tracking[_MIRROR[j]] == _TRACKED:
+        if tracking[j] == TRACKED and tracking[_MIRROR[j]] == TRACKED:
             straight += np.linalg.norm(p_W[j] - prior[j])
             crossed += np.linalg.norm(p_W[_MIRROR[j]] - prior[j])
             count += 1
@@ -610,7 +605,7 @@ def _misplaced(p_W, tracking, bones, lengths, gate, prior):
     bad = np.zeros(bones.shape[0], dtype=np.bool_)
     for i in range(bones.shape[0]):
         a, b = bones[i, 0], bones[i, 1]
-        bad[i] = tracking[a] == _TRACKED and tracking[b] == _TRACKED and \
+        bad[i] = tracking[a] == TRACKED and tracking[b] == TRACKED and \
             abs(np.linalg.norm(p_W[a] - p_W[b]) - lengths[i]) > gate
     jump = np.zeros(n)
     if prior is not None:

@@ -16,21 +16,18 @@ from cell.core.faults import SensorFaults
 from cell.core.geometry import point_capsule_distances, sight_blocked
 from cell.core.skeleton import (
     BODY_CAPSULES,
+    INFERRED,
+    NOT_TRACKED,
     NUM_KINECT_JOINTS,
+    TRACKED,
     BodyFrame,
     Capsules,
     Skeleton,
-    TrackingState,
 )
 from cell.perception.kinect_errors import TrackerErrors, TrackerMemory
 
 KINECT_PERIOD = 1.0 / 30.0
 SYNC_MODES = ("free_running", "triggered")
-# The tracking states as module constants: an enum member's attribute
-# lookup costs about a microsecond on Python 3.11, and these run per frame.
-_NOT_TRACKED = TrackingState.NotTracked
-_INFERRED = TrackingState.Inferred
-_TRACKED = TrackingState.Tracked
 
 
 @dataclasses.dataclass
@@ -333,9 +330,9 @@ class KinectSensor(LeafSystem):
         own = _OWN_CAPSULES | (point_capsule_distances(p_W, body) < 0.02)
         hidden = sight_blocked(self._eye, p_W, robot) | sight_blocked(
             self._eye, p_W, body, skip=own)
-        return np.where(visible, np.where(hidden, _INFERRED,
-                                          _TRACKED),
-                        _NOT_TRACKED).astype(np.int8)
+        return np.where(visible, np.where(hidden, INFERRED,
+                                          TRACKED),
+                        NOT_TRACKED).astype(np.int8)
 
     def observe_marker(self, p_W, robot, rng, sigma, samples):
         """A calibration marker at p_W (3,) located in the depth image,
@@ -370,13 +367,13 @@ class KinectSensor(LeafSystem):
             p_C = faults.distort(p_W, self.X_WC, time)
         if any(a <= time < b for a, b in config.blackouts) or \
                 faults.blind(time):
-            tracking[:] = _NOT_TRACKED
+            tracking[:] = NOT_TRACKED
         positions, tracking, body_tracked, memory = self._errors.apply(
             p_C, p_W, tracking, self._eye, self._R_CW, rng, time, memory)
         if faults:
             positions = faults.corrupt(positions, time)
         if not body_tracked:
-            tracking = np.full_like(tracking, _NOT_TRACKED)
+            tracking = np.full_like(tracking, NOT_TRACKED)
         stamp = time + faults.sample_time_offset(time) + \
             config.stamp_jitter * rng.standard_normal()
         return BodyFrame(config.name, positions, tracking, stamp, trigger,

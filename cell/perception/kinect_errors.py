@@ -16,18 +16,15 @@ import numpy as np
 
 from cell.core.skeleton import (
     BONES,
+    INFERRED,
+    NOT_TRACKED,
     NUM_KINECT_JOINTS,
+    TRACKED,
     ImmutableValue,
     JointType,
-    TrackingState,
 )
 
 J = JointType
-# The tracking states as module constants: an enum member's attribute
-# lookup costs about a microsecond on Python 3.11, and these run per frame.
-_NOT_TRACKED = TrackingState.NotTracked
-_INFERRED = TrackingState.Inferred
-_TRACKED = TrackingState.Tracked
 # Joint groups: the SDK is steadiest on the torso and noisiest on the
 # extremities (Wang et al. 2015; Otte et al. 2016).
 HANDS = (J.WristLeft, J.HandLeft, J.HandTipLeft, J.ThumbLeft, J.WristRight,
@@ -122,13 +119,13 @@ def _frame_errors(p_C, p_W, tracking, eye, R_CW, bias_B, view_gain, sigma,
     guess = np.zeros(n, dtype=np.int8)
     positions = measured.copy()
     for j in range(n):
-        if tracking[j] != _INFERRED:
+        if tracking[j] != INFERRED:
             continue
         # A hidden torso joint is guessed near the truth (from the body's
         # shape); a limb's guess is drawn when its hiding starts.
         if _GUESSABLE[j]:
             guess[j] = np.searchsorted(guess_cdf, u_guess[j]) \
-                if last_tracking[j] != _INFERRED else last_guess[j]
+                if last_tracking[j] != INFERRED else last_guess[j]
         if guess[j] == _NEAR:
             positions[j] = near[j]
         elif guess[j] == _HOLD:
@@ -142,11 +139,11 @@ def _frame_errors(p_C, p_W, tracking, eye, R_CW, bias_B, view_gain, sigma,
             positions[j] = other - 2.0 * distance * left_C
     # Snapped onto the parent as reported (itself perhaps a guess).
     for joint in _TREE_ORDER:
-        if tracking[joint] == _INFERRED and guess[joint] == _SNAP:
+        if tracking[joint] == INFERRED and guess[joint] == _SNAP:
             positions[joint] = positions[PARENT[joint]]
     # Joints outside the view: the last reported position, held.
     for j in range(n):
-        if tracking[j] == _NOT_TRACKED:
+        if tracking[j] == NOT_TRACKED:
             positions[j] = held[j]
     return positions, guess, jitter, facing
 
@@ -243,7 +240,7 @@ class TrackerErrors:
             lost_until = time + config.reacquire_time
             body_id += 1
         upper_tracked = np.count_nonzero(
-            tracking[:21] == _TRACKED)
+            tracking[:21] == TRACKED)
         body_tracked = time >= lost_until and \
             upper_tracked >= config.min_tracked_joints
         memory = TrackerMemory(jitter, reported, memory_tracking, guess,
