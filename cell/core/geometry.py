@@ -129,14 +129,21 @@ def capsule_witness(capsules_a, capsules_b):
 
 
 @numba.njit(cache=True)
+def sight_hits(eye, target, starts, ends, radii, skip):
+    """Whether the segment from `eye` to `target` passes through one of the
+    capsules (starts, ends, radii) not marked in `skip` (m,) bool."""
+    for j in range(starts.shape[0]):
+        if not skip[j] and closest_pair(
+                eye, target, starts[j], ends[j])[0] < radii[j]:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
 def _blocked(eye, targets, starts, ends, radii, skip):
     hit = np.zeros(targets.shape[0], dtype=np.bool_)
     for i in range(targets.shape[0]):
-        for j in range(starts.shape[0]):
-            if not skip[i, j] and closest_pair(
-                    eye, targets[i], starts[j], ends[j])[0] < radii[j]:
-                hit[i] = True
-                break
+        hit[i] = sight_hits(eye, targets[i], starts, ends, radii, skip[i])
     return hit
 
 
@@ -152,19 +159,24 @@ def sight_blocked(eye, targets, capsules, skip=None):
 
 
 @numba.njit(cache=True)
+def point_segment_distance(point, start, end):
+    """Distance from a point to the segment [start, end] (3-vectors)."""
+    ax, ay, az = end[0] - start[0], end[1] - start[1], end[2] - start[2]
+    length = max(ax * ax + ay * ay + az * az, _EPS)
+    ox, oy, oz = point[0] - start[0], point[1] - start[1], \
+        point[2] - start[2]
+    t = _clip((ox * ax + oy * ay + oz * az) / length)
+    gx, gy, gz = ox - t * ax, oy - t * ay, oz - t * az
+    return math.sqrt(gx * gx + gy * gy + gz * gz)
+
+
+@numba.njit(cache=True)
 def _point_distances(points, starts, ends, radii):
     distances = np.empty((points.shape[0], starts.shape[0]))
     for j in range(starts.shape[0]):
-        ax, ay, az = ends[j, 0] - starts[j, 0], ends[j, 1] - starts[j, 1], \
-            ends[j, 2] - starts[j, 2]
-        length = max(ax * ax + ay * ay + az * az, _EPS)
         for i in range(points.shape[0]):
-            ox, oy, oz = points[i, 0] - starts[j, 0], \
-                points[i, 1] - starts[j, 1], points[i, 2] - starts[j, 2]
-            t = _clip((ox * ax + oy * ay + oz * az) / length)
-            gx, gy, gz = ox - t * ax, oy - t * ay, oz - t * az
-            distances[i, j] = math.sqrt(gx * gx + gy * gy + gz * gz) - \
-                radii[j]
+            distances[i, j] = point_segment_distance(
+                points[i], starts[j], ends[j]) - radii[j]
     return distances
 
 

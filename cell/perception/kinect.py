@@ -7,13 +7,19 @@ frame."""
 import dataclasses
 import math
 
+import numba
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from cell.core.faults import SensorFaults
-from cell.core.geometry import point_capsule_distances, sight_blocked
+from cell.core.geometry import (
+    point_capsule_distances,
+    point_segment_distance,
+    sight_blocked,
+    sight_hits,
+)
 from cell.core.skeleton import (
     BODY_CAPSULES,
     INFERRED,
@@ -170,6 +176,40 @@ def slave_handover_delay(config):
 _OWN_CAPSULES = np.zeros((NUM_KINECT_JOINTS, len(BODY_CAPSULES)), dtype=bool)
 for _k, (_name, _a, _b, _r) in enumerate(BODY_CAPSULES):
     _OWN_CAPSULES[int(_a), _k] = _OWN_CAPSULES[int(_b), _k] = True
+# A body capsule whose surface is this close to a joint [m] is on it (it
+# cannot hide it either).
+_ON_CAPSULE = 0.02
+
+
+@numba.njit(cache=True)
+def _tracking_states(p_C, p_W, eye, tan_h, tan_v, min_range, max_range,
+                     robot_starts, robot_ends, robot_radii, body_starts,
+                     body_ends, body_radii):
+    """KinectSensor.tracking_states, compiled: one pass per joint over the
+    view test and the lines of sight through the robot's capsules, then
+    through the body capsules the joint is not on."""
+    n = p_W.shape[0]
+    states = np.empty(n, dtype=np.int8)
+    skip_robot = np.zeros(robot_starts.shape[0], dtype=np.bool_)
+    skip_body = np.zeros(body_starts.shape[0], dtype=np.bool_)
+    for i in range(n):
+        depth = p_C[i, 2]
+        safe_depth = depth if depth > 1e-6 else 1.0
+        if not (min_range <= depth <= max_range and
+                abs(p_C[i, 0]) <= tan_h * safe_depth and
+                abs(p_C[i, 1]) <= tan_v * safe_depth):
+            states[i] = NOT_TRACKED
+            continue
+        for k in range(body_starts.shape[0]):
+            skip_body[k] = _OWN_CAPSULES[i, k] or point_segment_distance(
+                p_W[i], body_starts[k], body_ends[k]) - body_radii[k] < \
+                _ON_CAPSULE
+        hidden = sight_hits(eye, p_W[i], robot_starts, robot_ends,
+                            robot_radii, skip_robot) or \
+            sight_hits(eye, p_W[i], body_starts, body_ends, body_radii,
+                       skip_body)
+        states[i] = INFERRED if hidden else TRACKED
+    return states
 
 
 class KinectSensor(LeafSystem):
@@ -319,20 +359,11 @@ class KinectSensor(LeafSystem):
     def tracking_states(self, p_C, p_W, body, robot):
         """TrackingState of each joint: NotTracked outside the field of view
         or range, Inferred when the robot or the body hides it."""
-        depth = p_C[:, 2]
-        safe_depth = np.where(depth > 1e-6, depth, 1.0)
-        visible = ((depth >= self._config.min_range) &
-                   (depth <= self._config.max_range) &
-                   (np.abs(p_C[:, 0]) <= self._tan_h * safe_depth) &
-                   (np.abs(p_C[:, 1]) <= self._tan_v * safe_depth))
-        # The robot's capsules hide any joint; a body capsule only the
-        # joints that are not on it.
-        own = _OWN_CAPSULES | (point_capsule_distances(p_W, body) < 0.02)
-        hidden = sight_blocked(self._eye, p_W, robot) | sight_blocked(
-            self._eye, p_W, body, skip=own)
-        return np.where(visible, np.where(hidden, INFERRED,
-                                          TRACKED),
-                        NOT_TRACKED).astype(np.int8)
+        config = self._config
+        return _tracking_states(
+            p_C, p_W, self._eye, self._tan_h, self._tan_v, config.min_range,
+            config.max_range, robot.starts, robot.ends, robot.radii,
+            body.starts, body.ends, body.radii)
 
     def observe_marker(self, p_W, robot, rng, sigma, samples):
         """A calibration marker at p_W (3,) located in the depth image,
