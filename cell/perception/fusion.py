@@ -268,11 +268,10 @@ class SkeletonFusion(LeafSystem):
                           "t = %.3f s", frame.sensor, frame.body_id,
                           body_ids[s], time)
             body_ids[s] = frame.body_id
-            p_C = np.array(frame.positions[UPPER_BODY_INDICES])
-            tracking = np.array(frame.tracking[UPPER_BODY_INDICES])
-            finite = np.all(np.isfinite(p_C), axis=1)
+            p_W, tracking, nonfinite = _sensor_body(
+                frame.positions, frame.tracking, self._R[s], self._p[s])
             if frame.sample_time > last_samples[s]:
-                rejected += int(np.count_nonzero(~finite))
+                rejected += nonfinite
                 last_samples[s] = frame.sample_time
                 same = last_positions[s] is not None and _repeats(
                     frame.positions, last_positions[s])
@@ -284,9 +283,6 @@ class SkeletonFusion(LeafSystem):
                 last_positions[s] = frame.positions
             if frozen[s]:
                 continue
-            tracking[~finite] = NOT_TRACKED
-            p_C[~finite] = 0.0
-            p_W = p_C @ self._R[s].T + self._p[s]
             if self._confused(previous.fused, p_W, tracking):
                 p_W, tracking = p_W[_MIRROR], tracking[_MIRROR]
                 swapped += 1
@@ -294,14 +290,11 @@ class SkeletonFusion(LeafSystem):
             tracking[misplaced] = NOT_TRACKED
             bone_outliers += len(misplaced)
             positions.append(p_W)
-            is_tracked = tracking == TRACKED
-            is_inferred = tracking == INFERRED
-            weights.append(np.where(
-                is_tracked, config.weight_tracked,
-                np.where(is_inferred, config.weight_inferred, 0.0)))
-            sigmas.append(np.where(
-                is_tracked, self._sigma_tracked,
-                np.where(is_inferred, config.sigma_inferred, np.inf)))
+            weight, sigma = _view_weights(
+                tracking, self._sigma_tracked, config.weight_tracked,
+                config.weight_inferred, config.sigma_inferred)
+            weights.append(weight)
+            sigmas.append(sigma)
             stamps.append(frame.sample_time)
             used.append(s)
         memory = (tuple(last_samples), tuple(last_positions), tuple(frozen),
@@ -419,6 +412,44 @@ def _smoothed_velocities(velocities, x, previous, dt, beta, seen):
         speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
         new[j] = v * min(1.0, _MAX_SPEED / max(speed, 1e-9))
     return new
+
+
+@numba.njit(cache=True)
+def _sensor_body(positions, tracking, R, p):
+    """One sensor's upper body from its frame (25 joints, camera frame):
+    (p_W (15, 3) in W, tracking (15,), the number of non-finite joints),
+    each non-finite joint NotTracked, at the camera."""
+    p_W = np.empty((_N, 3))
+    states = np.empty(_N, dtype=np.int8)
+    nonfinite = 0
+    for i in range(_N):
+        j = UPPER_BODY_INDICES[i]
+        c = positions[j]
+        states[i] = tracking[j]
+        if not (np.isfinite(c[0]) and np.isfinite(c[1]) and
+                np.isfinite(c[2])):
+            c = np.zeros(3)
+            states[i] = NOT_TRACKED
+            nonfinite += 1
+        for k in range(3):
+            p_W[i, k] = R[k, 0] * c[0] + R[k, 1] * c[1] + R[k, 2] * c[2] + \
+                p[k]
+    return p_W, states, nonfinite
+
+
+@numba.njit(cache=True)
+def _view_weights(tracking, sigma_tracked, weight_tracked, weight_inferred,
+                  sigma_inferred):
+    """Each joint's weight and standard deviation in one sensor's view by
+    its tracking state (NotTracked: no weight, infinite sigma)."""
+    weight = np.zeros(_N)
+    sigma = np.full(_N, np.inf)
+    for j in range(_N):
+        if tracking[j] == TRACKED:
+            weight[j], sigma[j] = weight_tracked, sigma_tracked[j]
+        elif tracking[j] == INFERRED:
+            weight[j], sigma[j] = weight_inferred, sigma_inferred
+    return weight, sigma
 
 
 @numba.njit(cache=True)
