@@ -196,11 +196,12 @@ def nearest_joints(points, joints):
 @numba.njit(cache=True)
 def _potential_field(points, point_jacobians, tcp_jacobian, X_WT, joints,
                      clusters, counts, reference, K, v_max, rho, alpha,
-                     damping, threshold):
+                     damping, threshold, velocity_limits):
     """Equations (1)-(4) for one update, compiled: the nearest joint of
     every control point (the paper's knnsearch), each cluster's nearest
     point, its repulsive velocity, the TCP's resultant task velocity and
-    the joint velocity command (not yet saturated). Returns (nearest,
+    the joint velocity command, saturated at velocity_limits keeping its
+    direction. Returns (nearest,
     point distances, cluster points, cluster distances, repulsive,
     tcp_resultant, command)."""
     n = points.shape[0]
@@ -235,6 +236,11 @@ def _potential_field(points, point_jacobians, tcp_jacobian, X_WT, joints,
         for c in range(num_clusters - 1):
             for k in range(3):
                 command[j] += partial[c, j, k] * repulsive[c, k]
+    scale = 0.0
+    for j in range(command.shape[0]):
+        scale = max(scale, abs(command[j]) / velocity_limits[j])
+    if scale > 1.0:
+        command /= scale
     return nearest, point_distances, cluster_points, d, repulsive, \
         tcp_resultant, command
 
@@ -463,7 +469,9 @@ class PotentialFieldController(LeafSystem):
         SSM)."""
         config = self._config
         n = len(self._counts)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qdot))):
+        # (map over math.isfinite: a third of np.all(np.isfinite()) on six
+        # numbers, and it runs every update.)
+        if not (all(map(math.isfinite, q)) and all(map(math.isfinite, qdot))):
             return self._stop(time, n, StopReason.BAD_ROBOT_STATE)
         if not fused.valid:
             return self._stop(time, n, StopReason.SKELETON_INVALID)
@@ -481,11 +489,7 @@ class PotentialFieldController(LeafSystem):
                 self._kinematics.clusters, self._counts,
                 np.asarray(reference, dtype=float), self._K, config.v_max,
                 config.rho, config.alpha, config.damping,
-                config.singular_threshold)
-        # Saturate at the joint limits, keeping the direction.
-        scale = np.max(np.abs(command) / VELOCITY_LIMITS)
-        if scale > 1.0:
-            command /= scale
+                config.singular_threshold, VELOCITY_LIMITS)
         min_distance = float(np.min(point_distances))
         if stopped:
             stopped = min_distance <= config.rho_min + config.resume_hysteresis

@@ -364,7 +364,7 @@ class ArmKinematics:
 
     def _validated(self, q):
         q = np.asarray(q, dtype=float)
-        if q.shape != (NUM_JOINTS,) or not np.all(np.isfinite(q)):
+        if q.shape != (NUM_JOINTS,) or not all(map(math.isfinite, q)):
             raise ValueError(f"joint positions must be 6 finite numbers: {q}")
         return q
 

@@ -190,7 +190,7 @@ class SpeedjServo(LeafSystem):
         silent, stamp, seen, trips = self._watchdog(context, x)
         if silent:
             command = np.zeros(NUM_JOINTS)
-        if not np.all(np.isfinite(command)):
+        if not all(map(math.isfinite, command)):
             if x[12] == 0:
                 _log.warning("speedj: non-finite command %s at t = %.3f s; "
                              "commanding zero velocity", command,
