@@ -4,6 +4,7 @@ vertical paths to grasp and release, a timing law that waits for the robot
 when the avoidance holds it back, and the collaboration rules."""
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -89,8 +90,10 @@ class Segment:
     gate: bool = False
     event: str = ""
 
-    @property
+    @functools.cached_property
     def length(self):
+        """The segment's length [m] (asked for several times a control
+        period: computed once)."""
         return float(np.linalg.norm(self.end - self.start))
 
 
