@@ -6,6 +6,7 @@ import dataclasses
 import functools
 import math
 
+import numba
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
@@ -115,12 +116,6 @@ class OperatorConfig:
         default_factory=RandomIntrusions)
 
 
-def _unit(x, y, z):
-    """The unit vector along (x, y, z), as three floats."""
-    norm = math.sqrt(x * x + y * y + z * z)
-    return x / norm, y / norm, z / norm
-
-
 def minimum_jerk(start, end, s):
     """Flash & Hogan's minimum-jerk blend at normalized time s in [0, 1]."""
     s = min(max(s, 0.0), 1.0)
@@ -131,7 +126,114 @@ def minimum_jerk(start, end, s):
 _ARM_JOINTS = ("Shoulder", "Elbow", "Wrist", "Hand", "HandTip", "Thumb")
 _RIGHT_ARM = np.array([J[f"{name}Right"] for name in _ARM_JOINTS])
 _LEFT_ARM = np.array([J[f"{name}Left"] for name in _ARM_JOINTS])
+_SPINE_MID, _SPINE_SHOULDER = int(J.SpineMid), int(J.SpineShoulder)
+_NECK_JOINT, _HEAD_JOINT = int(J.Neck), int(J.Head)
 _LATERAL = np.array([0.0, 1.0, 0.0])       # the operator's right
+# The order of _Body's lengths in the array _upper_body takes.
+(_TRUNK, _NECK, _HEAD, _SHOULDER_HALF_WIDTH, _SHOULDER_DROP, _UPPER_ARM,
+ _FOREARM, _WRIST_TO_HAND, _HAND_TO_TIP) = range(9)
+
+
+@numba.njit(cache=True)
+def _lean_for(pelvis, right_hand, left_hand, lengths):
+    """The smallest forward lean (up to 45 deg) that brings both hands
+    within 92 % of arm reach (bisection)."""
+    reach = lengths[_UPPER_ARM] + lengths[_FOREARM] + lengths[_WRIST_TO_HAND]
+    limit2 = (0.92 * reach) ** 2
+    rise = lengths[_TRUNK] - lengths[_SHOULDER_DROP]
+    half_width = lengths[_SHOULDER_HALF_WIDTH]
+    # Each hand relative to the pelvis and, sideways, to its shoulder (the
+    # right one at +y).
+    hands = np.empty((2, 3))
+    hands[0] = right_hand - pelvis
+    hands[1] = left_hand - pelvis
+    hands[0, 1] -= half_width
+    hands[1, 1] += half_width
+    if _fits(hands, 0.0, rise, limit2):
+        return 0.0
+    low, high = 0.0, math.radians(45)
+    for _ in range(12):
+        middle = (low + high) / 2
+        if _fits(hands, middle, rise, limit2):
+            high = middle
+        else:
+            low = middle
+    return high
+
+
+@numba.njit(cache=True)
+def _fits(hands, lean, rise, limit2):
+    """Whether both hands are within reach (limit2: its square) at a lean."""
+    ux, uz = -math.sin(lean) * rise, math.cos(lean) * rise
+    for i in range(2):
+        x, y, z = hands[i]
+        if not (x - ux) ** 2 + y * y + (z - uz) ** 2 <= limit2:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _unit(x, y, z):
+    """The unit vector along (x, y, z), as three floats."""
+    norm = math.sqrt(x * x + y * y + z * z)
+    return x / norm, y / norm, z / norm
+
+
+@numba.njit(cache=True)
+def _arm(p, joints, shoulder, hand, outward, lengths):
+    """Fills one arm's joints (indices `joints`, in _ARM_JOINTS' order) of
+    p for a hand target: two-link IK, the elbow hanging down and slightly
+    outward, as people hold it."""
+    sx, sy, sz = shoulder
+    rx, ry, rz = _unit(hand[0] - sx, hand[1] - sy, hand[2] - sz)
+    hx, hy, hz = _unit(rx, ry, rz - 0.5)               # hand direction
+    w = lengths[_WRIST_TO_HAND]
+    ax, ay, az = hand[0] - w * hx - sx, hand[1] - w * hy - sy, \
+        hand[2] - w * hz - sz
+    distance = math.sqrt(ax * ax + ay * ay + az * az)
+    ax, ay, az = ax / distance, ay / distance, az / distance
+    l1, l2 = lengths[_UPPER_ARM], lengths[_FOREARM]
+    distance = min(distance, 0.999 * (l1 + l2))
+    along = (l1**2 + distance**2 - l2**2) / (2 * distance)
+    radius = math.sqrt(max(l1**2 - along**2, 0.0))
+    # The pole: down and outward, orthogonal to the shoulder-wrist axis.
+    px, py, pz = 0.0, 0.35 * outward, -1.0
+    dot = py * ay + pz * az
+    px, py, pz = _unit(px - dot * ax, py - dot * ay, pz - dot * az)
+    wrist = np.array([sx + distance * ax, sy + distance * ay,
+                      sz + distance * az])
+    hand_dir = np.array([hx, hy, hz])
+    p[joints[0]] = shoulder
+    p[joints[1]] = (sx + along * ax + radius * px,
+                    sy + along * ay + radius * py,
+                    sz + along * az + radius * pz)
+    p[joints[2]] = wrist
+    p[joints[3]] = wrist + w * hand_dir
+    p[joints[4]] = p[joints[3]] + lengths[_HAND_TO_TIP] * hand_dir
+    p[joints[5]] = wrist + 0.6 * w * hand_dir - 0.03 * outward * _LATERAL
+
+
+@numba.njit(cache=True)
+def _upper_body(p, pelvis, right_hand, left_hand, lengths):
+    """Fills the torso, head and arms of p (25, 3) for the hand targets:
+    the torso leans forward (_lean_for) until both hands are in reach;
+    the spine top and the shoulders follow the lean."""
+    lean = _lean_for(pelvis, right_hand, left_hand, lengths)
+    up = np.array([-math.sin(lean), 0.0, math.cos(lean)])
+    spine_top = pelvis + lengths[_TRUNK] * up
+    drop = lengths[_SHOULDER_DROP] * up
+    half_width = lengths[_SHOULDER_HALF_WIDTH] * _LATERAL
+    p[_SPINE_MID] = pelvis + 0.5 * lengths[_TRUNK] * up
+    p[_SPINE_SHOULDER] = spine_top
+    p[_NECK_JOINT] = spine_top + lengths[_NECK] * up
+    # The head sits a little ahead of the neck, leaning with the torso.
+    chest_forward = np.array([-math.cos(lean), 0.0, -math.sin(lean)])
+    p[_HEAD_JOINT] = p[_NECK_JOINT] + lengths[_HEAD] * up + \
+        0.01 * chest_forward
+    _arm(p, _RIGHT_ARM, spine_top + half_width - drop, right_hand, 1.0,
+         lengths)
+    _arm(p, _LEFT_ARM, spine_top - half_width - drop, left_hand, -1.0,
+         lengths)
 
 
 class _Body:
@@ -191,6 +293,11 @@ class OperatorModel(LeafSystem):
         self._pelvis = np.array([config.position[0], config.position[1],
                                  config.floor_z + self.body.pelvis_height])
         self._standing = self._standing_joints()
+        body = self.body
+        self._lengths = np.array([
+            body.trunk, body.neck, body.head, body.shoulder_half_width,
+            body.shoulder_drop, body.upper_arm, body.forearm,
+            body.wrist_to_hand, body.hand_to_tip])
         self._work = {"right": np.array(config.work_right, dtype=float),
                       "left": np.array(config.work_left, dtype=float)}
         # Hand targets: just above the cube, where the fingers close on it.
@@ -394,18 +501,6 @@ class OperatorModel(LeafSystem):
             math.sin(w / 3.1 + phase_shift), math.sin(w / 2.3 + phase_shift),
             0.5 * math.sin(w / 1.7 + phase_shift)])
 
-    def _shoulders(self, lean):
-        """Spine top and both shoulders for a forward lean (rad)."""
-        body = self.body
-        up = np.array([-math.sin(lean), 0.0, math.cos(lean)])
-        spine_top = self._pelvis + body.trunk * up
-        lateral = np.array([0.0, 1.0, 0.0])       # the operator's right
-        right = spine_top + body.shoulder_half_width * lateral \
-            - body.shoulder_drop * up
-        left = spine_top - body.shoulder_half_width * lateral \
-            - body.shoulder_drop * up
-        return up, spine_top, right, left
-
     def _standing_joints(self):
         """The 25 joints with the pelvis and the legs where they stand (they
         do not move during the task); skeleton_at fills in the rest."""
@@ -425,89 +520,15 @@ class OperatorModel(LeafSystem):
             p[J[f"Foot{side}"]] = ankle + body.foot * forward - 0.02 * z
         return p
 
-    def _lean_for(self, right_hand, left_hand):
-        """The smallest forward lean (up to 45 deg) that brings both hands
-        within 92 % of arm reach (bisection, in scalars: it runs for every
-        skeleton)."""
-        body = self.body
-        limit2 = (0.92 * body.reach) ** 2
-        rise = body.trunk - body.shoulder_drop
-        px, py, pz = self._pelvis
-        # Each hand relative to the pelvis and to its shoulder's side.
-        hands = [(hand[0] - px, hand[1] - py - side *
-                  body.shoulder_half_width, hand[2] - pz)
-                 for hand, side in ((right_hand, 1.0), (left_hand, -1.0))]
-
-        def fits(lean):
-            ux, uz = -math.sin(lean) * rise, math.cos(lean) * rise
-            return all((x - ux) ** 2 + y * y + (z - uz) ** 2 <= limit2
-                       for x, y, z in hands)
-
-        if fits(0.0):
-            return 0.0
-        low, high = 0.0, math.radians(45)
-        for _ in range(12):
-            middle = (low + high) / 2
-            if fits(middle):
-                high = middle
-            else:
-                low = middle
-        return high
-
-    def _arm(self, shoulder, hand, outward):
-        """Elbow, wrist and hand direction for a hand target (two-link IK;
-        the elbow hangs down and slightly outward, as people hold it). In
-        scalars: it runs twice for every skeleton."""
-        body = self.body
-        sx, sy, sz = shoulder
-        rx, ry, rz = _unit(hand[0] - sx, hand[1] - sy, hand[2] - sz)
-        hx, hy, hz = _unit(rx, ry, rz - 0.5)               # hand direction
-        w = body.wrist_to_hand
-        ax, ay, az = hand[0] - w * hx - sx, hand[1] - w * hy - sy, \
-            hand[2] - w * hz - sz
-        distance = math.sqrt(ax * ax + ay * ay + az * az)
-        ax, ay, az = ax / distance, ay / distance, az / distance
-        l1, l2 = body.upper_arm, body.forearm
-        distance = min(distance, 0.999 * (l1 + l2))
-        along = (l1**2 + distance**2 - l2**2) / (2 * distance)
-        radius = math.sqrt(max(l1**2 - along**2, 0.0))
-        # The pole: down and outward, orthogonal to the shoulder-wrist axis.
-        px, py, pz = 0.0, 0.35 * outward, -1.0
-        dot = py * ay + pz * az
-        px, py, pz = _unit(px - dot * ax, py - dot * ay, pz - dot * az)
-        wrist = np.array([sx + distance * ax, sy + distance * ay,
-                          sz + distance * az])
-        elbow = np.array([sx + along * ax + radius * px,
-                          sy + along * ay + radius * py,
-                          sz + along * az + radius * pz])
-        hand_dir = np.array([hx, hy, hz])
-        return elbow, wrist, wrist + w * hand_dir, hand_dir
-
     def skeleton_at(self, phase_state, time, intrusion=np.zeros(9)):
         """The 25 joints (25, 3) in W for a phase state, a time and an
         intrusion state (the `intrusion` output's layout)."""
         right_hand, left_hand = self._intrude(
             intrusion, time,
             *self._hand_targets(*self._plan_args(phase_state, time)))
-        lean = self._lean_for(right_hand, left_hand)
-        up, spine_top, right_shoulder, left_shoulder = self._shoulders(lean)
-        body = self.body
         p = self._standing.copy()
-        p[J.SpineMid] = self._pelvis + 0.5 * body.trunk * up
-        p[J.SpineShoulder] = spine_top
-        p[J.Neck] = spine_top + body.neck * up
-        # The head sits a little ahead of the neck, leaning with the torso.
-        chest_forward = np.array([-math.cos(lean), 0.0, -math.sin(lean)])
-        p[J.Head] = p[J.Neck] + body.head * up + 0.01 * chest_forward
-        for joints, shoulder, hand, sign in (
-                (_RIGHT_ARM, right_shoulder, right_hand, 1.0),
-                (_LEFT_ARM, left_shoulder, left_hand, -1.0)):
-            elbow, wrist, hand, hand_dir = self._arm(shoulder, hand, sign)
-            p[joints] = (
-                shoulder, elbow, wrist, hand,
-                hand + body.hand_to_tip * hand_dir,
-                wrist + 0.6 * body.wrist_to_hand * hand_dir -
-                0.03 * sign * _LATERAL)
+        _upper_body(p, self._pelvis, np.asarray(right_hand, dtype=float),
+                    np.asarray(left_hand, dtype=float), self._lengths)
         if self._faults:
             p += walk_away(self._faults, time)
         return p
