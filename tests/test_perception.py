@@ -78,22 +78,22 @@ class TestKinectModel(unittest.TestCase):
 
     def test_field_of_view_and_range(self):
         sensor = self.sensor()
-        p_C = sensor._X_CW.multiply(self.joints.T).T
-        states = sensor.tracking_states(p_C, self.joints, self.body,
-                                        Capsules.none())
+        p_C, states = sensor.camera_view(self.joints, self.body,
+                                         Capsules.none())
+        # The compiled transform into the camera frame against Drake's.
+        np.testing.assert_allclose(
+            p_C, sensor._X_CW.multiply(self.joints.T).T, atol=1e-14)
         self.assertTrue(np.all(states[UPPER_BODY_INDICES] >=
                                TrackingState.Inferred))
         # Turn the sensor away: nothing is in its field of view.
         away = self.sensor(look_at=[-2.0, 3.0, 0.8])
-        p_C = away._X_CW.multiply(self.joints.T).T
-        states = away.tracking_states(p_C, self.joints, self.body,
-                                      Capsules.none())
+        states = away.camera_view(self.joints, self.body,
+                                  Capsules.none())[1]
         np.testing.assert_array_equal(states, TrackingState.NotTracked)
         # Beyond the 4.5 m range.
         far = self.sensor(max_range=1.0)
-        p_C = far._X_CW.multiply(self.joints.T).T
-        self.assertTrue(np.all(far.tracking_states(
-            p_C, self.joints, self.body, Capsules.none()) ==
+        self.assertTrue(np.all(far.camera_view(
+            self.joints, self.body, Capsules.none())[1] ==
             TrackingState.NotTracked))
 
     def test_robot_between_sensor_and_joint_makes_it_inferred(self):
@@ -103,10 +103,8 @@ class TestKinectModel(unittest.TestCase):
         middle = (eye + hand) / 2
         blocker = Capsules(middle[None] - [0, 0, 0.1], middle[None] +
                            [0, 0, 0.1], np.array([0.05]))
-        p_C = sensor._X_CW.multiply(self.joints.T).T
-        free = sensor.tracking_states(p_C, self.joints, self.body,
-                                      Capsules.none())
-        hidden = sensor.tracking_states(p_C, self.joints, self.body, blocker)
+        free = sensor.camera_view(self.joints, self.body, Capsules.none())[1]
+        hidden = sensor.camera_view(self.joints, self.body, blocker)[1]
         self.assertEqual(free[JointType.HandRight], TrackingState.Tracked)
         self.assertEqual(hidden[JointType.HandRight], TrackingState.Inferred)
 

@@ -182,13 +182,19 @@ _ON_CAPSULE = 0.02
 
 
 @numba.njit(cache=True)
-def _tracking_states(p_C, p_W, eye, tan_h, tan_v, min_range, max_range,
-                     robot_starts, robot_ends, robot_radii, body_starts,
-                     body_ends, body_radii):
-    """KinectSensor.tracking_states, compiled: one pass per joint over the
-    view test and the lines of sight through the robot's capsules, then
-    through the body capsules the joint is not on."""
+def _camera_view(p_W, R_CW, p_CW, eye, tan_h, tan_v, min_range, max_range,
+                 robot_starts, robot_ends, robot_radii, body_starts,
+                 body_ends, body_radii):
+    """The joints p_W (n, 3) in the camera frame and their tracking states,
+    compiled: one pass per joint over the view test and the lines of
+    sight through the robot's capsules, then through the body capsules
+    the joint is not on."""
     n = p_W.shape[0]
+    p_C = np.empty((n, 3))
+    for i in range(n):
+        for k in range(3):
+            p_C[i, k] = R_CW[k, 0] * p_W[i, 0] + R_CW[k, 1] * p_W[i, 1] + \
+                R_CW[k, 2] * p_W[i, 2] + p_CW[k]
     states = np.empty(n, dtype=np.int8)
     skip_robot = np.zeros(robot_starts.shape[0], dtype=np.bool_)
     skip_body = np.zeros(body_starts.shape[0], dtype=np.bool_)
@@ -209,7 +215,7 @@ def _tracking_states(p_C, p_W, eye, tan_h, tan_v, min_range, max_range,
             sight_hits(eye, p_W[i], body_starts, body_ends, body_radii,
                        skip_body)
         states[i] = INFERRED if hidden else TRACKED
-    return states
+    return p_C, states
 
 
 class KinectSensor(LeafSystem):
@@ -242,6 +248,7 @@ class KinectSensor(LeafSystem):
         self.X_WC = config.pose()
         self._X_CW = self.X_WC.inverse()
         self._R_CW = self._X_CW.rotation().matrix()
+        self._p_CW = self._X_CW.translation()
         self._eye = self.X_WC.translation()
         self._tan_h = math.tan(math.radians(config.horizontal_fov_deg) / 2)
         self._tan_v = math.tan(math.radians(config.vertical_fov_deg) / 2)
@@ -356,14 +363,16 @@ class KinectSensor(LeafSystem):
             samples[1:] + (frames[-1], delivered) if history
             else (frames[-1], delivered))
 
-    def tracking_states(self, p_C, p_W, body, robot):
-        """TrackingState of each joint: NotTracked outside the field of view
-        or range, Inferred when the robot or the body hides it."""
+    def camera_view(self, p_W, body, robot):
+        """(the joints p_W (25, 3) in the camera frame, the tracking state
+        of each: NotTracked outside the field of view or range, Inferred
+        when the robot or the body hides it)."""
         config = self._config
-        return _tracking_states(
-            p_C, p_W, self._eye, self._tan_h, self._tan_v, config.min_range,
-            config.max_range, robot.starts, robot.ends, robot.radii,
-            body.starts, body.ends, body.radii)
+        return _camera_view(
+            np.asarray(p_W, dtype=float), self._R_CW, self._p_CW, self._eye,
+            self._tan_h, self._tan_v, config.min_range, config.max_range,
+            robot.starts, robot.ends, robot.radii, body.starts, body.ends,
+            body.radii)
 
     def observe_marker(self, p_W, robot, rng, sigma, samples):
         """A calibration marker at p_W (3,) located in the depth image,
@@ -390,8 +399,7 @@ class KinectSensor(LeafSystem):
         config = self._config
         faults = self._faults
         memory = memory or TrackerMemory.initial()
-        p_C = self._X_CW.multiply(p_W.T).T
-        tracking = self.tracking_states(p_C, p_W, body, robot)
+        p_C, tracking = self.camera_view(p_W, body, robot)
         if faults:
             # A lying sensor reports its joints as tracked where it sees
             # them truly; it is the positions that are wrong.
