@@ -156,6 +156,7 @@ class FusionState(ImmutableValue):
     body_ids: tuple = ()
 
 
+@numba.njit(cache=True)
 def _learnt_bones(sums, counts):
     """The bones whose length has been learnt (index pairs) and their
     mean lengths [m]."""
@@ -299,7 +300,9 @@ class SkeletonFusion(LeafSystem):
             used.append(s)
         memory = (tuple(last_samples), tuple(last_positions), tuple(frozen),
                   tuple(ahead), tuple(body_ids))
-        if not positions or not np.any(np.sum(weights, axis=0) > 0):
+        # (The weights are never negative: some joint has a weight if any
+        # entry is nonzero.)
+        if not positions or not any(w.any() for w in weights):
             return FusionState(
                 FusedSkeleton.invalid(previous.fused.stamp, rejected,
                                       previous.fused.rejected_outliers +
