@@ -255,10 +255,6 @@ class _Body:
         self.shank = 0.22 * H
         self.foot = 0.1 * H
 
-    @property
-    def reach(self):
-        return self.upper_arm + self.forearm + self.wrist_to_hand
-
 
 class OperatorModel(LeafSystem):
     """The operator (LeafSystem, phase logic at 62.5 Hz).
