@@ -104,6 +104,34 @@ class TestStudyFile(unittest.TestCase):
         self.assertEqual(clopper_pearson_upper(5, 5), 1.0)
         self.assertGreater(clopper_pearson_upper(3, 100), 0.03)
 
+    def test_group_figures_count_trials_with_events(self):
+        # Five trials, one failed: contacts in two of the four that ran,
+        # S_p violations in none. With 0 of 4 the bound is 1 - 0.05^(1/4);
+        # with 2 of 4 the bound p solves P(X <= 2 | 4, p) = 0.05, the
+        # binomial sum written out.
+        nan = float("nan")
+        rows = {name: np.array(values, dtype=object) for name, values in {
+            "error": [None, None, "boom", None, None],
+            "mean_cycle_time": [110.0, 120.0, nan, nan, 130.0],
+            "contacts_while_moving": [0, 3, 0, 1, 0],
+            "ssm_violations": [0, 0, 7, 0, 0],
+            "protective_stops": [1, 0, 0, 2, 0],
+            "min_clearance": [0.1, -0.02, nan, 0.05, 0.2],
+        }.items()}
+        f = group_figures(rows)
+        self.assertEqual((f["trials"], f["failed"]), (4, 1))
+        self.assertEqual((f["contacts"], f["trials_with_contact"]), (4, 2))
+        self.assertEqual((f["violations"], f["trials_with_violation"]),
+                         (0, 0))
+        self.assertAlmostEqual(f["violation_rate_upper95"],
+                               1 - 0.05 ** 0.25, places=9)
+        p = f["contact_rate_upper95"]
+        at_most_two = sum(math.comb(4, k) * p**k * (1 - p)**(4 - k)
+                          for k in range(3))
+        self.assertAlmostEqual(at_most_two, 0.05, places=9)
+        self.assertEqual(f["stops"], 3)
+        self.assertAlmostEqual(f["cycle_mean"], 120.0)
+
 
 class TestStudyOnDask(unittest.TestCase):
     @classmethod

@@ -1,5 +1,6 @@
 """A study's report: a table per grid cell (cycle time, contacts while
-moving with a 95 % upper bound on their rate, S_p violations, stops) and
+moving and S_p violations, each with the share of trials that had one and
+a 95 % upper bound on that rate, stops) and
 figures beside the results (cycle-time distributions, clearance and
 separation histograms, the Pareto front of cycle time against safety
 margin across the grid)."""
@@ -30,15 +31,17 @@ def _groups(table, loaded):
 
 def group_figures(rows):
     """The figures of one group: trials, failed, cycle time mean and 5-95 %
-    range, contacts while moving (events, trials with one, the 95 % upper
-    bound on the per-trial rate), S_p violations, protective stops, and
-    the 5th percentile of the minimum clearance."""
+    range, contacts while moving and S_p violations (events, trials with
+    one, the 95 % upper bound on the per-trial rate), protective stops,
+    and the 5th percentile of the minimum clearance."""
     ok = np.array([e is None for e in rows["error"]], dtype=bool)
     n = int(ok.sum())
     cycle = np.array(rows["mean_cycle_time"][ok], dtype=float)
     cycle = cycle[np.isfinite(cycle)]
     contacts = np.array(rows["contacts_while_moving"][ok], dtype=int)
     with_contact = int(np.count_nonzero(contacts))
+    violations = np.array(rows["ssm_violations"][ok], dtype=int)
+    with_violation = int(np.count_nonzero(violations))
     clearance = np.array(rows["min_clearance"][ok], dtype=float)
     return {
         "trials": n, "failed": int((~ok).sum()),
@@ -48,8 +51,9 @@ def group_figures(rows):
         else np.nan,
         "contacts": int(contacts.sum()), "trials_with_contact": with_contact,
         "contact_rate_upper95": clopper_pearson_upper(with_contact, n),
-        "violations": int(np.array(rows["ssm_violations"][ok],
-                                   dtype=int).sum()),
+        "violations": int(violations.sum()),
+        "trials_with_violation": with_violation,
+        "violation_rate_upper95": clopper_pearson_upper(with_violation, n),
         "stops": int(np.array(rows["protective_stops"][ok], dtype=int)
                      .sum()),
         "clearance_p5": float(np.percentile(clearance, 5)) if n else np.nan,
@@ -57,18 +61,23 @@ def group_figures(rows):
 
 
 def format_report(table, loaded):
-    """The printed summary, one line per grid cell."""
-    lines = [f"{'cell':40s} {'trials':>6s} {'failed':>6s} "
-             f"{'cycle mean [5-95 %] s':>24s} {'contacts':>8s} "
-             f"{'rate<=(95%)':>11s} {'S_p viol.':>9s} {'stops':>6s} "
-             f"{'clear. p5':>9s}"]
+    """The printed summary, one line per grid cell. "contacts" and "S_p
+    viol." are events; "in" is the trials with at least one; "rate<=" is
+    the 95 % upper bound on the share of trials with one."""
+    lines = [f"{'cell':34s} {'trials':>6s} {'failed':>6s} "
+             f"{'cycle mean [5-95 %] s':>24s} {'contacts':>8s} {'in':>5s} "
+             f"{'rate<=':>6s} {'S_p viol.':>9s} {'in':>5s} {'rate<=':>6s} "
+             f"{'stops':>6s} {'clear. p5':>9s}"]
     for label, rows in _groups(table, loaded):
         f = group_figures(rows)
         lines.append(
-            f"{label[:40]:40s} {f['trials']:6d} {f['failed']:6d} "
+            f"{label[:34]:34s} {f['trials']:6d} {f['failed']:6d} "
             f"{f['cycle_mean']:8.1f} [{f['cycle_p5']:6.1f}-"
             f"{f['cycle_p95']:6.1f}]   {f['contacts']:8d} "
-            f"{f['contact_rate_upper95']:11.3f} {f['violations']:9d} "
+            f"{f['trials_with_contact']:5d} "
+            f"{f['contact_rate_upper95']:6.3f} {f['violations']:9d} "
+            f"{f['trials_with_violation']:5d} "
+            f"{f['violation_rate_upper95']:6.3f} "
             f"{f['stops']:6d} {f['clearance_p5']:9.3f}")
     return "\n".join(lines)
 
