@@ -542,6 +542,12 @@ def make_parser():
                         help="log Drake's and the cell's messages")
     commands = parser.add_subparsers(dest="command", required=True)
 
+    def optional_scenario(p):
+        p.add_argument("scenario", nargs="?",
+                       default=str(DIAGRAMS / "responsive.yaml"),
+                       help="scenario YAML (default: the paper's "
+                            "responsive cell, diagrams/responsive.yaml)")
+
     def foxglove_option(p):
         p.add_argument("--foxglove", nargs="?", type=count(0),
                        const=DEFAULT_FOXGLOVE_PORT, metavar="PORT",
@@ -596,9 +602,13 @@ def make_parser():
                     "violations and the contacts while moving beside the "
                     "paper's 112 s, 138 s and 18 %%.")
     p.add_argument("responsive", nargs="?",
-                   default=str(DIAGRAMS / "responsive.yaml"))
+                   default=str(DIAGRAMS / "responsive.yaml"),
+                   help="the responsive scenario (default: "
+                        "diagrams/responsive.yaml)")
     p.add_argument("sequential", nargs="?",
-                   default=str(DIAGRAMS / "sequential.yaml"))
+                   default=str(DIAGRAMS / "sequential.yaml"),
+                   help="the sequential scenario (default: "
+                        "diagrams/sequential.yaml)")
     scenario_options(p)
     p.add_argument("--json", metavar="FILE", help="also write JSON")
     p.set_defaults(run=command_compare)
@@ -609,8 +619,7 @@ def make_parser():
                     "held, then zero) for several joint directions and "
                     "speeds, and prints stopping time and TCP distance "
                     "beside the model the SSM layer uses for T_s and S_s.")
-    p.add_argument("scenario", nargs="?",
-                   default=str(DIAGRAMS / "responsive.yaml"))
+    optional_scenario(p)
     p.add_argument("--json", metavar="FILE", help="also write JSON")
     scenario_options(p, cycles=False)
     p.set_defaults(run=command_stopping)
@@ -627,8 +636,7 @@ def make_parser():
                     "time to standstill, contacts while moving, S_p "
                     "violations, recovery, and whether the outcome was "
                     "safe. Exit status 1 when a fault was not.")
-    p.add_argument("scenario", nargs="?",
-                   default=str(DIAGRAMS / "responsive.yaml"))
+    optional_scenario(p)
     p.add_argument("--fault", metavar="NAME",
                    help="only this fault kind, e.g. frozen_frames")
     p.add_argument("--time", type=positive, metavar="S",
@@ -653,7 +661,7 @@ def make_parser():
                     "finished ones. Prints a summary per grid cell and "
                     "writes figures beside the results. --trial K reruns "
                     "one trial in this process, with its log.")
-    p.add_argument("study")
+    p.add_argument("study", help="study YAML, e.g. studies/paper.yaml")
     p.add_argument("--trials", type=count(1), metavar="N",
                    help="run trials 0 .. N-1 (default: the study's)")
     where = p.add_mutually_exclusive_group()
@@ -682,7 +690,8 @@ def make_parser():
         "graph", help="export the system graph (dot, SVG)",
         description="Writes the scenario's Diagram as Graphviz dot (and SVG "
                     "if Graphviz's `dot` is installed).")
-    p.add_argument("scenario")
+    p.add_argument("scenario", help="scenario YAML, e.g. "
+                   "diagrams/responsive.yaml")
     p.add_argument("--out", metavar="DIR", help="output folder (default: "
                    "the scenario's folder)")
     p.set_defaults(run=command_graph)
@@ -697,7 +706,8 @@ def make_parser():
                     "the residuals and, since the simulator knows them, "
                     "the errors against the true poses; writes the "
                     "extrinsics file the fusion reads.")
-    p.add_argument("scenario")
+    p.add_argument("scenario", help="scenario YAML whose sensors to "
+                   "calibrate, e.g. diagrams/responsive.yaml")
     p.add_argument("--out", default="extrinsics.yaml", metavar="FILE",
                    help="where to write the extrinsics (default: "
                         "extrinsics.yaml)")
@@ -714,7 +724,8 @@ def make_parser():
                     "every log given, e.g. a responsive and a sequential "
                     "run) and distance/clearance over time, as PNG and "
                     "SVG.")
-    p.add_argument("logs", nargs="+", metavar="LOG.mcap")
+    p.add_argument("logs", nargs="+", metavar="LOG.mcap",
+                   help="logs of `simulate --log` or `replay --log`")
     p.add_argument("--out", default="plots", metavar="DIR",
                    help="output folder (default: plots)")
     p.add_argument("--operation", default="place_a_A",
@@ -728,7 +739,8 @@ def make_parser():
                     "operator is open-loop), and compares the robot's path "
                     "with the recorded one. A log from a real tracker in "
                     "the documented schema works too.")
-    p.add_argument("log_file", metavar="LOG.mcap")
+    p.add_argument("log_file", metavar="LOG.mcap",
+                   help="a log with body-tracker frames")
     p.add_argument("--scenario", help="scenario to replay in (default: the "
                                       "one stored in the log)")
     foxglove_option(p)
@@ -743,8 +755,7 @@ def make_parser():
         "bench", help="benchmark this machine against the budgets",
         description="Times the controller, fusion, Kinect and kinematics "
                     "steps and the real-time factors, in one table.")
-    p.add_argument("scenario", nargs="?",
-                   default=str(DIAGRAMS / "responsive.yaml"))
+    optional_scenario(p)
     p.add_argument("--repeats", type=count(1), default=1000,
                    help="calls per component row (default 1000)")
     p.add_argument("--memory-cycles", type=count(0), default=3,
@@ -847,9 +858,9 @@ def make_parser():
                     "of the scenario (NAME.key, NAME.key_secret) into DIR, "
                     "keeping any already there. Give each PC its own "
                     "secret file and the others' public .key files.")
-    p.add_argument("directory", metavar="DIR")
-    p.add_argument("scenario", nargs="?",
-                   default=str(DIAGRAMS / "responsive.yaml"))
+    p.add_argument("directory", metavar="DIR",
+                   help="folder for the key files (made if missing)")
+    optional_scenario(p)
     scenario_options(p, cycles=False)
     p.set_defaults(run=command_keys)
 
@@ -863,8 +874,7 @@ def make_parser():
                     "30003, as a CB3 with PolyScope 3.15. For testing "
                     "hrc-cell's RTDE path and any ur_rtde client without "
                     "a robot.")
-    p.add_argument("scenario", nargs="?",
-                   default=str(DIAGRAMS / "responsive.yaml"))
+    optional_scenario(p)
     p.add_argument("--host", default="127.0.0.1",
                    help="the address to serve on (default 127.0.0.1)")
     p.add_argument("--duration", type=positive, metavar="S",

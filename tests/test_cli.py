@@ -37,6 +37,19 @@ class TestCommandLine(unittest.TestCase):
             self.assertEqual(sub.returncode, 0, command)
             self.assertIn("usage: hrc-cell " + command, sub.stdout)
 
+    def test_every_argument_of_every_command_has_help(self):
+        import argparse
+
+        from cell.cli import make_parser
+        parser = make_parser()
+        commands = next(a for a in parser._actions
+                        if isinstance(a, argparse._SubParsersAction))
+        self.assertGreaterEqual(len(commands.choices), 10)
+        for name, sub in commands.choices.items():
+            for action in sub._actions:
+                with self.subTest(command=name, argument=action.dest):
+                    self.assertTrue(action.help, "no help text")
+
     def test_broken_scenario_is_one_clear_error(self):
         with tempfile.NamedTemporaryFile("w", suffix=".yaml",
                                          delete=False) as f:
