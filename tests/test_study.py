@@ -78,6 +78,20 @@ class TestStudyFile(unittest.TestCase):
                 self.assertIn(str(path), str(caught.exception))
                 self.assertIn(field, str(caught.exception))
 
+    def test_the_committed_studies_load(self):
+        # Each committed study, with its first trial's values applied to
+        # its scenario (load_study checks that).
+        studies = sorted((ROOT / "studies").glob("*.yaml"))
+        self.assertGreaterEqual(len(studies), 2)
+        for path in studies:
+            with self.subTest(study=path.name):
+                loaded = load_study(path)
+                self.assertGreaterEqual(loaded.study.trials, 80)
+                seed, values = trial_values(loaded, 0)
+                self.assertEqual(set(values), {
+                    *(r.field for r in loaded.study.randomize),
+                    *(g.field for g in loaded.study.grid)})
+
     def test_trials_are_pure_functions_of_the_study_and_their_number(self):
         loaded = load_study(SMALL)
         self.assertEqual(trial_values(loaded, 3), trial_values(loaded, 3))
