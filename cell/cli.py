@@ -360,7 +360,10 @@ def command_study(args):
     table = store.table()
     print(f"{ran} trials run now in {wall:.0f} s, {table.num_rows} in "
           f"{out}/trials")
-    print(format_report(table, loaded))
+    report = format_report(table, loaded)
+    print(report)
+    (out / "report.txt").write_text(report + "\n")
+    print(f"wrote {out / 'report.txt'}")
     for path in write_figures(table, loaded, out):
         print(f"wrote {path}")
     return 0

@@ -25,7 +25,11 @@ from cell.runs.study import (
     run_trial,
     trial_values,
 )
-from cell.runs.study_report import format_report, group_figures
+from cell.runs.study_report import (
+    format_report,
+    group_figures,
+    pareto_front,
+)
 from cell.runs.study_runner import (
     clopper_pearson_upper,
     read_results,
@@ -117,6 +121,15 @@ class TestStudyFile(unittest.TestCase):
                                    1 - 0.05 ** (1 / n), places=9)
         self.assertEqual(clopper_pearson_upper(5, 5), 1.0)
         self.assertGreater(clopper_pearson_upper(3, 100), 0.03)
+
+    def test_pareto_front(self):
+        # (cycle time, margin): b is slower than a and no safer, c is
+        # slower and safer, d ties a exactly, e is beaten by c.
+        points = [(110.0, 0.05, "a"), (115.0, 0.05, "b"),
+                  (120.0, 0.09, "c"), (110.0, 0.05, "d"),
+                  (125.0, 0.08, "e")]
+        self.assertEqual([p[2] for p in pareto_front(points)],
+                         ["a", "d", "c"])
 
     def test_group_figures_count_trials_with_events(self):
         # Five trials, one failed: contacts in two of the four that ran,
@@ -257,6 +270,26 @@ class TestStudyOnDask(unittest.TestCase):
         (self.out / "local" / "trials" / "trial-000009.partial").write_text(
             "x")
         self.assertEqual(read_results(self.out / "local").num_rows, 4)
+
+    def test_command_line_reports_a_finished_study(self):
+        # Nothing left to run: the command prints the report from the
+        # dataset and writes it and the figures beside the results.
+        out = self.out / "local"
+        result = subprocess.run(
+            [sys.executable, "-m", "cell.cli", "study", str(SMALL),
+             "--out", str(out)], cwd=ROOT, capture_output=True, text=True,
+            timeout=300)
+        self.assertEqual(result.returncode, 0, result.stderr)
+        self.assertIn("0 trials run now", result.stdout)
+        report = (out / "report.txt").read_text()
+        self.assertIn(report.strip(), result.stdout)
+        self.assertEqual(report, format_report(self.local_table,
+                                               self.loaded) + "\n")
+        for name in ("mean_cycle_time", "min_clearance", "min_separation",
+                     "pareto"):
+            self.assertEqual((out / f"{name}.png").read_bytes()[:8],
+                             b"\x89PNG\r\n\x1a\n", name)
+            self.assertIn("<svg", (out / f"{name}.svg").read_text())
 
     def test_one_trial_alone_equals_its_row(self):
         log = self.out / "trial2.mcap"

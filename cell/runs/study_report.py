@@ -82,6 +82,16 @@ def format_report(table, loaded):
     return "\n".join(lines)
 
 
+def pareto_front(points):
+    """The points (cycle time, safety margin, label) that no other point
+    beats in both: none is as fast and at least as safe, with one of the
+    two strictly better. Sorted by cycle time."""
+    def beaten(p):
+        return any(q[0] <= p[0] and q[1] >= p[1] and q[:2] != p[:2]
+                   for q in points)
+    return sorted(p for p in points if not beaten(p))
+
+
 def write_figures(table, loaded, out):
     """Cycle-time distributions, clearance and separation histograms and
     the Pareto front, as PNG and SVG in `out`; returns the paths."""
@@ -128,13 +138,11 @@ def write_figures(table, loaded, out):
         if len(cycle) and len(clearance):
             points.append((float(cycle.mean()),
                            float(np.percentile(clearance, 5)), label))
-    front = [p for p in points if not any(
-        q[0] <= p[0] and q[1] >= p[1] and q != p for q in points)]
+    front = pareto_front(points)
     for x, y, label in points:
         axes.plot(x, y, "o", color="tab:red" if (x, y, label) in front
                   else "tab:gray")
         axes.annotate(label, (x, y), fontsize=6)
-    front.sort()
     if front:
         axes.plot([p[0] for p in front], [p[1] for p in front], "--",
                   color="tab:red", label="Pareto front")
