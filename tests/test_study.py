@@ -91,7 +91,7 @@ class TestStudyFile(unittest.TestCase):
             with self.subTest(study=path.name):
                 loaded = load_study(path)
                 self.assertGreaterEqual(loaded.study.trials, 80)
-                seed, values = trial_values(loaded, 0)
+                _, values = trial_values(loaded, 0)
                 self.assertEqual(set(values), {
                     *(r.field for r in loaded.study.randomize),
                     *(g.field for g in loaded.study.grid)})
