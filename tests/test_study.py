@@ -131,6 +131,34 @@ class TestStudyFile(unittest.TestCase):
         self.assertEqual([p[2] for p in pareto_front(points)],
                          ["a", "d", "c"])
 
+    def test_report_names_every_cell_in_full(self):
+        # Two axes with long names: each cell's line carries its whole
+        # label and its own counts.
+        import pyarrow as pa
+        loaded = load_study(SMALL)
+        loaded = dataclasses.replace(loaded, study=dataclasses.replace(
+            loaded.study, randomize=[], grid=[
+                GridAxis("avoidance.rho", ["0.5"]),
+                GridAxis("avoidance.v_max", ["0.3", "0.6"])]))
+        table = pa.table({
+            "avoidance.rho": ["0.5", "0.5", "0.5"],
+            "avoidance.v_max": ["0.3", "0.6", "0.6"],
+            "error": pa.array([None, None, None], pa.string()),
+            "mean_cycle_time": [150.0, 160.0, 170.0],
+            "contacts_while_moving": [0, 2, 0],
+            "ssm_violations": [4, 0, 0],
+            "protective_stops": [0, 0, 0],
+            "min_clearance": [0.1, -0.01, 0.05]})
+        lines = format_report(table, loaded).splitlines()
+        self.assertEqual(len(lines), 3)
+        self.assertTrue(lines[1].startswith(
+            "avoidance.rho=0.5, avoidance.v_max=0.3 "))
+        self.assertTrue(lines[2].startswith(
+            "avoidance.rho=0.5, avoidance.v_max=0.6 "))
+        # Trials, failed, timed, then the cycle mean of each cell.
+        self.assertEqual(lines[1].split()[2:6], ["1", "0", "1", "150.0"])
+        self.assertEqual(lines[2].split()[2:6], ["2", "0", "2", "165.0"])
+
     def test_group_figures_count_trials_with_events(self):
         # Five trials, one failed: contacts in two of the four that ran,
         # S_p violations in none. With 0 of 4 the bound is 1 - 0.05^(1/4);
@@ -146,7 +174,7 @@ class TestStudyFile(unittest.TestCase):
             "min_clearance": [0.1, -0.02, nan, 0.05, 0.2],
         }.items()}
         f = group_figures(rows)
-        self.assertEqual((f["trials"], f["failed"]), (4, 1))
+        self.assertEqual((f["trials"], f["failed"], f["timed"]), (4, 1, 3))
         self.assertEqual((f["contacts"], f["trials_with_contact"]), (4, 2))
         self.assertEqual((f["violations"], f["trials_with_violation"]),
                          (0, 0))

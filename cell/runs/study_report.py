@@ -30,10 +30,11 @@ def _groups(table, loaded):
 
 
 def group_figures(rows):
-    """The figures of one group: trials, failed, cycle time mean and 5-95 %
-    range, contacts while moving and S_p violations (events, trials with
-    one, the 95 % upper bound on the per-trial rate), protective stops,
-    and the 5th percentile of the minimum clearance."""
+    """The figures of one group: trials, failed, the trials with a cycle
+    time (they finished a cycle) and its mean and 5-95 % range, contacts
+    while moving and S_p violations (events, trials with one, the 95 %
+    upper bound on the per-trial rate), protective stops, and the 5th
+    percentile of the minimum clearance."""
     ok = np.array([e is None for e in rows["error"]], dtype=bool)
     n = int(ok.sum())
     cycle = np.array(rows["mean_cycle_time"][ok], dtype=float)
@@ -44,7 +45,7 @@ def group_figures(rows):
     with_violation = int(np.count_nonzero(violations))
     clearance = np.array(rows["min_clearance"][ok], dtype=float)
     return {
-        "trials": n, "failed": int((~ok).sum()),
+        "trials": n, "failed": int((~ok).sum()), "timed": len(cycle),
         "cycle_mean": float(cycle.mean()) if len(cycle) else np.nan,
         "cycle_p5": float(np.percentile(cycle, 5)) if len(cycle) else np.nan,
         "cycle_p95": float(np.percentile(cycle, 95)) if len(cycle)
@@ -61,17 +62,23 @@ def group_figures(rows):
 
 
 def format_report(table, loaded):
-    """The printed summary, one line per grid cell. "contacts" and "S_p
-    viol." are events; "in" is the trials with at least one; "rate<=" is
-    the 95 % upper bound on the share of trials with one."""
-    lines = [f"{'cell':34s} {'trials':>6s} {'failed':>6s} "
-             f"{'cycle mean [5-95 %] s':>24s} {'contacts':>8s} {'in':>5s} "
-             f"{'rate<=':>6s} {'S_p viol.':>9s} {'in':>5s} {'rate<=':>6s} "
+    """The printed summary, one line per grid cell. "timed" is the trials
+    that finished a cycle, whose cycle times the next columns sum up;
+    "contacts" and "S_p viol." are events; "in" is the trials with at
+    least one; "rate<=" is the 95 % upper bound on the share of trials
+    with one."""
+    groups = _groups(table, loaded)
+    width = max(len("cell"), *(len(label) for label, _ in groups))
+    lines = [f"{'cell':{width}s} {'trials':>6s} {'failed':>6s} "
+             f"{'timed':>6s} {'cycle mean [5-95 %] s':>24s} "
+             f"{'contacts':>8s} {'in':>5s} {'rate<=':>6s} "
+             f"{'S_p viol.':>9s} {'in':>5s} {'rate<=':>6s} "
              f"{'stops':>6s} {'clear. p5':>9s}"]
-    for label, rows in _groups(table, loaded):
+    for label, rows in groups:
         f = group_figures(rows)
         lines.append(
-            f"{label[:34]:34s} {f['trials']:6d} {f['failed']:6d} "
+            f"{label:{width}s} {f['trials']:6d} {f['failed']:6d} "
+            f"{f['timed']:6d} "
             f"{f['cycle_mean']:8.1f} [{f['cycle_p5']:6.1f}-"
             f"{f['cycle_p95']:6.1f}]   {f['contacts']:8d} "
             f"{f['trials_with_contact']:5d} "
