@@ -29,6 +29,13 @@ def _groups(table, loaded):
     return groups
 
 
+def _finite_values(rows, name):
+    """The finite values of one column over the trials that ran."""
+    ok = np.array([e is None for e in rows["error"]], dtype=bool)
+    values = np.array(rows[name][ok], dtype=float)
+    return values[np.isfinite(values)]
+
+
 def group_figures(rows):
     """The figures of one group: trials, failed, the trials with a cycle
     time (they finished a cycle) and its mean and 5-95 % range, contacts
@@ -37,8 +44,7 @@ def group_figures(rows):
     percentile of the minimum clearance."""
     ok = np.array([e is None for e in rows["error"]], dtype=bool)
     n = int(ok.sum())
-    cycle = np.array(rows["mean_cycle_time"][ok], dtype=float)
-    cycle = cycle[np.isfinite(cycle)]
+    cycle = _finite_values(rows, "mean_cycle_time")
     contacts = np.array(rows["contacts_while_moving"][ok], dtype=int)
     with_contact = int(np.count_nonzero(contacts))
     violations = np.array(rows["ssm_violations"][ok], dtype=int)
@@ -109,11 +115,6 @@ def write_figures(table, loaded, out):
     groups = _groups(table, loaded)
     written = []
 
-    def column(rows, name):
-        ok = np.array([e is None for e in rows["error"]], dtype=bool)
-        values = np.array(rows[name][ok], dtype=float)
-        return values[np.isfinite(values)]
-
     def save(figure, name):
         for suffix in (".png", ".svg"):
             path = out / f"{name}{suffix}"
@@ -127,7 +128,7 @@ def write_figures(table, loaded, out):
             ("min_separation", "minimum separation S per trial", "m")):
         figure, axes = plt.subplots(figsize=(7, 4))
         for label, rows in groups:
-            values = column(rows, name)
+            values = _finite_values(rows, name)
             if len(values):
                 axes.hist(values, bins=30, alpha=0.6, label=label)
         axes.set_xlabel(f"{name} [{unit}]")
@@ -140,8 +141,8 @@ def write_figures(table, loaded, out):
     figure, axes = plt.subplots(figsize=(6, 5))
     points = []
     for label, rows in groups:
-        cycle, clearance = column(rows, "mean_cycle_time"), \
-            column(rows, "min_clearance")
+        cycle = _finite_values(rows, "mean_cycle_time")
+        clearance = _finite_values(rows, "min_clearance")
         if len(cycle) and len(clearance):
             points.append((float(cycle.mean()),
                            float(np.percentile(clearance, 5)), label))
