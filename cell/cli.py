@@ -109,7 +109,7 @@ def format_summary(summary):
 
 
 def _load(path, args):
-    from cell.runs.scenario import load_scenario
+    from cell.assembly.scenario import load_scenario
     overrides = list(getattr(args, "set", None) or [])
     if getattr(args, "seed", None) is not None:
         overrides.append(f"seed={args.seed}")
@@ -119,7 +119,7 @@ def _load(path, args):
 
 
 def _run(scenario, quiet, **options):
-    from cell.runs.simulation import simulate
+    from cell.assembly.simulation import simulate
     progress = Progress(scenario.name, quiet)
     try:
         return simulate(scenario, progress=progress, **options)
@@ -128,9 +128,9 @@ def _run(scenario, quiet, **options):
 
 
 def _warm_up(scenario):
-    """warm_up (cell/runs/simulation.py) before a real-time program, with
+    """warm_up (cell/assembly/simulation.py) before a real-time program, with
     a line on stderr saying how long it took."""
-    from cell.runs.simulation import warm_up
+    from cell.assembly.simulation import warm_up
     print("loading the compiled kernels (one simulated second; the first "
           "run after an install or a code change compiles them: about 30 "
           "s)...",
@@ -283,8 +283,8 @@ def dumps_strict(data):
 
 
 def command_stopping(args):
+    from cell.assembly.diagram import build_cell
     from cell.robot.stopping import format_stopping_table, stopping_table
-    from cell.runs.diagram import build_cell
     scenario = _load(args.scenario, args)
     rows = stopping_table(scenario, build_cell(scenario).q_home)
     print(f"speedj stops of the simulated UR3 (acceleration "
@@ -297,7 +297,7 @@ def command_stopping(args):
 
 
 def command_faults(args):
-    from cell.runs.fault_campaign import (
+    from cell.experiments.fault_campaign import (
         CAMPAIGN,
         DEFAULT_TIME,
         campaign_at_work,
@@ -336,7 +336,7 @@ def command_faults(args):
 
 
 def command_study(args):
-    from cell.runs.study import load_study, run_trial
+    from cell.experiments.study import load_study, run_trial
     loaded = load_study(args.study)
     if args.trial is not None:
         if args.trial >= loaded.study.trials:
@@ -351,8 +351,8 @@ def command_study(args):
             print(f"wrote {args.log}")
         return 0 if row["error"] is None else 1
 
-    from cell.runs.study_report import format_report, write_figures
-    from cell.runs.study_runner import run_study
+    from cell.experiments.study_report import format_report, write_figures
+    from cell.experiments.study_runner import run_study
     out = Path(args.out or Path(args.study).with_suffix(""))
     store, ran, wall = run_study(
         loaded, out, args.trials, args.workers, args.scheduler, args.force,
@@ -370,8 +370,8 @@ def command_study(args):
 
 
 def command_graph(args):
+    from cell.assembly.diagram import build_cell
     from cell.logs.graph import write_graph
-    from cell.runs.diagram import build_cell
     scenario = _load(args.scenario, args)
     out = Path(args.out) if args.out else Path(args.scenario).parent
     name = Path(args.scenario).stem
@@ -383,7 +383,7 @@ def command_graph(args):
 def command_calibrate(args):
     from pydrake.common.yaml import yaml_dump_typed
 
-    from cell.runs.calibration import calibrate, to_extrinsics_file
+    from cell.experiments.calibration import calibrate, to_extrinsics_file
     scenario = _load(args.scenario, args)
     results, pairing = calibrate(scenario, args.duration)
     print(f"skeleton pairing (slave in the master's frame): "
@@ -406,6 +406,7 @@ def command_calibrate(args):
 
 
 def command_plot(args):
+    from cell.assembly.scenario import recorded_scenario
     from cell.logs.plots import (
         plot_distances,
         plot_repulsive_speed,
@@ -413,7 +414,6 @@ def command_plot(args):
         plot_workflow,
     )
     from cell.logs.replay import load_recording
-    from cell.runs.scenario import recorded_scenario
     logs, scenario = {}, None
     for path in args.logs:
         recording = load_recording(path)
@@ -434,8 +434,8 @@ def command_plot(args):
 
 
 def command_replay(args):
+    from cell.assembly.scenario import load_scenario, recorded_scenario
     from cell.logs.replay import compare_tcp, load_recording
-    from cell.runs.scenario import load_scenario, recorded_scenario
     recording = load_recording(args.log_file)
     scenario = (load_scenario(args.scenario) if args.scenario
                 else recorded_scenario(recording, args.log_file))
@@ -472,7 +472,7 @@ def command_replay(args):
 
 
 def command_bench(args):
-    from cell.runs.bench import (
+    from cell.experiments.bench import (
         format_table,
         machine,
         peak_memory_mb,
@@ -480,7 +480,7 @@ def command_bench(args):
         real_time_rows,
         run_benchmarks,
     )
-    from cell.runs.profiling import format_profile
+    from cell.experiments.profiling import format_profile
     scenario = _load(args.scenario, args)
     rows = run_benchmarks(scenario, repeats=args.repeats)
     if args.real_time:
@@ -958,7 +958,7 @@ def command_kinect_node(args):
     import signal
 
     from cell.perception.body_stream import FramePublisher
-    from cell.runs.kinect_node import (
+    from cell.realtime.kinect_node import (
         replayed_frames,
         sensor_index,
         simulated_frames,
@@ -1003,6 +1003,7 @@ def command_ur_emulator(args):
     import signal
     import threading
 
+    from cell.assembly.diagram import home_configuration
     from cell.robot.ur_emulator import (
         CONTROLLER_VERSION,
         DASHBOARD_PORT,
@@ -1010,7 +1011,6 @@ def command_ur_emulator(args):
         SCRIPT_PORT,
         UrEmulator,
     )
-    from cell.runs.diagram import home_configuration
     scenario = _load(args.scenario, args)
     _warm_up(scenario)
     emulator = UrEmulator(scenario.robot,

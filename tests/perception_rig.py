@@ -8,6 +8,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from cell.assembly.diagram import perception_schedule, sensor_latencies
+from cell.assembly.scenario import load_scenario
 from cell.core.skeleton import UPPER_BODY_INDICES, Capsules
 from cell.human.operator import OperatorModel
 from cell.perception.fusion import SkeletonFusion
@@ -20,8 +22,6 @@ from cell.robot.ur3_station import (
     make_ur3_station,
     set_station_configuration,
 )
-from cell.runs.diagram import perception_schedule, sensor_latencies
-from cell.runs.scenario import load_scenario
 from cell.task.sequencer import tool_down
 
 SCENARIO = "diagrams/responsive.yaml"

@@ -19,14 +19,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 import numpy as np
 
+from cell.assembly.diagram import build_cell
+from cell.assembly.scenario import load_scenario, sensor_extrinsics, validate
+from cell.assembly.simulation import simulate
 from cell.core.errors import CellInputError
 from cell.core.skeleton import BodyFrame
+from cell.experiments.study import load_study
 from cell.logs.recording import McapLog
 from cell.logs.replay import load_recording
-from cell.runs.diagram import build_cell
-from cell.runs.scenario import load_scenario, sensor_extrinsics, validate
-from cell.runs.simulation import simulate
-from cell.runs.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
 RESPONSIVE = ROOT / "diagrams" / "responsive.yaml"

@@ -15,6 +15,8 @@ import unittest
 
 import numpy as np
 
+from cell.assembly.scenario import load_scenario
+from cell.assembly.simulation import simulate
 from cell.core.errors import CellInputError
 from cell.core.skeleton import NUM_KINECT_JOINTS, BodyFrame
 from cell.logs.recording import read_log
@@ -25,9 +27,7 @@ from cell.perception.body_stream import (
     decode_frame,
     encode_frame,
 )
-from cell.runs.kinect_node import replayed_frames, simulated_frames, stream
-from cell.runs.scenario import load_scenario
-from cell.runs.simulation import simulate
+from cell.realtime.kinect_node import replayed_frames, simulated_frames, stream
 from cell.task.monitor import COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]

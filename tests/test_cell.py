@@ -8,11 +8,11 @@ import unittest
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from cell.assembly.diagram import build_cell
+from cell.assembly.scenario import load_scenario
+from cell.assembly.simulation import simulate
 from cell.human.operator import HUMAN_PHASES
 from cell.logs.graph import system_graph
-from cell.runs.diagram import build_cell
-from cell.runs.scenario import load_scenario
-from cell.runs.simulation import simulate
 from cell.task.monitor import COLUMNS
 from cell.task.sequencer import ROBOT_OPERATIONS
 

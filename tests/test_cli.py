@@ -95,7 +95,7 @@ class TestCommandLine(unittest.TestCase):
             self.assertEqual(result.returncode, 0, result.stderr)
             self.assertIn("master", result.stdout)
             # The fusion reads what calibrate wrote.
-            from cell.runs.scenario import load_scenario, sensor_extrinsics
+            from cell.assembly.scenario import load_scenario, sensor_extrinsics
             scenario = load_scenario(RESPONSIVE, [
                 f"fusion.extrinsics_file={extrinsics}"])
             poses = sensor_extrinsics(scenario)

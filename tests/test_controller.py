@@ -9,7 +9,6 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from cell.control.controller import (
-    CONTROL_PERIOD,
     AvoidanceConfig,
     PotentialFieldController,
     StopReason,
@@ -20,6 +19,7 @@ from cell.control.controller import (
     symmetric_eigen,
 )
 from cell.core.faults import Fault, wrist_tilt
+from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import FusedSkeleton
 from cell.robot.kinematics import (
     VELOCITY_LIMITS,

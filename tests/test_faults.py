@@ -15,8 +15,10 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
+from cell.assembly.scenario import load_scenario, validate
 from cell.core.errors import CellInputError
 from cell.core.faults import Fault, walk_away
+from cell.core.rates import KINECT_PERIOD
 from cell.core.skeleton import (
     UPPER_BODY,
     UPPER_BODY_INDICES,
@@ -28,8 +30,7 @@ from cell.core.skeleton import (
     body_capsules,
 )
 from cell.perception.fusion import FusionConfig, SkeletonFusion
-from cell.perception.kinect import KINECT_PERIOD, KinectConfig, KinectSensor
-from cell.runs.scenario import load_scenario, validate
+from cell.perception.kinect import KinectConfig, KinectSensor
 
 ROOT = Path(__file__).resolve().parents[1]
 # A standing operator 2 m in front of the sensor, arms down.

@@ -15,6 +15,9 @@ from mcap.reader import make_reader
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 
+from cell.assembly.diagram import perception_schedule
+from cell.assembly.scenario import load_scenario
+from cell.assembly.simulation import simulate
 from cell.human.operator import HUMAN_PHASES
 from cell.logs.plots import (
     distance_data,
@@ -27,9 +30,6 @@ from cell.logs.plots import (
 )
 from cell.logs.recording import SCHEMAS, TOPICS, read_log
 from cell.logs.replay import compare_tcp, load_recording
-from cell.runs.diagram import perception_schedule
-from cell.runs.scenario import load_scenario
-from cell.runs.simulation import simulate
 from cell.task.monitor import COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
+from cell.assembly.scenario import TaskConfig
 from cell.core.skeleton import UPPER_BODY_BONES, UPPER_BODY_INDICES, JointType
 from cell.human.operator import (
     HUMAN_PHASES,
@@ -19,7 +20,6 @@ from cell.human.operator import (
 )
 from cell.robot.models import DEFAULT_DIRECTIVES, station_layout
 from cell.robot.ur3_station import make_control_plant
-from cell.runs.scenario import TaskConfig
 from cell.task.sequencer import collaborative_zone
 
 LAYOUT = station_layout(make_control_plant(DEFAULT_DIRECTIVES))

@@ -11,6 +11,8 @@ import unittest
 
 import numpy as np
 
+from cell.assembly.scenario import load_scenario
+from cell.core.rates import KINECT_PERIOD
 from cell.core.skeleton import (
     UPPER_BODY,
     UPPER_BODY_INDICES,
@@ -20,12 +22,11 @@ from cell.core.skeleton import (
     TrackingState,
     body_capsules,
 )
+from cell.experiments.calibration import calibrate
 from cell.perception.calibration import estimate_pose
 from cell.perception.fusion import SkeletonFusion
-from cell.perception.kinect import KINECT_PERIOD, KinectConfig, KinectSensor
+from cell.perception.kinect import KinectConfig, KinectSensor
 from cell.perception.kinect_errors import MIRROR, TrackerMemory
-from cell.runs.calibration import calibrate
-from cell.runs.scenario import load_scenario
 from tests.perception_rig import (
     SCENARIO,
     PerceptionRig,

@@ -6,7 +6,7 @@ import unittest
 
 from pydrake.systems.framework import LeafSystem
 
-from cell.runs.profiling import SystemProfile, profiled_systems
+from cell.experiments.profiling import SystemProfile, profiled_systems
 
 
 class FakeClock:
@@ -64,8 +64,8 @@ class TestCellProfile(unittest.TestCase):
     def test_call_rates_are_the_declared_rates(self):
         from pathlib import Path
 
-        from cell.runs.bench import profile_cell
-        from cell.runs.scenario import load_scenario
+        from cell.assembly.scenario import load_scenario
+        from cell.experiments.bench import profile_cell
         root = Path(__file__).resolve().parents[1]
         scenario = load_scenario(root / "diagrams" / "responsive.yaml")
         rows = {row[0]: row for row in profile_cell(scenario, 2.0)}

@@ -17,6 +17,7 @@ from cell.control.safety import (
     largest_scale,
     permissible_contact_speed,
 )
+from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import (
     BODY_CAPSULES,
     UPPER_BODY,
@@ -28,7 +29,7 @@ from cell.robot.stopping import measure_stop, model_stop
 
 J = JointType
 U = {joint: i for i, joint in enumerate(UPPER_BODY)}
-PERIOD = 0.016
+PERIOD = CONTROL_PERIOD
 LATENCY = 0.07
 
 
@@ -245,11 +246,11 @@ class TestHumanMotion(unittest.TestCase):
 
 class TestStoppingModel(unittest.TestCase):
     def test_model_bounds_the_simulated_stop(self):
+        from cell.assembly.diagram import build_cell
+        from cell.assembly.scenario import Scenario
         from cell.robot.kinematics import ArmKinematics
         from cell.robot.models import DEFAULT_DIRECTIVES
         from cell.robot.ur3_station import make_control_plant, make_ur3_station
-        from cell.runs.diagram import build_cell
-        from cell.runs.scenario import Scenario
         scenario = Scenario()
         q0 = build_cell(scenario).q_home
         station = make_ur3_station(scenario.robot, DEFAULT_DIRECTIVES, q0)

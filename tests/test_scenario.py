@@ -5,8 +5,12 @@ from pathlib import Path
 import tempfile
 import unittest
 
+from cell.assembly.scenario import (
+    apply_override,
+    load_scenario,
+    sensor_extrinsics,
+)
 from cell.core.errors import CellInputError
-from cell.runs.scenario import apply_override, load_scenario, sensor_extrinsics
 
 ROOT = Path(__file__).resolve().parents[1]
 RESPONSIVE = ROOT / "diagrams" / "responsive.yaml"

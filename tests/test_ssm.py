@@ -14,9 +14,9 @@ import unittest
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from cell.runs.diagram import build_cell
-from cell.runs.scenario import load_scenario
-from cell.runs.simulation import simulate
+from cell.assembly.diagram import build_cell
+from cell.assembly.scenario import load_scenario
+from cell.assembly.simulation import simulate
 from cell.task.monitor import COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]

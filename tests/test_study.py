@@ -18,19 +18,19 @@ import unittest
 import numpy as np
 
 from cell.core.errors import CellInputError
-from cell.runs.study import (
+from cell.experiments.study import (
     METRICS,
     GridAxis,
     load_study,
     run_trial,
     trial_values,
 )
-from cell.runs.study_report import (
+from cell.experiments.study_report import (
     format_report,
     group_figures,
     pareto_front,
 )
-from cell.runs.study_runner import (
+from cell.experiments.study_runner import (
     clopper_pearson_upper,
     read_results,
     run_study,

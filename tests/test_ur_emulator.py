@@ -26,6 +26,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 import rtde_control
 import rtde_receive
 
+from cell.assembly.diagram import home_configuration
+from cell.assembly.scenario import load_scenario
 from cell.core.errors import CellInputError
 from cell.logs.recording import log_is_complete, read_log
 from cell.robot import rtde_protocol as rtde
@@ -35,8 +37,6 @@ from cell.robot.rtde_station import (
     make_rtde_station,
 )
 from cell.robot.ur_emulator import DASHBOARD_PORT, RTDE_PORT
-from cell.runs.diagram import home_configuration
-from cell.runs.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST = f"127.0.0.{10 + sys.version_info.minor}"

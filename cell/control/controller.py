@@ -15,6 +15,7 @@ from pydrake.systems.framework import LeafSystem
 
 from cell.control.safety import SafetyConfig, SeparationMonitor, SsmResult
 from cell.core.faults import wrist_tilt
+from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import FusedSkeleton, ImmutableValue
 from cell.perception.human_motion import HumanState
 from cell.robot.kinematics import (
@@ -27,7 +28,6 @@ from cell.robot.kinematics import (
 )
 from cell.robot.ur3_station import ramp_travel
 
-CONTROL_PERIOD = 0.016        # 62.5 Hz = two CB3 controller cycles of 8 ms
 NUM_CLUSTERS = 5
 # Task reference vector: desired TCP position (3), orientation as a
 # quaternion w, x, y, z (4), task velocity [v; omega] (6).

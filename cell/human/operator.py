@@ -13,6 +13,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from cell.core.faults import walk_away
+from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import (
     NUM_KINECT_JOINTS,
     Capsules,
@@ -270,7 +271,7 @@ class OperatorModel(LeafSystem):
     target (3), hand (+1 right, -1 left)].
     """
 
-    PERIOD = 0.016
+    PERIOD = CONTROL_PERIOD
 
     def __init__(self, config, layout, collaboration="responsive", seed=0,
                  faults=()):

@@ -20,6 +20,7 @@ from pydrake.systems.framework import LeafSystem
 from cell.control.controller import ControllerDiagnostics
 from cell.control.safety import BODY_REGIONS, TERMS
 from cell.core.errors import CellInputError
+from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import (
     BONES,
     NUM_KINECT_JOINTS,
@@ -367,7 +368,8 @@ class McapRecorder(LeafSystem):
             offset_sec=clock.phase + fusion_delay + margin,
             publish=self._RecordPerception)
         self.DeclarePeriodicPublishEvent(
-            period_sec=0.016, offset_sec=0.0, publish=self._RecordControl)
+            period_sec=CONTROL_PERIOD, offset_sec=0.0,
+            publish=self._RecordControl)
 
     def _RecordPerception(self, context):
         log = self._log

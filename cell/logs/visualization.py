@@ -21,6 +21,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from cell.control.controller import ControllerDiagnostics
+from cell.core.rates import KINECT_PERIOD
 from cell.core.skeleton import (
     BODY_CAPSULES,
     BONES,
@@ -29,7 +30,6 @@ from cell.core.skeleton import (
     FusedSkeleton,
     Skeleton,
 )
-from cell.perception.kinect import KINECT_PERIOD
 from cell.task.sequencer import Zone
 
 HUMAN = Rgba(0.9, 0.35, 0.2, 1.0)

@@ -22,6 +22,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from cell.core.rates import KINECT_PERIOD
 from cell.core.skeleton import (
     INFERRED,
     NOT_TRACKED,
@@ -34,7 +35,6 @@ from cell.core.skeleton import (
     ImmutableValue,
     JointType,
 )
-from cell.perception.kinect import KINECT_PERIOD
 from cell.perception.kinect_errors import MIRROR
 
 _log = logging.getLogger(__name__)

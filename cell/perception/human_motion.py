@@ -9,8 +9,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from cell.core.rates import KINECT_PERIOD
 from cell.core.skeleton import UPPER_BODY, FusedSkeleton, ImmutableValue
-from cell.perception.kinect import KINECT_PERIOD
 
 _N = len(UPPER_BODY)
 

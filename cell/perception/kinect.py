@@ -20,6 +20,7 @@ from cell.core.geometry import (
     sight_blocked,
     sight_hits,
 )
+from cell.core.rates import KINECT_PERIOD
 from cell.core.skeleton import (
     BODY_CAPSULES,
     INFERRED,
@@ -32,7 +33,6 @@ from cell.core.skeleton import (
 )
 from cell.perception.kinect_errors import TrackerErrors, TrackerMemory
 
-KINECT_PERIOD = 1.0 / 30.0
 SYNC_MODES = ("free_running", "triggered")
 
 

@@ -25,6 +25,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, PassThrough
 
 from cell.core.errors import CellInputError
+from cell.core.rates import CONTROL_PERIOD
 from cell.robot.kinematics import NUM_JOINTS, VELOCITY_LIMITS
 from cell.robot.models import add_cell_models
 from cell.robot.rtde_protocol import RUNTIME_PLAYING
@@ -35,7 +36,6 @@ from cell.robot.ur3_station import (
 )
 
 _log = logging.getLogger(__name__)
-CONTROL_PERIOD = 0.016
 # The robot's state is read this long before each control instant, and the
 # command sent this long after it (longer than the control step takes:
 # README, "The real cell") [s].

@@ -22,6 +22,7 @@ from pydrake.systems.framework import (
 )
 from pydrake.systems.primitives import Demultiplexer, SharedPointerSystem
 
+from cell.core.rates import CB3_SERVO_PERIOD, CONTROL_PERIOD
 from cell.core.skeleton import Capsules
 from cell.robot.kinematics import (
     JOINT_NAMES,
@@ -42,7 +43,7 @@ class RobotConfig:
     # Plant time step [s] = the UR controller's servo period: 8 ms for the
     # CB3 (125 Hz, the paper's UR3), 2 ms for an e-Series (500 Hz). Two CB3
     # steps make one 16 ms control period.
-    time_step: float = 0.008
+    time_step: float = CB3_SERVO_PERIOD
     # PD gains of the joint servos [N m/rad], [N m s/rad]: stiff enough
     # that the tracking error stays below a milliradian at the task speeds,
     # and stable in Drake's implicit (SAP) PD actuators at 8 ms and 2 ms.
@@ -265,7 +266,7 @@ class Gripper(LeafSystem):
     """The 2F-85's fingers: the opening [m] moves toward the commanded one
     at the finger speed (62.5 Hz, the task's rate)."""
 
-    PERIOD = 0.016
+    PERIOD = CONTROL_PERIOD
 
     def __init__(self, speed, open_width):
         super().__init__()

@@ -12,6 +12,7 @@ from pydrake.systems.framework import LeafSystem
 from cell.control.controller import ControllerDiagnostics, StopReason
 from cell.control.safety import BODY_REGIONS, permissible_contact_speed
 from cell.core.geometry import capsule_witness, segment_distances
+from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import Capsules
 from cell.human.operator import HUMAN_PHASES, TAKE_STATIONS
 from cell.task.sequencer import ROBOT_OPERATIONS
@@ -99,7 +100,7 @@ class CycleMonitor(LeafSystem):
     (6 each, the measured arm).
     """
 
-    def __init__(self, plan, period=0.016):
+    def __init__(self, plan, period=CONTROL_PERIOD):
         super().__init__()
         self._plan = plan
         self._human = self.DeclareVectorInputPort("human_phase", 4)

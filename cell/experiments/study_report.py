@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cell.runs.study_runner import clopper_pearson_upper
+from cell.experiments.study_runner import clopper_pearson_upper
 
 
 def _groups(table, loaded):

@@ -17,17 +17,16 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from scipy.spatial import cKDTree
 
-from cell.control.controller import (
-    CONTROL_PERIOD,
-    PotentialFieldController,
-    nearest_joints,
-)
+from cell.assembly.diagram import build_cell
+from cell.control.controller import PotentialFieldController, nearest_joints
 from cell.core.geometry import segment_grid
+from cell.core.rates import CONTROL_PERIOD, KINECT_PERIOD
 from cell.core.skeleton import body_capsules
+from cell.experiments.profiling import SystemProfile, profiled_systems
 from cell.human.operator import OperatorModel
 from cell.perception.fusion import SkeletonFusion
 from cell.perception.human_motion import FilterState, HumanState, kalman_step
-from cell.perception.kinect import KINECT_PERIOD, KinectSensor
+from cell.perception.kinect import KinectSensor
 from cell.robot.kinematics import ArmKinematics
 from cell.robot.models import station_layout
 from cell.robot.ur3_station import (
@@ -35,8 +34,6 @@ from cell.robot.ur3_station import (
     make_ur3_station,
     set_station_configuration,
 )
-from cell.runs.diagram import build_cell
-from cell.runs.profiling import SystemProfile, profiled_systems
 
 
 def _time_calls(function, repeats):
@@ -269,7 +266,7 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
 
 def profile_cell(scenario, seconds):
     """The full cell's wall time per system over `seconds` of simulated
-    time (cell/runs/profiling.py): rows (system, share, us per simulated
+    time (cell/experiments/profiling.py): rows (system, share, us per simulated
     second, calls per simulated second)."""
     profile = SystemProfile()
     with profiled_systems(profile):

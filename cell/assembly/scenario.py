@@ -17,13 +17,14 @@ from cell.control.controller import AvoidanceConfig
 from cell.control.safety import SafetyConfig, validate_safety
 from cell.core.errors import CellInputError
 from cell.core.faults import Fault, validate_faults
+from cell.core.rates import CONTROL_PERIOD, KINECT_PERIOD
 from cell.human.operator import (
     COLLABORATION_MODES,
     INTRUSION_KINDS,
     OperatorConfig,
 )
 from cell.perception.fusion import FusionConfig
-from cell.perception.kinect import KINECT_PERIOD, SYNC_MODES, KinectConfig
+from cell.perception.kinect import SYNC_MODES, KinectConfig
 from cell.perception.kinect_errors import GUESSES
 from cell.robot.kinematics import JOINT_NAMES
 from cell.robot.models import DEFAULT_DIRECTIVES
@@ -40,7 +41,7 @@ class MonitorConfig:
     """The cycle monitor (the `monitor:` block)."""
 
     # Sampling period of the monitor's records [s] (the control rate).
-    period: float = 0.016
+    period: float = CONTROL_PERIOD
 
 
 @dataclasses.dataclass

@@ -9,8 +9,10 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import SharedPointerSystem
 
-from cell.control.controller import CONTROL_PERIOD, PotentialFieldController
+from cell.assembly.scenario import sensor_extrinsics
+from cell.control.controller import PotentialFieldController
 from cell.core.errors import CellInputError
+from cell.core.rates import CONTROL_PERIOD, KINECT_PERIOD
 from cell.human.operator import OperatorModel
 from cell.logs.recording import McapRecorder
 from cell.logs.replay import RecordedKinect, RecordedOperator
@@ -18,7 +20,6 @@ from cell.logs.visualization import add_cell_visualization
 from cell.perception.fusion import SkeletonFusion
 from cell.perception.human_motion import HumanMotionEstimator
 from cell.perception.kinect import (
-    KINECT_PERIOD,
     FrameClock,
     KinectSensor,
     slave_handover_delay,
@@ -32,7 +33,6 @@ from cell.robot.ur3_station import (
     make_ur3_station,
     set_station_configuration,
 )
-from cell.runs.scenario import sensor_extrinsics
 from cell.task.monitor import CycleMonitor, HumanRobotClearance
 from cell.task.sequencer import TaskSequencer, tool_down
 

@@ -15,10 +15,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from cell.core.errors import CellInputError
+from cell.core.rates import KINECT_PERIOD
 from cell.core.skeleton import BodyFrame, Capsules
 from cell.human.operator import OperatorModel
 from cell.logs.replay import load_recording, nulls_to
-from cell.perception.kinect import KINECT_PERIOD, KinectSensor
+from cell.perception.kinect import KinectSensor
 from cell.robot.models import station_layout
 from cell.robot.ur3_station import make_control_plant
 

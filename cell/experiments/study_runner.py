@@ -17,7 +17,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from cell.core.errors import CellInputError
-from cell.runs.study import METRICS, run_trial
+from cell.experiments.study import METRICS, run_trial
 
 _TRIALS = "trials"
 _MANIFEST = "study.json"

@@ -7,9 +7,9 @@ import time
 
 from pydrake.systems.analysis import Simulator
 
+from cell.assembly.diagram import build_cell
+from cell.assembly.scenario import dump_scenario
 from cell.logs.recording import McapLog, TeeLog
-from cell.runs.diagram import build_cell
-from cell.runs.scenario import dump_scenario
 from cell.task.monitor import completed_cycles, summarize
 
 

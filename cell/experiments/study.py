@@ -15,8 +15,7 @@ import time
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
-from cell.core.errors import CellInputError
-from cell.runs.scenario import (
+from cell.assembly.scenario import (
     Scenario,
     apply_override,
     dump_scenario,
@@ -24,7 +23,8 @@ from cell.runs.scenario import (
     load_scenario,
     validate,
 )
-from cell.runs.simulation import simulate
+from cell.assembly.simulation import simulate
+from cell.core.errors import CellInputError
 
 DISTRIBUTIONS = ("normal", "uniform", "choice")
 # What every trial reports, beside its number, seed and drawn values.

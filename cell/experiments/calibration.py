@@ -17,6 +17,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
+from cell.assembly.scenario import ExtrinsicsFile, SensorExtrinsics
 from cell.core.skeleton import Capsules, body_capsules
 from cell.human.operator import OperatorModel
 from cell.perception.calibration import (
@@ -33,7 +34,6 @@ from cell.robot.ur3_station import (
     make_ur3_station,
     set_station_configuration,
 )
-from cell.runs.scenario import ExtrinsicsFile, SensorExtrinsics
 from cell.task.sequencer import tool_down
 
 # Marker poses the robot visits (TCP positions, tool down, W) [m]: a grid

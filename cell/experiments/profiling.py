@@ -75,7 +75,7 @@ def profiled_systems(profile):
     """Within the block, systems constructed from this package's classes
     time their callbacks into `profile` (the classes are restored on
     exit; systems built inside keep their timers)."""
-    import cell.runs.diagram  # noqa: F401  (imports every system class)
+    import cell.assembly.diagram  # noqa: F401  (imports every system class)
     saved = []
     for cls in _system_classes():
         for attribute, value in list(vars(cls).items()):

@@ -12,10 +12,11 @@ import typing
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from cell.control.controller import CONTROL_PERIOD, StopReason
+from cell.assembly.diagram import build_cell
+from cell.control.controller import StopReason
 from cell.core.faults import Fault
+from cell.core.rates import CONTROL_PERIOD
 from cell.robot.kinematics import JOINT_NAMES
-from cell.runs.diagram import build_cell
 from cell.task.monitor import COLUMNS, completed_cycles, safety_figures
 
 _C = {name: i for i, name in enumerate(COLUMNS)}
