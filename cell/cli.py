@@ -1003,7 +1003,7 @@ def command_ur_emulator(args):
     import signal
     import threading
 
-    from cell.assembly.diagram import home_configuration
+    from cell.assembly.checks import home_configuration
     from cell.robot.ur_emulator import (
         CONTROLLER_VERSION,
         DASHBOARD_PORT,

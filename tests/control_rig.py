@@ -19,8 +19,8 @@ from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
 from cell.robot.models import DEFAULT_DIRECTIVES
 from cell.robot.ur3_station import (
     RobotConfig,
+    Ur3Station,
     make_control_plant,
-    make_ur3_station,
     set_station_configuration,
 )
 from cell.task.sequencer import tool_down
@@ -83,7 +83,7 @@ def closed_loop(start, end, speed, hand, duration, config=None,
     q0 = solve_tcp_ik(ArmKinematics(control_plant),
                       RigidTransform(tool_down(), start))
     builder = DiagramBuilder()
-    station = builder.AddSystem(make_ur3_station(RobotConfig(),
+    station = builder.AddSystem(Ur3Station(RobotConfig(),
                                                  DEFAULT_DIRECTIVES, q0))
     controller = builder.AddSystem(PotentialFieldController(
         config or AvoidanceConfig(), control_plant, faults=faults))

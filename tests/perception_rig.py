@@ -4,22 +4,27 @@ from sample instant to sample instant so that each frame can be compared
 with the truth at the instant its sensor sampled it."""
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource
 
-from cell.assembly.diagram import perception_schedule, sensor_latencies
 from cell.assembly.scenario import load_scenario
 from cell.core.skeleton import UPPER_BODY_INDICES, Capsules
 from cell.human.operator import OperatorModel
 from cell.perception.fusion import SkeletonFusion
-from cell.perception.kinect import KinectSensor
+from cell.perception.wiring import (
+    add_kinect_pair,
+    perception_schedule,
+    sensor_latencies,
+)
 from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
 from cell.robot.models import DEFAULT_DIRECTIVES, station_layout
 from cell.robot.ur3_station import (
     RobotConfig,
+    Ur3Station,
     make_control_plant,
-    make_ur3_station,
     set_station_configuration,
 )
 from cell.task.sequencer import tool_down
@@ -32,7 +37,7 @@ def robot_capsules_at(tcp_position):
     control_plant = make_control_plant(DEFAULT_DIRECTIVES)
     q = solve_tcp_ik(ArmKinematics(control_plant),
                      RigidTransform(tool_down(), tcp_position))
-    station = make_ur3_station(RobotConfig(), DEFAULT_DIRECTIVES, q)
+    station = Ur3Station(RobotConfig(), DEFAULT_DIRECTIVES, q)
     context = station.CreateDefaultContext()
     set_station_configuration(station, context, q)
     return station.GetOutputPort("robot_geometry").Eval(context)
@@ -48,25 +53,22 @@ class PerceptionRig:
         builder = DiagramBuilder()
         self.operator = builder.AddSystem(OperatorModel(
             scenario.operator, layout, collaboration, scenario.seed))
-        self.clock, self.fusion_delay = perception_schedule(scenario)
-        self.kinects = [builder.AddSystem(KinectSensor(
-            config, i, scenario.seed, master=(i == 0),
-            master_clock=self.clock))
-            for i, config in enumerate(scenario.kinects)]
+        self.clock, self.fusion_delay = perception_schedule(
+            scenario.kinects, scenario.fusion, scenario.seed)
+        robot = builder.AddSystem(ConstantValueSource(AbstractValue.Make(
+            robot if robot is not None else Capsules.none())))
+        self.kinects = add_kinect_pair(
+            builder, scenario.kinects, seed=scenario.seed,
+            operator=self.operator, robot_geometry=robot.get_output_port(),
+            clock=self.clock)
         self.fusion = builder.AddSystem(SkeletonFusion(
             scenario.fusion, [k.X_WC for k in self.kinects],
             offset=self.clock.phase + self.fusion_delay,
             period=self.clock.period,
-            latencies=sensor_latencies(scenario)))
+            latencies=sensor_latencies(scenario.kinects)))
         for i, kinect in enumerate(self.kinects):
-            builder.Connect(self.operator.GetOutputPort("skeleton"),
-                            kinect.GetInputPort("skeleton"))
-            builder.Connect(self.operator.GetOutputPort("body"),
-                            kinect.GetInputPort("body"))
             builder.Connect(kinect.GetOutputPort("body_frame"),
                             self.fusion.get_input_port(i))
-        builder.Connect(self.kinects[0].GetOutputPort("trigger"),
-                        self.kinects[1].GetInputPort("trigger"))
         self.diagram = builder.Build()
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
@@ -74,10 +76,6 @@ class PerceptionRig:
                      for s in [self.operator, self.fusion, *self.kinects]}
         self.operator.GetInputPort("robot_in_zone").FixValue(
             self._sub[self.operator], [0.0])
-        robot = robot if robot is not None else Capsules.none()
-        for kinect in self.kinects:
-            kinect.GetInputPort("robot_geometry").FixValue(self._sub[kinect],
-                                                           robot)
         self._times, self._truth = [], []
 
     def run(self, duration, on_frame=None):

@@ -21,8 +21,8 @@ from cell.robot.kinematics import (
 from cell.robot.models import DEFAULT_DIRECTIVES
 from cell.robot.ur3_station import (
     RobotConfig,
+    Ur3Station,
     make_control_plant,
-    make_ur3_station,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,9 +108,9 @@ class TestJacobians(unittest.TestCase):
         # control point and each capsule's ends and Jacobians must be what
         # Drake computes for the same frames, and locate() (no Jacobians)
         # must agree with evaluate().
-        station = make_ur3_station(RobotConfig(), DEFAULT_DIRECTIVES,
+        station = Ur3Station(RobotConfig(), DEFAULT_DIRECTIVES,
                                    np.zeros(6))
-        capsules = station.GetSubsystemByName("robot_pose").capsules
+        capsules = station.capsules
         plant = make_control_plant(DEFAULT_DIRECTIVES)
         kinematics = ArmKinematics(plant, capsules=capsules)
         context, world = plant.CreateDefaultContext(), plant.world_frame()

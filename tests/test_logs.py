@@ -15,7 +15,6 @@ from mcap.reader import make_reader
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 
-from cell.assembly.diagram import perception_schedule
 from cell.assembly.scenario import load_scenario
 from cell.assembly.simulation import simulate
 from cell.human.operator import HUMAN_PHASES
@@ -30,6 +29,7 @@ from cell.logs.plots import (
 )
 from cell.logs.recording import SCHEMAS, TOPICS, read_log
 from cell.logs.replay import compare_tcp, load_recording
+from cell.perception.wiring import perception_schedule
 from cell.task.monitor import COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -86,7 +86,8 @@ class TestRunArtifacts(unittest.TestCase):
         # Each fused message's ages are its time minus the sample time of
         # the frame each sensor had handed over at that fusion tick (the
         # body channels, logged at the tick).
-        _, delay = perception_schedule(self.scenario)
+        _, delay = perception_schedule(
+            self.scenario.kinects, self.scenario.fusion, self.scenario.seed)
         checked = 0
         for i, role in enumerate(("master", "slave")):
             frames = self.messages[f"/kinect/{role}/body"]

@@ -250,10 +250,10 @@ class TestStoppingModel(unittest.TestCase):
         from cell.assembly.scenario import Scenario
         from cell.robot.kinematics import ArmKinematics
         from cell.robot.models import DEFAULT_DIRECTIVES
-        from cell.robot.ur3_station import make_control_plant, make_ur3_station
+        from cell.robot.ur3_station import Ur3Station, make_control_plant
         scenario = Scenario()
         q0 = build_cell(scenario).q_home
-        station = make_ur3_station(scenario.robot, DEFAULT_DIRECTIVES, q0)
+        station = Ur3Station(scenario.robot, DEFAULT_DIRECTIVES, q0)
         kinematics = ArmKinematics(make_control_plant(DEFAULT_DIRECTIVES))
         for qdot in ([0.3, 0, 0, 0, 0, 0], [0, -0.6, 0.5, 0.2, 0, 0]):
             speed, time, distance = measure_stop(

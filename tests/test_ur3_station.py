@@ -15,7 +15,7 @@ from cell.robot.models import DEFAULT_DIRECTIVES, add_cell_models
 from cell.robot.ur3_station import (
     RobotConfig,
     SpeedjServo,
-    make_ur3_station,
+    Ur3Station,
     set_station_configuration,
 )
 
@@ -26,7 +26,7 @@ def run_station(command, duration, q0=Q_START, config=None, sample=0.004):
     """Simulates the station with a fixed command; returns (t, q, qdot, v_d)
     sampled every `sample` seconds."""
     config = config or RobotConfig()
-    station = make_ur3_station(config, DEFAULT_DIRECTIVES, q0)
+    station = Ur3Station(config, DEFAULT_DIRECTIVES, q0)
     simulator = Simulator(station)
     context = simulator.get_mutable_context()
     set_station_configuration(station, context, q0)
@@ -111,13 +111,13 @@ class TestSpeedj(unittest.TestCase):
 
     def test_servo_period_is_the_plant_step(self):
         for step in (0.008, 0.002):
-            station = make_ur3_station(RobotConfig(time_step=step),
+            station = Ur3Station(RobotConfig(time_step=step),
                                        DEFAULT_DIRECTIVES, Q_START)
-            servo = station.GetSubsystemByName("speedj")
+            servo = station.servo
             attribute = servo.GetUniquePeriodicDiscreteUpdateAttribute()
             self.assertAlmostEqual(attribute.period_sec(), step)
             self.assertAlmostEqual(
-                station.GetSubsystemByName("plant").time_step(), step)
+                station.plant.time_step(), step)
 
 
 class TestJointLimits(unittest.TestCase):
@@ -131,7 +131,7 @@ class TestJointLimits(unittest.TestCase):
         config = RobotConfig()
         fault = Fault("joint_limit", "both", time=0.0, duration=10.0,
                       robot_joint="shoulder_pan_joint", angle=10.0)
-        station = make_ur3_station(config, DEFAULT_DIRECTIVES, Q_START,
+        station = Ur3Station(config, DEFAULT_DIRECTIVES, Q_START,
                                    [fault])
         simulator = Simulator(station)
         context = simulator.get_mutable_context()
@@ -164,7 +164,7 @@ class TestWatchdog(unittest.TestCase):
         # changing, after command_timeout (50 ms) the arm ramps to a stop
         # at the speedj acceleration (0.3 / 3 = 0.1 s), one trip counted.
         config = RobotConfig()
-        station = make_ur3_station(config, DEFAULT_DIRECTIVES, Q_START)
+        station = Ur3Station(config, DEFAULT_DIRECTIVES, Q_START)
         simulator = Simulator(station)
         context = simulator.get_mutable_context()
         set_station_configuration(station, context, Q_START)
@@ -199,7 +199,7 @@ class TestRobotPose(unittest.TestCase):
         # The station's robot_geometry comes from one kinematics pass of the
         # control plant; the scene graph places the same capsules from the
         # simulated plant: both must agree.
-        station = make_ur3_station(RobotConfig(), DEFAULT_DIRECTIVES,
+        station = Ur3Station(RobotConfig(), DEFAULT_DIRECTIVES,
                                    Q_START)
         context = station.CreateDefaultContext()
         set_station_configuration(station, context, Q_START)
@@ -219,7 +219,7 @@ class TestRobotPose(unittest.TestCase):
                                        atol=1e-12)
             np.testing.assert_allclose(end, X_WG.multiply(half), atol=1e-12)
             self.assertEqual(radius, shape.radius())
-        plant = station.GetSubsystemByName("plant")
+        plant = station.plant
         X_WT = station.GetOutputPort("tcp_pose").Eval(context)
         np.testing.assert_allclose(
             X_WT.GetAsMatrix4(),

@@ -26,15 +26,15 @@ from pydrake.systems.primitives import ConstantVectorSource
 import rtde_control
 import rtde_receive
 
-from cell.assembly.diagram import home_configuration
+from cell.assembly.checks import home_configuration
 from cell.assembly.scenario import load_scenario
 from cell.core.errors import CellInputError
 from cell.logs.recording import log_is_complete, read_log
 from cell.robot import rtde_protocol as rtde
 from cell.robot.rtde_station import (
     RobotProgramStopped,
+    RtdeStation,
     connect_ur3,
-    make_rtde_station,
 )
 from cell.robot.ur_emulator import DASHBOARD_PORT, RTDE_PORT
 
@@ -272,7 +272,7 @@ class TestRtdeStation(unittest.TestCase):
         """(station, real-time Simulator) of the station driven by a
         constant qdot_command."""
         builder = DiagramBuilder()
-        station = builder.AddSystem(make_rtde_station(
+        station = builder.AddSystem(RtdeStation(
             self.config, self.directives, HOME, HOST, go_home))
         command = builder.AddSystem(ConstantVectorSource(qdot))
         clock = builder.AddSystem(Clock(stall))
@@ -367,7 +367,7 @@ class TestRtdeStation(unittest.TestCase):
         control.moveJ(list(away), 3.0, 6.0)
         control.disconnect()
         with self.assertRaises(CellInputError) as caught:
-            make_rtde_station(self.config, self.directives, HOME, HOST)
+            RtdeStation(self.config, self.directives, HOME, HOST)
         self.assertIn("not at the scenario's home", str(caught.exception))
         self.assertIn("--go-home", str(caught.exception))
         station, context = self.run_station(np.zeros(6), 0.1, go_home=True)

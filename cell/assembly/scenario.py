@@ -10,7 +10,6 @@ import re
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from pydrake.math import RigidTransform, RollPitchYaw
 from yaml import safe_load
 
 from cell.control.controller import AvoidanceConfig
@@ -23,6 +22,7 @@ from cell.human.operator import (
     INTRUSION_KINDS,
     OperatorConfig,
 )
+from cell.perception.calibration import load_extrinsics
 from cell.perception.fusion import FusionConfig
 from cell.perception.kinect import SYNC_MODES, KinectConfig
 from cell.perception.kinect_errors import GUESSES
@@ -429,55 +429,8 @@ def dump_scenario(scenario):
     return yaml_dump_typed(scenario)
 
 
-@dataclasses.dataclass
-class SensorExtrinsics:
-    """One sensor's calibrated pose X_WC."""
-
-    name: str = ""
-    translation: list[float] = dataclasses.field(
-        default_factory=lambda: [0.0, 0.0, 0.0])
-    rpy_deg: list[float] = dataclasses.field(
-        default_factory=lambda: [0.0, 0.0, 0.0])
-    residual_rms: float = 0.0
-    samples: int = 0
-
-    def pose(self):
-        return RigidTransform(RollPitchYaw(np.radians(self.rpy_deg)),
-                              self.translation)
-
-
-@dataclasses.dataclass
-class ExtrinsicsFile:
-    """What `hrc-cell calibrate` writes and the fusion reads."""
-
-    sensors: list[SensorExtrinsics] = dataclasses.field(default_factory=list)
-
-
 def sensor_extrinsics(scenario):
     """X_WC of each Kinect as the fusion should use it: from the
     calibration file if the scenario names one, else the nominal poses."""
-    poses = [k.pose() for k in scenario.kinects]
-    file = scenario.resolve(scenario.fusion.extrinsics_file)
-    if not file:
-        return poses
-    if not Path(file).is_file():
-        raise CellInputError(file, "extrinsics file not found "
-                             "(run `hrc-cell calibrate` to make it)")
-    try:
-        loaded = yaml_load_typed(schema=ExtrinsicsFile, filename=file)
-    except Exception as e:
-        raise CellInputError(file, f"cannot load extrinsics: {e}") from None
-    by_name = {s.name: s for s in loaded.sensors}
-    for i, kinect in enumerate(scenario.kinects):
-        if kinect.name not in by_name:
-            raise CellInputError(file, f"no extrinsics for sensor "
-                                 f"{kinect.name!r}")
-        k = [s.name for s in loaded.sensors].index(kinect.name)
-        for field in ("translation", "rpy_deg"):
-            values = getattr(by_name[kinect.name], field)
-            if len(values) != 3 or not all(math.isfinite(v)
-                                           for v in values):
-                raise CellInputError(file, f"sensors[{k}].{field}: needs 3 "
-                                     f"finite numbers, not {values}")
-        poses[i] = by_name[kinect.name].pose()
-    return poses
+    return load_extrinsics(scenario.resolve(scenario.fusion.extrinsics_file),
+                           scenario.kinects)

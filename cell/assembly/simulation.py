@@ -52,8 +52,9 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
     log = McapLog(log_path, dump_scenario(scenario)) if log_path else None
     sink = log if live is None else TeeLog(log, live)
     try:
-        cell = build_cell(scenario, sink, meshcat, recording, go_home,
-                          skeletons)
+        cell = build_cell(scenario, log=sink, meshcat=meshcat,
+                          recording=recording, go_home=go_home,
+                          skeletons=skeletons)
         simulator = Simulator(cell.diagram)
         if realtime:
             simulator.set_target_realtime_rate(1.0)

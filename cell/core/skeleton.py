@@ -129,7 +129,10 @@ class BodyFrame(ImmutableValue):
     sample_time: when the sensor sampled the body [s]; trigger_time: the
     master's request it answered; body_tracked: False when the SDK reports
     no body (then every joint is NotTracked); body_id: the SDK's tracking
-    id of the body (a new one each time the tracker finds it again).
+    id of the body (a new one each time the tracker finds it again);
+    delivery_time: when the frame reached the fusion PC [s] (-inf: not
+    yet delivered), the time a log records it at (so it is not part of
+    the message schema: a log's message time is its delivery time).
     """
 
     sensor: str
@@ -139,6 +142,7 @@ class BodyFrame(ImmutableValue):
     trigger_time: float
     body_tracked: bool
     body_id: int = 0
+    delivery_time: float = -np.inf
 
     def __post_init__(self):
         object.__setattr__(self, "positions", _frozen_array(

@@ -30,8 +30,8 @@ from cell.perception.kinect import KinectSensor
 from cell.robot.kinematics import ArmKinematics
 from cell.robot.models import station_layout
 from cell.robot.ur3_station import (
+    Ur3Station,
     make_control_plant,
-    make_ur3_station,
     set_station_configuration,
 )
 
@@ -172,7 +172,7 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
                                  np.zeros(6), reference), repeats)))))
     # The same update with speed and separation monitoring against the
     # robot's capsules (ssm mode: S, S_p per pair and the speed scale).
-    capsules = cell.station.GetSubsystemByName("robot_pose").capsules
+    capsules = cell.station.capsules
     ssm_controller = PotentialFieldController(
         scenario.avoidance, control_plant,
         dataclasses.replace(scenario.safety, mode="ssm"), capsules,
@@ -222,7 +222,7 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
     def station_case(time_step, empty_systems=0):
         config = dataclasses.replace(scenario.robot, time_step=time_step)
         builder = DiagramBuilder()
-        station = builder.AddSystem(make_ur3_station(config, directives,
+        station = builder.AddSystem(Ur3Station(config, directives,
                                                      q_home))
         for _ in range(empty_systems):
             builder.AddSystem(_EmptyUpdate(time_step))

@@ -17,10 +17,11 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
-from cell.assembly.scenario import ExtrinsicsFile, SensorExtrinsics
 from cell.core.skeleton import Capsules, body_capsules
 from cell.human.operator import OperatorModel
 from cell.perception.calibration import (
+    ExtrinsicsFile,
+    SensorExtrinsics,
     estimate_pose,
     paired_skeleton_points,
     pose_error,
@@ -30,8 +31,8 @@ from cell.perception.kinect_errors import TrackerMemory
 from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
 from cell.robot.models import station_layout
 from cell.robot.ur3_station import (
+    Ur3Station,
     make_control_plant,
-    make_ur3_station,
     set_station_configuration,
 )
 from cell.task.sequencer import tool_down
@@ -111,7 +112,7 @@ def _marker_views(scenario, sensors, marker_sigma, marker_samples):
     for k, point in enumerate(MARKER_GRID):
         q = solve_tcp_ik(kinematics, RigidTransform(tool_down(), point))
         if station is None:
-            station = make_ur3_station(scenario.robot, directives, q)
+            station = Ur3Station(scenario.robot, directives, q)
             context = station.CreateDefaultContext()
         set_station_configuration(station, context, q)
         robot = station.GetOutputPort("robot_geometry").Eval(context)

@@ -326,20 +326,20 @@ class McapLog:
 
 
 class McapRecorder(LeafSystem):
-    """Records the cell into an McapLog (publish events: 30 Hz just after
-    the fusion, 62.5 Hz at the control instants, where the cycle monitor
-    samples too)."""
+    """Records the cell into an McapLog (publish events: just after each
+    step of the fusion, whose instants `fusion_clock` gives, and at the
+    62.5 Hz control instants, where the cycle monitor samples too). Each
+    Kinect frame is recorded once, at its delivery time; the truth and the
+    scene at the master frame's."""
 
-    def __init__(self, log, plan, clock, fusion_delay, slave_delay,
-                 safety_mode, robot_parts):
+    def __init__(self, log, plan, *, fusion_clock, safety_mode,
+                 robot_parts):
         super().__init__()
         self._log = log
         self._safety_mode = safety_mode
         self._robot_parts = tuple(robot_parts)
         self._plan = plan
-        self._clock = clock
-        self._fusion_delay = fusion_delay
-        self._slave_delay = slave_delay
+        self._fusion_clock = fusion_clock
 
         def abstract(name, model):
             return self.DeclareAbstractInputPort(name,
@@ -364,8 +364,8 @@ class McapRecorder(LeafSystem):
         self._last = {}
         margin = 0.0005
         self.DeclarePeriodicPublishEvent(
-            period_sec=clock.period,
-            offset_sec=clock.phase + fusion_delay + margin,
+            period_sec=fusion_clock.period,
+            offset_sec=fusion_clock.phase + margin,
             publish=self._RecordPerception)
         self.DeclarePeriodicPublishEvent(
             period_sec=CONTROL_PERIOD, offset_sec=0.0,
@@ -373,19 +373,23 @@ class McapRecorder(LeafSystem):
 
     def _RecordPerception(self, context):
         log = self._log
-        tick = self._clock.tick(context.get_time() - self._fusion_delay)
+        frames = [port.Eval(context) for port in self._frames]
+        tick = frames[0].delivery_time
+        if tick == -np.inf:
+            return            # no frame yet (a sensor stream not started)
         skeleton = self._skeleton.Eval(context)
         log.write("/operator/skeleton", tick, {
             "time": skeleton.time,
             "joint_names": [j.name for j in JointType],
             "positions": skeleton.positions.tolist()})
-        for topic, port, delivered in (
-                ("/kinect/master/body", self._frames[0], tick),
-                ("/kinect/slave/body", self._frames[1],
-                 tick + self._slave_delay)):
-            log.write(topic, delivered, port.Eval(context).to_dict())
+        for topic, frame in zip(("/kinect/master/body", "/kinect/slave/body"),
+                                frames):
+            if frame.delivery_time > self._last.get(topic, -np.inf):
+                self._last[topic] = frame.delivery_time
+                log.write(topic, frame.delivery_time, frame.to_dict())
         fused = self._fused.Eval(context)
-        log.write("/fusion/skeleton", tick + self._fusion_delay,
+        log.write("/fusion/skeleton",
+                  self._fusion_clock.tick(context.get_time()),
                   fused.to_dict())
         log.write("/scene", tick, self._scene(context, skeleton, fused))
         log.flush()

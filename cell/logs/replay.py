@@ -65,7 +65,7 @@ class RecordedKinect(_Playback):
                                  "%s", sensor, self.first_problem)
                 continue
             times.append(t)
-            frames.append(frame)
+            frames.append(dataclasses.replace(frame, delivery_time=t))
         super().__init__(times, frames)
         empty = BodyFrame.empty(sensor)
         self.DeclareAbstractOutputPort(

@@ -4,9 +4,15 @@ has. The sensors' relative pose comes from their skeletons of the same
 person, paired in time; each sensor's pose in the robot base comes from a
 marker on the gripper, which the robot moves to known poses."""
 
-import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+import dataclasses
+import math
+from pathlib import Path
 
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+
+from cell.core.errors import CellInputError
 from cell.core.skeleton import UPPER_BODY_INDICES, TrackingState
 from cell.perception.kinect_errors import group_values
 
@@ -91,3 +97,58 @@ def paired_skeleton_points(frames_a, frames_b, config_a, config_b,
         raise ValueError("the sensors never tracked the same joints at "
                          "the same time")
     return np.vstack(points_a), np.vstack(points_b), np.concatenate(weights)
+
+
+@dataclasses.dataclass
+class SensorExtrinsics:
+    """One sensor's calibrated pose X_WC."""
+
+    name: str = ""
+    translation: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy_deg: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0])
+    residual_rms: float = 0.0
+    samples: int = 0
+
+    def pose(self):
+        return RigidTransform(RollPitchYaw(np.radians(self.rpy_deg)),
+                              self.translation)
+
+
+@dataclasses.dataclass
+class ExtrinsicsFile:
+    """What `hrc-cell calibrate` writes and the fusion reads."""
+
+    sensors: list[SensorExtrinsics] = dataclasses.field(default_factory=list)
+
+
+def load_extrinsics(file, kinects):
+    """X_WC of each of the `kinects` (their configs): from the calibration
+    file `file` (what `hrc-cell calibrate` wrote) if one is given, else
+    their nominal poses. Raises CellInputError naming the file and what is
+    wrong with it."""
+    poses = [k.pose() for k in kinects]
+    if not file:
+        return poses
+    if not Path(file).is_file():
+        raise CellInputError(file, "extrinsics file not found "
+                             "(run `hrc-cell calibrate` to make it)")
+    try:
+        loaded = yaml_load_typed(schema=ExtrinsicsFile, filename=file)
+    except Exception as e:
+        raise CellInputError(file, f"cannot load extrinsics: {e}") from None
+    by_name = {s.name: s for s in loaded.sensors}
+    for i, kinect in enumerate(kinects):
+        if kinect.name not in by_name:
+            raise CellInputError(file, f"no extrinsics for sensor "
+                                 f"{kinect.name!r}")
+        k = [s.name for s in loaded.sensors].index(kinect.name)
+        for field in ("translation", "rpy_deg"):
+            values = getattr(by_name[kinect.name], field)
+            if len(values) != 3 or not all(math.isfinite(v)
+                                           for v in values):
+                raise CellInputError(file, f"sensors[{k}].{field}: needs 3 "
+                                     f"finite numbers, not {values}")
+        poses[i] = by_name[kinect.name].pose()
+    return poses

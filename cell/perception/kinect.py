@@ -269,6 +269,7 @@ class KinectSensor(LeafSystem):
         else:
             self.clock = FrameClock.of(config, index, seed)
         self._errors = TrackerErrors(config, seed, index, self.clock.period)
+        self._handover_delay = slave_handover_delay(config)
         self._skeleton = self.DeclareAbstractInputPort(
             "skeleton", AbstractValue.Make(
                 Skeleton(np.zeros((NUM_KINECT_JOINTS, 3)))))
@@ -325,7 +326,9 @@ class KinectSensor(LeafSystem):
         newest = self.clock.tick(context.get_time())
         answered = request + self._config.trigger_delay
         frame = frames[-1] if newest <= answered + 1e-9 else frames[-2]
-        output.set_value(dataclasses.replace(frame, trigger_time=request))
+        output.set_value(dataclasses.replace(
+            frame, trigger_time=request,
+            delivery_time=request + self._handover_delay))
 
     def _Update(self, context, state):
         t = context.get_time()
@@ -357,8 +360,9 @@ class KinectSensor(LeafSystem):
         # The pipeline moves one frame: the sample latency_frames old (more
         # during a latency spike) is delivered.
         samples = history + (sampled,)
-        delivered = samples[-1 - self._config.latency_frames -
-                            faults.lag_frames(t)]
+        delivered = dataclasses.replace(
+            samples[-1 - self._config.latency_frames - faults.lag_frames(t)],
+            delivery_time=self.clock.tick(t))
         state.get_mutable_abstract_state(self._frames).set_value(
             samples[1:] + (frames[-1], delivered) if history
             else (frames[-1], delivered))

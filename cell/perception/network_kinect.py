@@ -4,6 +4,7 @@ Unix seconds to the Diagram's clock (paced in real time). A stream that
 stalls leaves the last frame to age, so the fusion turns stale and the
 robot fails closed."""
 
+import dataclasses
 import time
 
 from pydrake.common.value import AbstractValue
@@ -39,5 +40,8 @@ class NetworkKinect(LeafSystem):
         epoch = time.time() - context.get_time()
         frame = self.receiver.newest(epoch)
         held = context.get_abstract_state(self._frame).get_value()
-        if frame is not None and frame.sample_time > held.sample_time:
-            state.get_mutable_abstract_state(self._frame).set_value(frame)
+        if frame is None or frame.sample_time <= held.sample_time:
+            frame = held
+        # Read now: the newest frame reaches the fusion at this update.
+        state.get_mutable_abstract_state(self._frame).set_value(
+            dataclasses.replace(frame, delivery_time=context.get_time()))

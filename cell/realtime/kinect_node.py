@@ -19,7 +19,7 @@ from cell.core.rates import KINECT_PERIOD
 from cell.core.skeleton import BodyFrame, Capsules
 from cell.human.operator import OperatorModel
 from cell.logs.replay import load_recording, nulls_to
-from cell.perception.kinect import KinectSensor
+from cell.perception.wiring import add_kinect
 from cell.robot.models import station_layout
 from cell.robot.ur3_station import make_control_plant
 
@@ -50,19 +50,14 @@ def simulated_frames(scenario, index):
     operator = builder.AddNamedSystem("operator", OperatorModel(
         scenario.operator, layout, scenario.collaboration, scenario.seed,
         scenario.faults))
-    kinect = builder.AddNamedSystem("kinect", KinectSensor(
-        scenario.kinects[index], index, scenario.seed, master=True,
-        faults=scenario.faults))
     no_robot = builder.AddNamedSystem("no_robot", ConstantValueSource(
         AbstractValue.Make(Capsules.none())))
+    kinect = add_kinect(builder, scenario.kinects[index], index,
+                        seed=scenario.seed, operator=operator,
+                        robot_geometry=no_robot.get_output_port(),
+                        faults=scenario.faults)
     outside = builder.AddNamedSystem("robot_outside",
                                      ConstantVectorSource([0.0]))
-    builder.Connect(operator.GetOutputPort("skeleton"),
-                    kinect.GetInputPort("skeleton"))
-    builder.Connect(operator.GetOutputPort("body"),
-                    kinect.GetInputPort("body"))
-    builder.Connect(no_robot.get_output_port(),
-                    kinect.GetInputPort("robot_geometry"))
     builder.Connect(outside.get_output_port(),
                     operator.GetInputPort("robot_in_zone"))
     simulator = Simulator(builder.Build())
@@ -76,7 +71,7 @@ def simulated_frames(scenario, index):
         frame = port.Eval(context)
         if frame.sample_time > last:
             last = frame.sample_time
-            yield tick, frame
+            yield frame.delivery_time, frame
 
 
 def replayed_frames(path, scenario, index):

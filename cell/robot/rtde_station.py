@@ -16,12 +16,13 @@ The 2F-85 is not driven over RTDE (it has its own socket): gripper_opening
 repeats the command."""
 
 import logging
+import math
 import time
 import weakref
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, PassThrough
 
 from cell.core.errors import CellInputError
@@ -275,8 +276,7 @@ def connect_ur3(host, q_home, go_home=False, tolerance=0.01):
     return receive, control
 
 
-def make_rtde_station(config, directives, q_home, host, go_home=False,
-                      connection=None):
+class RtdeStation(Diagram):
     """The RTDE station Diagram, with the simulated station's ports:
     inputs qdot_command, command_stamp, gripper_command (and data_stamp,
     for the frame-to-command latency); outputs q, qdot,
@@ -284,34 +284,52 @@ def make_rtde_station(config, directives, q_home, host, go_home=False,
     (the command), rejected_commands, watchdog_trips, limit_stops,
     robot_status. `connection`: (receive, control) already connected
     (default: connect_ur3)."""
-    receive, control = connection or connect_ur3(host, q_home, go_home)
-    builder = DiagramBuilder()
-    arm = builder.AddNamedSystem("rtde_arm", RtdeArm(
-        receive, control, config.speedj_acceleration,
-        config.command_timeout, config.rtde_watchdog_frequency))
-    control_plant = make_control_plant(directives)
-    pose = builder.AddNamedSystem(
-        "robot_pose", RobotPose(control_plant, arm_capsules(directives)))
-    builder.Connect(arm.GetOutputPort("state"), pose.get_input_port())
-    split = builder.AddNamedSystem("state_split",
-                                   Demultiplexer([NUM_JOINTS, NUM_JOINTS]))
-    builder.Connect(arm.GetOutputPort("state"), split.get_input_port())
-    gripper = builder.AddNamedSystem("gripper", PassThrough(1))
-    builder.ExportInput(arm.GetInputPort("qdot_command"), "qdot_command")
-    builder.ExportInput(arm.GetInputPort("command_stamp"), "command_stamp")
-    builder.ExportInput(arm.GetInputPort("data_stamp"), "data_stamp")
-    builder.ExportInput(gripper.get_input_port(), "gripper_command")
-    builder.ExportOutput(split.get_output_port(0), "q")
-    builder.ExportOutput(split.get_output_port(1), "qdot")
-    builder.ExportOutput(arm.GetOutputPort("state"), "state")
-    builder.ExportOutput(pose.GetOutputPort("tcp_pose"), "tcp_pose")
-    builder.ExportOutput(pose.GetOutputPort("robot_geometry"),
-                         "robot_geometry")
-    builder.ExportOutput(gripper.get_output_port(), "gripper_opening")
-    for name in ("rejected_commands", "watchdog_trips", "limit_stops",
-                 "robot_status"):
-        builder.ExportOutput(arm.GetOutputPort(name), name)
-    station = builder.Build()
-    station.set_name("rtde_station")
-    return station
 
+    def __init__(self, config, directives, q_home, host, go_home=False,
+                 connection=None):
+        super().__init__()
+        receive, control = connection or connect_ur3(host, q_home, go_home)
+        builder = DiagramBuilder()
+        arm = builder.AddNamedSystem("rtde_arm", RtdeArm(
+            receive, control, config.speedj_acceleration,
+            config.command_timeout, config.rtde_watchdog_frequency))
+        control_plant = make_control_plant(directives)
+        pose = builder.AddNamedSystem(
+            "robot_pose", RobotPose(control_plant, arm_capsules(directives)))
+        builder.Connect(arm.GetOutputPort("state"), pose.get_input_port())
+        split = builder.AddNamedSystem("state_split",
+                                       Demultiplexer([NUM_JOINTS, NUM_JOINTS]))
+        builder.Connect(arm.GetOutputPort("state"), split.get_input_port())
+        gripper = builder.AddNamedSystem("gripper", PassThrough(1))
+        builder.ExportInput(arm.GetInputPort("qdot_command"), "qdot_command")
+        builder.ExportInput(arm.GetInputPort("command_stamp"), "command_stamp")
+        builder.ExportInput(arm.GetInputPort("data_stamp"), "data_stamp")
+        builder.ExportInput(gripper.get_input_port(), "gripper_command")
+        builder.ExportOutput(split.get_output_port(0), "q")
+        builder.ExportOutput(split.get_output_port(1), "qdot")
+        builder.ExportOutput(arm.GetOutputPort("state"), "state")
+        builder.ExportOutput(pose.GetOutputPort("tcp_pose"), "tcp_pose")
+        builder.ExportOutput(pose.GetOutputPort("robot_geometry"),
+                             "robot_geometry")
+        builder.ExportOutput(gripper.get_output_port(), "gripper_opening")
+        for name in ("rejected_commands", "watchdog_trips", "limit_stops",
+                     "robot_status"):
+            builder.ExportOutput(arm.GetOutputPort(name), name)
+        builder.BuildInto(self)
+        self.set_name("rtde_station")
+        self.capsules = pose.capsules
+        self._arm = arm
+
+    def control_loop(self):
+        """The control loop's timing over the run: the wall-clock jitter of
+        its periods and the frame-sample-to-speedJ latency of its commands,
+        as {"jitter": {...}, "latency": {...}}, each with p99, median [s]
+        and count (NaN without samples)."""
+        def statistics(values):
+            values = np.asarray(values, dtype=float)
+            p99, median = (np.percentile(values, [99, 50]) if len(values)
+                           else (math.nan, math.nan))
+            return {"p99": float(p99), "median": float(median),
+                    "count": len(values)}
+        return {"jitter": statistics(self._arm.jitter()),
+                "latency": statistics(self._arm.latencies)}

@@ -7,8 +7,8 @@ from pydrake.systems.analysis import Simulator
 
 from cell.robot.kinematics import ArmKinematics
 from cell.robot.ur3_station import (
+    Ur3Station,
     make_control_plant,
-    make_ur3_station,
     set_station_configuration,
 )
 
@@ -50,7 +50,7 @@ def measure_stop(station, kinematics, q0, qdot, standstill_speed,
     speed = float(np.linalg.norm(
         kinematics.evaluate(x[:6]).tcp_jacobian[:3] @ x[6:]))
     command.FixValue(context, np.zeros(6))
-    step = station.GetSubsystemByName("plant").time_step()
+    step = station.plant.time_step()
     t = cruise
     while t < cruise + limit:
         t += step
@@ -66,7 +66,7 @@ def stopping_table(scenario, q0, lead_speeds=(0.1, 0.2, 0.4, 0.8)):
     """The measured and modelled stops of the scenario's robot from q0:
     one row per direction and leading joint speed [rad/s]."""
     directives = scenario.resolve(scenario.model_directives)
-    station = make_ur3_station(scenario.robot, directives, q0)
+    station = Ur3Station(scenario.robot, directives, q0)
     kinematics = ArmKinematics(make_control_plant(directives))
     acceleration = scenario.robot.speedj_acceleration
     rows = []

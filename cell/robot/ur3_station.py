@@ -16,6 +16,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import (
+    Diagram,
     DiagramBuilder,
     LeafSystem,
     ValueProducer,
@@ -361,8 +362,8 @@ def make_control_plant(directives):
     return plant
 
 
-def make_ur3_station(config, directives, q0, faults=()):
-    """Builds the station Diagram.
+class Ur3Station(Diagram):
+    """The simulated station Diagram.
 
     Inputs: qdot_command (6, rad/s), gripper_command (1, opening in m),
     command_stamp (1, optional: the sender's time of its latest command,
@@ -371,70 +372,82 @@ def make_ur3_station(config, directives, q0, faults=()):
     gripper_opening, desired_state (the servo reference),
     rejected_commands, robot_geometry (Capsules in W), query_object (the
     SceneGraph's).
-    The plant is the subsystem named "plant"; its scene graph
-    "scene_graph".
+    Subsystems a caller may need: `plant` (its scene graph is named
+    "scene_graph"), `servo` (the speedj servo), `capsules` (the robot's
+    collision capsules).
     """
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder,
-                                                     config.time_step)
-    models = add_cell_models(plant, directives)
-    for name, kp, kd in zip(JOINT_NAMES, config.kp, config.kd):
-        motor = plant.GetJointActuatorByName(name.replace("_joint", "_motor"),
-                                             models.ur3)
-        motor.set_controller_gains(PdControllerGains(p=kp, d=kd))
-    plant.Finalize()
-    plant.SetDefaultPositions(models.ur3, q0)
-    control_plant = make_control_plant(directives)
-    builder.AddNamedSystem("control_plant_keep_alive",
-                           SharedPointerSystem(control_plant))
 
-    servo = builder.AddNamedSystem(
-        "speedj", SpeedjServo(config.time_step, config.speedj_acceleration,
-                              q0, config.command_timeout, faults,
-                              control_plant.GetPositionLowerLimits(),
-                              control_plant.GetPositionUpperLimits()))
-    builder.Connect(servo.GetOutputPort("desired_state"),
-                    plant.get_desired_state_input_port(models.ur3))
-    gravity = builder.AddNamedSystem(
-        "gravity_feedforward",
-        InverseDynamics(control_plant,
-                        InverseDynamics.InverseDynamicsMode
-                        .kGravityCompensation))
-    state = plant.get_state_output_port(models.ur3)
-    builder.Connect(state, gravity.get_input_port())
-    builder.Connect(gravity.get_output_port(),
-                    plant.get_actuation_input_port(models.ur3))
-    split = builder.AddNamedSystem("state_split",
-                                   Demultiplexer([NUM_JOINTS, NUM_JOINTS]))
-    builder.Connect(state, split.get_input_port())
-    pose = builder.AddNamedSystem(
-        "robot_pose", RobotPose(control_plant,
-                                robot_capsules(plant, scene_graph)))
-    builder.Connect(state, pose.get_input_port())
-    gripper = builder.AddNamedSystem(
-        "gripper", Gripper(config.gripper_speed, config.gripper_open_width))
+    def __init__(self, config, directives, q0, faults=()):
+        super().__init__()
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder,
+                                                         config.time_step)
+        models = add_cell_models(plant, directives)
+        for name, kp, kd in zip(JOINT_NAMES, config.kp, config.kd):
+            motor = plant.GetJointActuatorByName(
+                name.replace("_joint", "_motor"), models.ur3)
+            motor.set_controller_gains(PdControllerGains(p=kp, d=kd))
+        plant.Finalize()
+        plant.SetDefaultPositions(models.ur3, q0)
+        control_plant = make_control_plant(directives)
+        builder.AddNamedSystem("control_plant_keep_alive",
+                               SharedPointerSystem(control_plant))
 
-    builder.ExportInput(servo.GetInputPort("qdot_command"), "qdot_command")
-    builder.ExportInput(servo.GetInputPort("command_stamp"), "command_stamp")
-    builder.ExportOutput(servo.GetOutputPort("watchdog_trips"),
-                         "watchdog_trips")
-    builder.ExportOutput(servo.GetOutputPort("limit_stops"), "limit_stops")
-    builder.ExportInput(gripper.get_input_port(), "gripper_command")
-    builder.ExportOutput(split.get_output_port(0), "q")
-    builder.ExportOutput(split.get_output_port(1), "qdot")
-    builder.ExportOutput(state, "state")
-    builder.ExportOutput(pose.GetOutputPort("tcp_pose"), "tcp_pose")
-    builder.ExportOutput(gripper.get_output_port(), "gripper_opening")
-    builder.ExportOutput(servo.GetOutputPort("desired_state"),
-                         "desired_state")
-    builder.ExportOutput(servo.GetOutputPort("rejected_commands"),
-                         "rejected_commands")
-    builder.ExportOutput(pose.GetOutputPort("robot_geometry"),
-                         "robot_geometry")
-    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
-    station = builder.Build()
-    station.set_name("ur3_station")
-    return station
+        servo = builder.AddNamedSystem(
+            "speedj", SpeedjServo(config.time_step, config.speedj_acceleration,
+                                  q0, config.command_timeout, faults,
+                                  control_plant.GetPositionLowerLimits(),
+                                  control_plant.GetPositionUpperLimits()))
+        builder.Connect(servo.GetOutputPort("desired_state"),
+                        plant.get_desired_state_input_port(models.ur3))
+        gravity = builder.AddNamedSystem(
+            "gravity_feedforward",
+            InverseDynamics(control_plant,
+                            InverseDynamics.InverseDynamicsMode
+                            .kGravityCompensation))
+        state = plant.get_state_output_port(models.ur3)
+        builder.Connect(state, gravity.get_input_port())
+        builder.Connect(gravity.get_output_port(),
+                        plant.get_actuation_input_port(models.ur3))
+        split = builder.AddNamedSystem("state_split",
+                                       Demultiplexer([NUM_JOINTS, NUM_JOINTS]))
+        builder.Connect(state, split.get_input_port())
+        pose = builder.AddNamedSystem(
+            "robot_pose", RobotPose(control_plant,
+                                    robot_capsules(plant, scene_graph)))
+        builder.Connect(state, pose.get_input_port())
+        gripper = builder.AddNamedSystem(
+            "gripper", Gripper(config.gripper_speed, config.gripper_open_width))
+
+        for name in ("qdot_command", "command_stamp"):
+            builder.ExportInput(servo.GetInputPort(name), name)
+        builder.ExportOutput(servo.GetOutputPort("watchdog_trips"),
+                             "watchdog_trips")
+        builder.ExportOutput(servo.GetOutputPort("limit_stops"), "limit_stops")
+        builder.ExportInput(gripper.get_input_port(), "gripper_command")
+        builder.ExportOutput(split.get_output_port(0), "q")
+        builder.ExportOutput(split.get_output_port(1), "qdot")
+        builder.ExportOutput(state, "state")
+        builder.ExportOutput(pose.GetOutputPort("tcp_pose"), "tcp_pose")
+        builder.ExportOutput(gripper.get_output_port(), "gripper_opening")
+        builder.ExportOutput(servo.GetOutputPort("desired_state"),
+                             "desired_state")
+        builder.ExportOutput(servo.GetOutputPort("rejected_commands"),
+                             "rejected_commands")
+        builder.ExportOutput(pose.GetOutputPort("robot_geometry"),
+                             "robot_geometry")
+        builder.ExportOutput(scene_graph.get_query_output_port(),
+                             "query_object")
+        builder.BuildInto(self)
+        self.set_name("ur3_station")
+        self.plant = plant
+        self.servo = servo
+        self.capsules = pose.capsules
+
+    def control_loop(self):
+        """The control loop's timing statistics (a real robot's only): the
+        simulated station runs on the Diagram's clock, so there is none."""
+        return None
 
 
 def set_station_configuration(station, context, q):
@@ -444,10 +457,10 @@ def set_station_configuration(station, context, q):
     q = np.asarray(q, dtype=float)
     if q.shape != (NUM_JOINTS,) or not np.all(np.isfinite(q)):
         raise ValueError(f"q must be 6 finite joint positions: {q}")
-    plant = station.GetSubsystemByName("plant")
+    plant = station.plant
     plant_context = plant.GetMyMutableContextFromRoot(context)
     ur3 = plant.GetModelInstanceByName("ur3")
     plant.SetPositions(plant_context, ur3, q)
     plant.SetVelocities(plant_context, ur3, np.zeros(NUM_JOINTS))
-    servo = station.GetSubsystemByName("speedj")
+    servo = station.servo
     servo.set_configuration(servo.GetMyMutableContextFromRoot(context), q)

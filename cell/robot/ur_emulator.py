@@ -37,8 +37,8 @@ from cell.robot.kinematics import (
     rotation_vector,
 )
 from cell.robot.ur3_station import (
+    Ur3Station,
     make_control_plant,
-    make_ur3_station,
     set_station_configuration,
     synchronized_ramp,
 )
@@ -71,7 +71,7 @@ class SimulatedUr3:
         config = dataclasses.replace(robot_config,
                                      speedj_acceleration=MAX_ACCELERATION)
         self.period = config.time_step
-        self.station = make_ur3_station(config, directives, q0)
+        self.station = Ur3Station(config, directives, q0)
         self.simulator = Simulator(self.station)
         self.context = self.simulator.get_mutable_context()
         set_station_configuration(self.station, self.context, q0)
