@@ -8,12 +8,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from cell.control.controller import (
-    REFERENCE_SIZE,
-    AvoidanceConfig,
-    PotentialFieldController,
-    make_reference,
-)
+from cell.control.controller import AvoidanceConfig, PotentialFieldController
+from cell.control.equations import REFERENCE_SIZE, make_reference
 from cell.core.skeleton import UPPER_BODY, FusedSkeleton, JointType
 from cell.robot.kinematics import ArmKinematics, solve_tcp_ik
 from cell.robot.models import DEFAULT_DIRECTIVES

@@ -25,7 +25,7 @@ from cell.assembly.simulation import simulate
 from cell.core.errors import CellInputError
 from cell.core.skeleton import BodyFrame
 from cell.experiments.study import load_study
-from cell.logs.recording import McapLog
+from cell.logs.mcap_file import McapLog
 from cell.logs.replay import load_recording
 
 ROOT = Path(__file__).resolve().parents[1]

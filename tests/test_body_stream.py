@@ -19,7 +19,7 @@ from cell.assembly.scenario import load_scenario
 from cell.assembly.simulation import simulate
 from cell.core.errors import CellInputError
 from cell.core.skeleton import NUM_KINECT_JOINTS, BodyFrame
-from cell.logs.recording import read_log
+from cell.logs.mcap_file import read_log
 from cell.perception.body_stream import (
     FramePublisher,
     FrameReceiver,

@@ -40,7 +40,7 @@ class TestCommandLine(unittest.TestCase):
     def test_every_argument_of_every_command_has_help(self):
         import argparse
 
-        from cell.cli import make_parser
+        from cell.cli.main import make_parser
         parser = make_parser()
         commands = next(a for a in parser._actions
                         if isinstance(a, argparse._SubParsersAction))

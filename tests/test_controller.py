@@ -12,6 +12,8 @@ from cell.control.controller import (
     AvoidanceConfig,
     PotentialFieldController,
     StopReason,
+)
+from cell.control.equations import (
     damped_pseudoinverses,
     make_reference,
     reference_pose_error,

@@ -16,7 +16,8 @@ import numpy as np
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from cell.logs.recording import TOPICS, read_log
+from cell.logs.mcap_file import read_log
+from cell.logs.schemas import TOPICS
 
 ROOT = Path(__file__).resolve().parents[1]
 # A port of this Python version's own: the two Drake flavours' suites run

@@ -18,6 +18,7 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from cell.assembly.scenario import load_scenario
 from cell.assembly.simulation import simulate
 from cell.human.operator import HUMAN_PHASES
+from cell.logs.mcap_file import read_log
 from cell.logs.plots import (
     distance_data,
     plot_distances,
@@ -27,8 +28,8 @@ from cell.logs.plots import (
     tcp_path_data,
     workflow_data,
 )
-from cell.logs.recording import SCHEMAS, TOPICS, read_log
 from cell.logs.replay import compare_tcp, load_recording
+from cell.logs.schemas import SCHEMAS, TOPICS
 from cell.perception.wiring import perception_schedule
 from cell.task.monitor import COLUMNS
 

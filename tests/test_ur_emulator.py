@@ -29,14 +29,14 @@ import rtde_receive
 from cell.assembly.checks import home_configuration
 from cell.assembly.scenario import load_scenario
 from cell.core.errors import CellInputError
-from cell.logs.recording import log_is_complete, read_log
+from cell.logs.mcap_file import log_is_complete, read_log
 from cell.robot import rtde_protocol as rtde
 from cell.robot.rtde_station import (
     RobotProgramStopped,
     RtdeStation,
     connect_ur3,
 )
-from cell.robot.ur_emulator import DASHBOARD_PORT, RTDE_PORT
+from cell.robot.ur_emulator.server import DASHBOARD_PORT, RTDE_PORT
 
 ROOT = Path(__file__).resolve().parents[1]
 HOST = f"127.0.0.{10 + sys.version_info.minor}"

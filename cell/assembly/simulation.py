@@ -9,8 +9,8 @@ from pydrake.systems.analysis import Simulator
 
 from cell.assembly.diagram import build_cell
 from cell.assembly.scenario import dump_scenario
-from cell.logs.recording import McapLog, TeeLog
-from cell.task.monitor import completed_cycles, summarize
+from cell.logs.mcap_file import McapLog, TeeLog
+from cell.task.summary import completed_cycles, summarize
 
 
 class RunTimeout(RuntimeError):

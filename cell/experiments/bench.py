@@ -18,7 +18,8 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from scipy.spatial import cKDTree
 
 from cell.assembly.diagram import build_cell
-from cell.control.controller import PotentialFieldController, nearest_joints
+from cell.control.controller import PotentialFieldController
+from cell.control.equations import nearest_joints
 from cell.core.geometry import segment_grid
 from cell.core.rates import CONTROL_PERIOD, KINECT_PERIOD
 from cell.core.skeleton import body_capsules

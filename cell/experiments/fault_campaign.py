@@ -17,7 +17,8 @@ from cell.control.controller import StopReason
 from cell.core.faults import Fault
 from cell.core.rates import CONTROL_PERIOD
 from cell.robot.kinematics import JOINT_NAMES
-from cell.task.monitor import COLUMNS, completed_cycles, safety_figures
+from cell.task.monitor import COLUMNS
+from cell.task.summary import completed_cycles, safety_figures
 
 _C = {name: i for i, name in enumerate(COLUMNS)}
 # A robot "works" while a joint turns faster than this [rad/s].

@@ -7,7 +7,7 @@ import json
 import foxglove
 
 from cell.core.errors import CellInputError
-from cell.logs.recording import SCHEMAS, TOPICS, encode_message, log_time
+from cell.logs.schemas import SCHEMAS, TOPICS, encode_message, log_time
 
 
 class FoxgloveLiveView:

@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cell.control.controller import repulsive_speed  # noqa: E402
+from cell.control.equations import repulsive_speed  # noqa: E402
 from cell.core.geometry import segment_distances  # noqa: E402
 
 _ROBOT_COLORS = {"pick": "#4c78a8", "place": "#f58518", "home": "#9d9d9d"}

@@ -21,7 +21,7 @@ from cell.core.skeleton import (
     body_capsules,
 )
 from cell.human.operator import HUMAN_PHASES
-from cell.logs.recording import log_is_complete, read_log
+from cell.logs.mcap_file import log_is_complete, read_log
 from cell.task.monitor import COLUMNS
 
 _log = logging.getLogger(__name__)

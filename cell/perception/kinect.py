@@ -67,10 +67,10 @@ class KinectConfig:
     stamp_jitter: float = 0.001
     # Random noise per axis [m] on Tracked joints at noise_reference_depth,
     # by group: a few mm on the torso to a few cm on the hands (Wang et
-    # al. 2015; Otte et al. 2016; shared/reference/ur3-kinect-facts.md
-    # 4.3). It grows as (depth / reference)^noise_depth_exponent: the
-    # Kinect v2's depth noise grows about quadratically with distance
-    # (Fankhauser et al. 2015).
+    # al. 2015; Otte et al. 2016). It grows as
+    # (depth / reference)^noise_depth_exponent: the Kinect v2's depth
+    # noise grows about quadratically with distance (Fankhauser et al.
+    # 2015).
     noise_torso: float = 0.008
     noise_limbs: float = 0.015
     noise_hands: float = 0.03

@@ -1,6 +1,6 @@
 """UR's Real-Time Data Exchange (RTDE) protocol, version 2, as a UR
 controller speaks it on port 30004: the packets, the field names and their
-types (UR's RTDE guide; shared/reference/ur3-kinect-facts.md §3.2).
+types (Universal Robots, "Real-Time Data Exchange (RTDE) Guide").
 
 A packet is a big-endian header (uint16 size including the header, uint8
 type) and a payload. The client sets up one output recipe (fields the

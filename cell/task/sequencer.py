@@ -13,7 +13,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
-from cell.control.controller import REFERENCE_SIZE, make_reference
+from cell.control.equations import REFERENCE_SIZE, make_reference
 from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import HAND_JOINTS_UPPER, FusedSkeleton
 from cell.human.operator import TAKE_STATIONS

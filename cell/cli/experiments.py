@@ -1,0 +1,284 @@
+"""The commands that measure: randomized studies, the fault campaign, the
+robot's stops, the Kinects' calibration and the benchmarks."""
+
+from pathlib import Path
+import sys
+
+from cell.cli import options
+from cell.core.errors import CellInputError
+
+
+def command_study(args):
+    from cell.experiments.study import load_study, run_trial
+    loaded = load_study(args.study)
+    if args.trial is not None:
+        if args.trial >= loaded.study.trials:
+            raise CellInputError(args.study, f"--trial {args.trial}: the "
+                                 f"study has {loaded.study.trials} trials")
+        row = run_trial(loaded, args.trial, log_path=args.log)
+        for key, value in row.items():
+            print(f"{key:24s} {value}")
+        if args.json:
+            options.write_json(args.json, row)
+        if args.log:
+            print(f"wrote {args.log}")
+        return 0 if row["error"] is None else 1
+
+    from cell.experiments.study_report import format_report, write_figures
+    from cell.experiments.study_runner import run_study
+    out = Path(args.out or Path(args.study).with_suffix(""))
+    store, ran, wall = run_study(
+        loaded, out, args.trials, args.workers, args.scheduler, args.force,
+        args.quiet)
+    table = store.table()
+    print(f"{ran} trials run now in {wall:.0f} s, {table.num_rows} in "
+          f"{out}/trials")
+    report = format_report(table, loaded)
+    print(report)
+    (out / "report.txt").write_text(report + "\n")
+    print(f"wrote {out / 'report.txt'}")
+    for path in write_figures(table, loaded, out):
+        print(f"wrote {path}")
+    return 0
+
+
+def command_faults(args):
+    from cell.experiments.fault_campaign import (
+        CAMPAIGN,
+        DEFAULT_TIME,
+        campaign_at_work,
+        fault_name,
+        format_campaign,
+        run_campaign,
+    )
+    scenario = options.load(args.scenario, args)
+    chosen = [args.fault is None or args.fault in (f.kind, fault_name(f))
+              for f in CAMPAIGN]
+    if not any(chosen):
+        names = sorted({f.kind for f in CAMPAIGN})
+        raise CellInputError("--fault", f"unknown fault {args.fault!r}; "
+                             f"one of {names}")
+    try:
+        faults = campaign_at_work(
+            scenario, DEFAULT_TIME if args.time is None else args.time)
+    except ValueError as e:
+        raise CellInputError(args.scenario, str(e)) from None
+    limit = next(f for f in faults if f.kind == "joint_limit")
+    faults = [f for f, keep in zip(faults, chosen) if keep]
+
+    def progress(i, n, name):
+        if not args.quiet:
+            print(f"[{i + 1}/{n}] {name}", file=sys.stderr, flush=True)
+    results = run_campaign(scenario, faults, args.window, progress)
+    print(f"faults injected at t = {limit.time:.3f} s (the robot at work,"
+          f" {limit.robot_joint} the fastest joint, its limits closing in "
+          f"to {limit.angle:.2f} deg) into {args.scenario} (safety mode "
+          f"{scenario.safety.mode}):")
+    print(format_campaign(results))
+    if args.json:
+        options.write_json(args.json,
+            {"faults": [r.to_dict() for r in results]})
+    return 0 if all(r.safe for r in results) else 1
+
+
+def command_stopping(args):
+    from cell.assembly.diagram import build_cell
+    from cell.robot.stopping import format_stopping_table, stopping_table
+    scenario = options.load(args.scenario, args)
+    rows = stopping_table(scenario, build_cell(scenario).q_home)
+    print(f"speedj stops of the simulated UR3 (acceleration "
+          f"{scenario.robot.speedj_acceleration} rad/s^2, stop_delay "
+          f"{scenario.safety.stop_delay * 1e3:.0f} ms), from home:")
+    print(format_stopping_table(rows))
+    if args.json:
+        options.write_json(args.json, {"rows": rows})
+    return 0
+
+
+def command_calibrate(args):
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from cell.experiments.calibration import calibrate, to_extrinsics_file
+    scenario = options.load(args.scenario, args)
+    results, pairing = calibrate(scenario, args.duration)
+    print(f"skeleton pairing (slave in the master's frame): "
+          f"{pairing.samples} joint pairs, residual "
+          f"{pairing.residual_rms * 1000:.1f} mm; vs true "
+          f"{pairing.position_error * 1000:.1f} mm / "
+          f"{pairing.angle_error_deg:.2f} deg")
+    print(f"{'sensor':8s} {'placed by':15s} {'samples':>8s} "
+          f"{'residual':>9s} {'vs true: position':>18s} {'angle':>8s}")
+    for r in results:
+        print(f"{r.name:8s} {r.method:15s} {r.samples:8d} "
+              f"{r.residual_rms * 1000:7.1f}mm "
+              f"{r.position_error * 1000:16.1f}mm {r.angle_error_deg:7.2f}d")
+    Path(args.out).write_text(
+        "# Kinect extrinsics X_WC estimated by `hrc-cell calibrate`.\n" +
+        yaml_dump_typed(to_extrinsics_file(results)))
+    print(f"wrote {args.out}; use it with "
+          f"--set fusion.extrinsics_file={Path(args.out).resolve()}")
+    return 0
+
+
+def command_bench(args):
+    from cell.experiments.bench import (
+        format_table,
+        machine,
+        peak_memory_mb,
+        profile_cell,
+        real_time_rows,
+        run_benchmarks,
+    )
+    from cell.experiments.profiling import format_profile
+    scenario = options.load(args.scenario, args)
+    rows = run_benchmarks(scenario, repeats=args.repeats)
+    if args.real_time:
+        rows += real_time_rows(args.scenario, args.real_time,
+                               args.real_time_host)
+    if args.memory_cycles > 0:
+        rows.append(dict(
+            name=f"peak memory, {args.memory_cycles}-cycle run",
+            mb=peak_memory_mb(args.scenario, [
+                *(args.set or []),
+                *([f"seed={args.seed}"] if args.seed is not None else [])],
+                args.memory_cycles)))
+    print(f"machine: {machine()}")
+    print(format_table(rows))
+    result = {"machine": machine(), "rows": rows}
+    if args.profile:
+        profile = profile_cell(scenario, args.profile_seconds)
+        print(f"\nfull cell, {args.profile_seconds:g} s simulated: where "
+              "the wall time goes (each system's own callbacks)")
+        print(format_profile(profile))
+        result["profile"] = [dict(zip(("system", "share", "us_per_second",
+                                       "calls_per_second"), row))
+                             for row in profile]
+    if args.json:
+        options.write_json(args.json, result)
+    return 0
+
+
+def add_parsers(commands):
+    """Adds this group's commands to the `commands` subparsers."""
+    p = commands.add_parser(
+        "study", help="run a randomized study on Dask, results in Parquet",
+        description="Runs the study's trials (randomized scenarios, an "
+                    "optional grid) on dask.distributed: a LocalCluster "
+                    "of single-threaded worker processes, or a running "
+                    "cluster with --scheduler. Each finished trial is "
+                    "written to OUT/trials as Parquet; a rerun skips the "
+                    "finished ones. Prints a summary per grid cell and "
+                    "writes figures beside the results. --trial K reruns "
+                    "one trial in this process, with its log.")
+    p.add_argument("study", help="study YAML, e.g. studies/paper.yaml")
+    p.add_argument("--trials", type=options.count(1), metavar="N",
+                   help="run trials 0 .. N-1 (default: the study's)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=options.count(1), metavar="N",
+                       help="worker processes of the local cluster "
+                            "(default: one per core)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="a running Dask scheduler, e.g. "
+                            "tcp://127.0.0.1:8786")
+    p.add_argument("--out", metavar="DIR", help="results folder (default: "
+                   "the study file's name without .yaml)")
+    p.add_argument("--force", action="store_true",
+                   help="start over in a folder that holds another "
+                        "study's results")
+    p.add_argument("--trial", type=options.count(0), metavar="K",
+                   help="run only trial K, here, and print its row")
+    p.add_argument("--json", metavar="FILE",
+                   help="with --trial: write its row as JSON")
+    p.add_argument("--log", metavar="FILE.mcap",
+                   help="with --trial: write its MCAP log")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress lines")
+    p.set_defaults(run=command_study)
+
+    p = commands.add_parser(
+        "faults", help="run the scenario once per fault, in a table",
+        description="Injects each fault (a dead, blind, frozen, late or "
+                    "lying Kinect, NaN joints, another person, a bumped "
+                    "sensor, a skewed clock, the operator walking away, a "
+                    "stalled controller, lost speedj commands, a joint "
+                    "near its limit, the wrist singularity) while the "
+                    "robot works near the operator, and "
+                    "prints what noticed it and when, the reaction and the "
+                    "time to standstill, contacts while moving, S_p "
+                    "violations, recovery, and whether the outcome was "
+                    "safe. Exit status 1 when a fault was not.")
+    options.optional_scenario(p)
+    p.add_argument("--fault", metavar="NAME",
+                   help="only this fault kind, e.g. frozen_frames")
+    p.add_argument("--time", type=options.positive, metavar="S",
+                   help="each fault starts at the first instant from S "
+                        "on at which the fault-free robot moves (default "
+                        "15 s: the robot crosses p_B while the operator "
+                        "takes B)")
+    p.add_argument("--window", type=options.positive, metavar="S",
+                   help="simulate only this long after each fault (default:"
+                        " until the first cycle is complete)")
+    p.add_argument("--json", metavar="FILE", help="also write JSON")
+    options.scenario_options(p, cycles=False)
+    p.set_defaults(run=command_faults)
+
+    p = commands.add_parser(
+        "stopping", help="the robot's measured stops beside the SSM model",
+        description="Measures the simulated UR3's stop (a speedj command "
+                    "held, then zero) for several joint directions and "
+                    "speeds, and prints stopping time and TCP distance "
+                    "beside the model the SSM layer uses for T_s and S_s.")
+    options.optional_scenario(p)
+    p.add_argument("--json", metavar="FILE", help="also write JSON")
+    options.scenario_options(p, cycles=False)
+    p.set_defaults(run=command_stopping)
+
+    p = commands.add_parser(
+        "calibrate", help="estimate the Kinects' extrinsics",
+        description="Calibrates as a lab would, without ground truth: the "
+                    "slave's pose relative to the master from both "
+                    "sensors' skeletons of the operator at work, and each "
+                    "sensor's pose in the robot base from a marker on the "
+                    "gripper moved to known poses (Umeyama fits). Prints "
+                    "the residuals and, since the simulator knows them, "
+                    "the errors against the true poses; writes the "
+                    "extrinsics file the fusion reads.")
+    p.add_argument("scenario", help="scenario YAML whose sensors to "
+                   "calibrate, e.g. diagrams/responsive.yaml")
+    p.add_argument("--out", default="extrinsics.yaml", metavar="FILE",
+                   help="where to write the extrinsics (default: "
+                        "extrinsics.yaml)")
+    p.add_argument("--duration", type=options.positive, default=20.0,
+                   help="seconds of calibration motion (default 20)")
+    options.scenario_options(p, cycles=False)
+    p.set_defaults(run=command_calibrate)
+
+    p = commands.add_parser(
+        "bench", help="benchmark this machine against the budgets",
+        description="Times the controller, fusion, Kinect and kinematics "
+                    "steps and the real-time factors, in one table.")
+    options.optional_scenario(p)
+    p.add_argument("--repeats", type=options.count(1), default=1000,
+                   help="calls per component row (default 1000)")
+    p.add_argument("--memory-cycles", type=options.count(0), default=3,
+                   metavar="N",
+                   help="measure the peak memory of an N-cycle run in a "
+                        "child process (default 3; 0 skips it)")
+    p.add_argument("--profile", action="store_true",
+                   help="also print the share of a full-cell tick per "
+                        "system")
+    p.add_argument("--real-time", type=options.positive, metavar="S",
+                   help="also run `hrc-cell run` for S seconds against "
+                        "the UR3 emulator, with the Kinects in-process and "
+                        "as two kinect-nodes, each program in a process of "
+                        "its own: the control loop's jitter and the "
+                        "frame-to-command latency")
+    p.add_argument("--real-time-host", default="127.0.0.2", metavar="HOST",
+                   help="loopback address for those runs (default "
+                        "127.0.0.2)")
+    p.add_argument("--profile-seconds", type=options.positive, default=20.0,
+                   metavar="S", help="simulated seconds profiled "
+                                     "(default 20)")
+    p.add_argument("--json", metavar="FILE", help="also write JSON")
+    options.scenario_options(p, cycles=False)
+    p.set_defaults(run=command_bench)

@@ -1,0 +1,310 @@
+"""A run's records turned into what a reader wants to know: the cycle times
+and waits, the distances, the stops, the S_p violations and the contacts
+while the arm moved (each assessed against ISO/TS 15066 Annex A); and
+the summary as the table `hrc-cell simulate` prints."""
+
+import dataclasses
+
+import numpy as np
+
+from cell.control.controller import StopReason
+from cell.control.safety import BODY_REGIONS, permissible_contact_speed
+from cell.human.operator import HUMAN_PHASES, TAKE_STATIONS
+from cell.task.monitor import COLUMNS
+from cell.task.sequencer import ROBOT_OPERATIONS
+
+_C = {name: i for i, name in enumerate(COLUMNS)}
+
+
+@dataclasses.dataclass
+class CycleSummary:
+    """One assembly cycle, measured."""
+
+    index: int
+    start: float
+    end: float
+    time: float
+    human_end: float
+    robot_end: float
+    human_waits: dict          # phase waited before -> seconds
+    robot_waits: dict          # operation that waited at the gate -> s
+
+
+@dataclasses.dataclass
+class RunSummary:
+    """What a run measured (the summary table and the --json output)."""
+
+    scenario: str
+    collaboration: str
+    seed: int
+    cycles: list
+    mean_cycle_time: float
+    min_control_point_distance: float
+    min_clearance: float
+    protective_stops: int
+    protective_stop_time: float
+    fail_closed_stops: int
+    fail_closed_time: float
+    max_path_deviation: float
+    max_path_deviation_operation: str
+    # Speed and separation monitoring: S as the controller saw it, the
+    # control samples with S < S_p while the arm moved, and the true
+    # contacts (clearance <= 0) while it moved, each contact assessed
+    # against ISO/TS 15066 Annex A.
+    min_separation: float = float("inf")
+    ssm_violations: dict = dataclasses.field(
+        default_factory=lambda: {"count": 0, "seconds": 0.0})
+    contacts_while_moving: dict = dataclasses.field(
+        default_factory=lambda: {"count": 0, "seconds": 0.0})
+    max_contact_speed: float = 0.0
+    contacts: list = dataclasses.field(default_factory=list)
+    # ssm mode: stops because S < S_p even at the lowest speed.
+    ssm_stops: int = 0
+    ssm_stop_time: float = 0.0
+    simulated_time: float = 0.0
+    wall_time: float = 0.0
+    real_time_factor: float = 0.0
+
+    def to_dict(self):
+        return dataclasses.asdict(self)
+
+
+def _intervals(times, values):
+    """(value, start, end) runs of a sampled series."""
+    if len(times) == 0:
+        return []
+    change = np.flatnonzero(np.any(np.diff(values, axis=0) != 0, axis=1)) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [len(times)]])
+    return [(tuple(values[s]), times[s],
+             times[e] if e < len(times) else times[-1])
+            for s, e in zip(starts, ends)]
+
+
+def _flag_runs(times, flag):
+    """Count and total duration of the runs where flag is true."""
+    count, total = 0, 0.0
+    for (value,), start, end in _intervals(times, flag[:, None]):
+        if value:
+            count += 1
+            total += end - start
+    return count, total
+
+
+def _count_and_seconds(times, flag):
+    count, seconds = _flag_runs(times, flag)
+    return {"count": int(count), "seconds": float(seconds)}
+
+
+def _run_starts(flag):
+    """Indices where runs of a boolean series begin."""
+    flag = np.asarray(flag, dtype=bool)
+    return np.flatnonzero(flag & ~np.concatenate([[False], flag[:-1]]))
+
+
+def safety_figures(data, standstill_speed, effective_mass=None):
+    """The SSM and contact figures of RunSummary from record rows.
+
+    "Moving" is the measured joint velocity above standstill_speed. Each
+    contact while moving is reported with its body region, the relative
+    approach speed (the rate at which the true clearance fell into it),
+    and, given effective_mass(q, robot_capsule, blend, direction) [kg],
+    ISO/TS 15066 Annex A's permissible transient-contact speed.
+    """
+    t = data[:, _C["time"]]
+    moving = data[:, _C["max_joint_speed"]] > standstill_speed
+    separation = data[:, _C["separation"]]
+    finite = np.isfinite(separation)
+    violation = (data[:, _C["ssm_violation"]] > 0.5) & moving
+    clearance = data[:, _C["clearance"]]
+    contact = (clearance <= 0.0) & moving
+    figures = {
+        "min_separation": float(np.min(separation[finite]))
+        if np.any(finite) else float("inf"),
+        "ssm_violations": _count_and_seconds(t, violation),
+        "contacts_while_moving": _count_and_seconds(t, contact),
+    }
+    contacts = []
+    for k in _run_starts(contact):
+        before = max(k - 1, 0)
+        dt = t[k] - t[before]
+        speed = max(0.0, (clearance[before] - clearance[k]) / dt) \
+            if dt > 0 else 0.0
+        region = BODY_REGIONS[int(data[k, _C["clearance_body"]])]
+        entry = {"time": float(t[k]), "body_capsule": region,
+                 "relative_speed": float(speed)}
+        if effective_mass is not None:
+            mass = effective_mass(
+                data[k, _C["q0"]:_C["q5"] + 1],
+                int(data[k, _C["clearance_robot"]]),
+                float(data[k, _C["clearance_param"]]),
+                data[k, _C["clearance_nx"]:_C["clearance_nz"] + 1])
+            name, limit = permissible_contact_speed(region, mass)
+            entry.update(region=name, robot_effective_mass=mass,
+                         permissible_speed=float(limit),
+                         within_pfl=bool(speed <= limit))
+        contacts.append(entry)
+    figures["contacts"] = contacts
+    figures["max_contact_speed"] = max(
+        [c["relative_speed"] for c in contacts], default=0.0)
+    return figures
+
+
+def _finished_cycles(data):
+    """The CycleSummary of every cycle both agents finished, from the
+    records (n, len(COLUMNS))."""
+    t = data[:, _C["time"]]
+    human = data[:, [_C["human_cycle"], _C["human_phase"],
+                     _C["human_waiting"]]]
+    cycles = []
+    human_runs = _intervals(t, human)
+    robot = data[:, [_C["robot_cycle"], _C["robot_operation"],
+                     _C["robot_waiting"]]]
+    robot_runs = _intervals(t, robot)
+    n_cycles = int(human[:, 0].max()) + 1 if len(t) else 0
+    for k in range(n_cycles):
+        take_a = [s for (c, p, w), s, e in human_runs
+                  if c == k and p == 0 and w == 0]
+        deliver_end = [e for (c, p, w), s, e in human_runs
+                       if c == k and p == len(HUMAN_PHASES) - 1]
+        next_started = np.any(human[:, 0] > k)
+        robot_home = [e for (c, op, w), s, e in robot_runs
+                      if c == k + 1 and op == len(ROBOT_OPERATIONS) - 1]
+        robot_idle_after = [s for (c, op, w), s, e in robot_runs
+                            if c == k + 1 and op < 0]
+        if not (take_a and deliver_end and next_started and robot_home and
+                robot_idle_after):
+            continue
+        # The exact start of take A is the operator's own phase start.
+        first = np.flatnonzero((human[:, 0] == k) & (human[:, 1] == 0) &
+                               (human[:, 2] == 0))[0]
+        start = data[first, _C["human_phase_start"]]
+        human_end = deliver_end[-1]
+        robot_end = robot_idle_after[0]
+        end = max(human_end, robot_end)
+        human_waits = {}
+        for (c, p, w), s, e in human_runs:
+            if c == k and w == 1 and int(p) in TAKE_STATIONS:
+                name = HUMAN_PHASES[int(p)]
+                human_waits[name] = human_waits.get(name, 0.0) + \
+                    float(e - s)
+        robot_waits = {}
+        for (c, op, w), s, e in robot_runs:
+            if c == k + 1 and w == 1:
+                name = ROBOT_OPERATIONS[int(op)]
+                robot_waits[name] = robot_waits.get(name, 0.0) + \
+                    float(e - s)
+        cycles.append(CycleSummary(k, float(start), float(end),
+                                   float(end - start), float(human_end),
+                                   float(robot_end), human_waits,
+                                   robot_waits))
+    return cycles
+
+
+def summarize(log, scenario_name="", collaboration="", seed=0,
+              standstill_speed=0.01, effective_mass=None):
+    """Cycle times, waits and safety figures from a CycleLog's records.
+
+    A cycle starts when the operator begins "take A" and ends when both
+    agents have finished it: the operator "check and deliver", the robot
+    "home". Only cycles that both finished are reported. standstill_speed
+    and effective_mass: see safety_figures.
+    """
+    data = log.array()
+    cycles = _finished_cycles(data)
+    t = data[:, _C["time"]]
+    reason = data[:, _C["stop_reason"]]
+    stops, stop_time = _flag_runs(t, reason == StopReason.TOO_CLOSE)
+    blind = (reason == StopReason.SKELETON_INVALID) | \
+        (reason == StopReason.SKELETON_STALE)
+    # Before the operator is first seen the controller is blind by design.
+    seen = np.flatnonzero(~blind)
+    first_seen = t[seen[0]] if len(seen) else np.inf
+    blind_stops, blind_time = _flag_runs(t, blind & (t > first_seen))
+    distance = data[:, _C["min_distance"]]
+    ssm_stops, ssm_time = _flag_runs(t, reason == StopReason.SEPARATION)
+    deviation = data[:, _C["path_deviation"]]
+    worst = int(np.argmax(deviation)) if len(t) else 0
+    worst_op = int(data[worst, _C["robot_operation"]]) if len(t) else -1
+    return RunSummary(
+        scenario=scenario_name,
+        collaboration=collaboration,
+        seed=seed,
+        cycles=[dataclasses.asdict(c) for c in cycles],
+        mean_cycle_time=float(np.mean([c.time for c in cycles]))
+        if cycles else float("nan"),
+        min_control_point_distance=float(np.min(distance[np.isfinite(
+            distance)])) if np.any(np.isfinite(distance)) else float("inf"),
+        min_clearance=float(np.min(data[:, _C["clearance"]]))
+        if len(t) else float("inf"),
+        protective_stops=stops,
+        protective_stop_time=float(stop_time),
+        fail_closed_stops=blind_stops,
+        fail_closed_time=float(blind_time),
+        max_path_deviation=float(deviation[worst]) if len(t) else 0.0,
+        max_path_deviation_operation=ROBOT_OPERATIONS[worst_op]
+        if worst_op >= 0 else "idle",
+        ssm_stops=ssm_stops,
+        ssm_stop_time=float(ssm_time),
+        **safety_figures(data, standstill_speed, effective_mass),
+    )
+
+
+def completed_cycles(log):
+    """How many cycles both agents have finished so far (the cycles alone,
+    not the safety figures: it runs every simulated second)."""
+    return len(_finished_cycles(log.array()))
+
+
+def format_summary(summary):
+    """The run summary as a table a person reads."""
+    lines = [f"scenario {summary.scenario} ({summary.collaboration}), seed "
+             f"{summary.seed}", "",
+             f"{'cycle':>5s} {'start [s]':>10s} {'time [s]':>9s} "
+             f"{'human end':>10s} {'robot end':>10s}  waits"]
+    for c in summary.cycles:
+        waits = [f"operator before {k} {v:.1f} s"
+                 for k, v in c["human_waits"].items()]
+        waits += [f"robot before {k} {v:.1f} s"
+                  for k, v in c["robot_waits"].items()]
+        lines.append(f"{c['index'] + 1:5d} {c['start']:10.2f} "
+                     f"{c['time']:9.2f} {c['human_end']:10.2f} "
+                     f"{c['robot_end']:10.2f}  {'; '.join(waits) or '-'}")
+    lines += [
+        "",
+        f"mean cycle time               {summary.mean_cycle_time:8.2f} s",
+        f"min control-point distance    "
+        f"{summary.min_control_point_distance:8.3f} m",
+        f"min true clearance            {summary.min_clearance:8.3f} m",
+        f"protective stops              {summary.protective_stops:8d}   "
+        f"({summary.protective_stop_time:.2f} s in total)",
+        f"fail-closed stops (blind)     {summary.fail_closed_stops:8d}   "
+        f"({summary.fail_closed_time:.2f} s in total)",
+        f"min separation S (controller) {summary.min_separation:8.3f} m",
+        f"S_p violations while moving   "
+        f"{summary.ssm_violations['count']:8d}   "
+        f"({summary.ssm_violations['seconds']:.2f} s in total)",
+        f"contacts while moving         "
+        f"{summary.contacts_while_moving['count']:8d}   "
+        f"({summary.contacts_while_moving['seconds']:.2f} s in total, "
+        f"fastest {summary.max_contact_speed:.2f} m/s)",
+        f"SSM stops                     {summary.ssm_stops:8d}   "
+        f"({summary.ssm_stop_time:.2f} s in total)",
+        f"largest path deviation        "
+        f"{summary.max_path_deviation * 1000:8.1f} mm "
+        f"(during {summary.max_path_deviation_operation})",
+        f"simulated / wall time         {summary.simulated_time:8.1f} s / "
+        f"{summary.wall_time:.1f} s = {summary.real_time_factor:.2f}x "
+        "real time",
+    ]
+    for c in summary.contacts:
+        pfl = ""
+        if "permissible_speed" in c:
+            verdict = "within" if c["within_pfl"] else "ABOVE"
+            pfl = (f", {verdict} the {c['permissible_speed']:.2f} m/s of "
+                   f"ISO/TS 15066 Annex A for the {c['region']} (robot "
+                   f"effective mass {c['robot_effective_mass']:.2f} kg)")
+        lines.append(f"  contact at t = {c['time']:.2f} s, "
+                     f"{c['body_capsule']}, {c['relative_speed']:.2f} m/s"
+                     f"{pfl}")
+    return "\n".join(lines)
