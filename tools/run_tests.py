@@ -1,5 +1,6 @@
 """Runs the unittest suite (tests/) and ends with the ten slowest tests
-(the suite has a 15-minute budget on 2 cores) and one summary line,
+(the default suite has a 10-minute budget on 2 cores; HRC_CELL_LONG=1
+adds the long tier) and one summary line,
 'N passed, N failed, N skipped'; exits non-zero on any failure or when
 no test ran."""
 

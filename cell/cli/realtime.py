@@ -191,8 +191,8 @@ def add_parsers(commands):
         "kinect-node", help="a body-tracker PC: one sensor's frames over "
                             "ZeroMQ",
         description="Publishes one Kinect's body frames (the BodyFrame "
-                    "schema of the README with Unix times, a sequence "
-                    "number and the send time) over ZeroMQ PUB at "
+                    "schema of docs/log-schema.md with Unix times, a "
+                    "sequence number and the send time) over ZeroMQ PUB at "
                     "--publish, at the wall-clock times they are "
                     "delivered: simulated (the scenario's operator seen by "
                     "this sensor alone; no robot here, so the operator is "

@@ -7,6 +7,7 @@ import enum
 import math
 
 import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
@@ -31,6 +32,28 @@ from cell.robot.kinematics import (
 from cell.robot.ur3_station import ramp_travel
 
 NUM_CLUSTERS = 5
+# The status output: whether the robot is stopped (0/1), why (a
+# StopReason), the human-robot distance [m].
+ControllerStatus = namedview("ControllerStatus",
+                             ["stopped", "reason", "min_distance"])
+# The discrete state: the qdot command (6), the status, the SSM stop latch,
+# the time of this update (the command's stamp) and the sample time of the
+# newest skeleton data the command used.
+ControllerState = namedview("ControllerState", [
+    *(f"qdot_{i}" for i in range(NUM_JOINTS)), *ControllerStatus
+    .get_fields(), "ssm_stopped", "command_stamp", "data_stamp"])
+
+
+def _part(first, last):
+    """The slice of ControllerState from field `first` to `last`."""
+    fields = ControllerState.get_fields()
+    return slice(fields.index(first), fields.index(last) + 1)
+
+
+_QDOT = _part("qdot_0", f"qdot_{NUM_JOINTS - 1}")
+_STATUS = _part("stopped", "min_distance")
+_COMMAND_STAMP = _part("command_stamp", "command_stamp")
+_DATA_STAMP = _part("data_stamp", "data_stamp")
 
 
 @dataclasses.dataclass
@@ -171,36 +194,22 @@ class PotentialFieldController(LeafSystem):
         self._qdot = self.DeclareVectorInputPort("qdot", NUM_JOINTS)
         self._reference = self.DeclareVectorInputPort("reference",
                                                       REFERENCE_SIZE)
-        # [qdot command (6), stopped, reason, min distance, SSM stop latch,
-        # time of this update (the command's stamp), the sample time of the
-        # newest skeleton data the command used]
-        self._state = self.DeclareDiscreteState(
-            np.concatenate([np.zeros(NUM_JOINTS),
-                            [1.0, StopReason.SKELETON_INVALID, np.inf, 0.0,
-                             -np.inf, -np.inf]]))
+        initial = ControllerState(np.zeros(len(ControllerState.get_fields())))
+        initial.stopped, initial.reason = 1.0, StopReason.SKELETON_INVALID
+        initial.min_distance = np.inf
+        initial.command_stamp = initial.data_stamp = -np.inf
+        self._state = self.DeclareDiscreteState(initial[:])
         self._diagnostics = self.DeclareAbstractState(AbstractValue.Make(
             ControllerDiagnostics.empty(len(clusters))))
         ticket = {self.discrete_state_ticket(self._state)}
-        self.DeclareVectorOutputPort(
-            "qdot_command", NUM_JOINTS,
-            lambda context, output: output.SetFromVector(
-                context.get_discrete_state(self._state).value()[:6]),
-            prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort(
-            "status", 3,
-            lambda context, output: output.SetFromVector(
-                context.get_discrete_state(self._state).value()[6:9]),
-            prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort(
-            "command_stamp", 1,
-            lambda context, output: output.SetFromVector(
-                context.get_discrete_state(self._state).value()[10:11]),
-            prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort(
-            "data_stamp", 1,
-            lambda context, output: output.SetFromVector(
-                context.get_discrete_state(self._state).value()[11:12]),
-            prerequisites_of_calc=ticket)
+        for name, part in (("qdot_command", _QDOT), ("status", _STATUS),
+                           ("command_stamp", _COMMAND_STAMP),
+                           ("data_stamp", _DATA_STAMP)):
+            self.DeclareVectorOutputPort(
+                name, part.stop - part.start,
+                lambda context, output, part=part: output.SetFromVector(
+                    context.get_discrete_state(self._state).value()[part]),
+                prerequisites_of_calc=ticket)
         self.DeclareStateOutputPort("diagnostics", self._diagnostics)
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             period_sec=CONTROL_PERIOD, offset_sec=0.0, update=self._Update)
@@ -213,16 +222,16 @@ class PotentialFieldController(LeafSystem):
     def _Update(self, context, state):
         if any(f.active(context.get_time()) for f in self._overruns):
             return         # a missed deadline: command and stamp are held
-        x = context.get_discrete_state(self._state).value()
+        x = ControllerState(context.get_discrete_state(self._state).value())
         human = self._human.Eval(context) if self._separation else None
         time, q = context.get_time(), self._q.Eval(context)
         fused = self._fused.Eval(context)
         diagnostics = self.compute(
             time, fused, q, self._qdot.Eval(context),
             self._tilted(time, q, self._reference.Eval(context)),
-            stopped=bool(x[6]) and x[7] not in (
+            stopped=bool(x.stopped) and x.reason not in (
                 StopReason.SEPARATION, StopReason.WRIST_SINGULARITY),
-            human=human, ssm_stopped=bool(x[9]))
+            human=human, ssm_stopped=bool(x.ssm_stopped))
         state.get_mutable_discrete_state(self._state).set_value(
             np.concatenate([diagnostics.qdot,
                             [diagnostics.stopped, diagnostics.reason,

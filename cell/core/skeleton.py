@@ -69,7 +69,8 @@ BONES = (
     (J.SpineBase, J.HipRight), (J.HipRight, J.KneeRight),
     (J.KneeRight, J.AnkleRight), (J.AnkleRight, J.FootRight),
 )
-# The optimized skeleton of the paper: 15 upper-body joints (DESIGN.md §3).
+# The optimized skeleton of the paper: 15 upper-body joints
+# (docs/architecture.md).
 UPPER_BODY = (
     J.SpineBase, J.SpineMid, J.SpineShoulder, J.Neck, J.Head,
     J.ShoulderLeft, J.ElbowLeft, J.WristLeft, J.HandLeft, J.HandTipLeft,

@@ -8,6 +8,7 @@ import math
 
 import numba
 import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
@@ -257,6 +258,12 @@ class _Body:
         self.foot = 0.1 * H
 
 
+# The operator's phase output: the cycle, the phase index into
+# HUMAN_PHASES (-1 before the first cycle), the start time of the phase or
+# of the wait, and whether the operator waits (0/1).
+HumanPhase = namedview("HumanPhase", ["cycle", "phase", "start", "waiting"])
+
+
 class OperatorModel(LeafSystem):
     """The operator (LeafSystem, phase logic at 62.5 Hz).
 
@@ -265,8 +272,7 @@ class OperatorModel(LeafSystem):
     tcp_pose (RigidTransform, optional): where the gripper is, for the
     reach_gripper intrusion.
     Outputs: skeleton (Skeleton, 25 joints in W), body (Capsules),
-    phase (4): [cycle, phase index into HUMAN_PHASES (-1 before the first
-    cycle), start time of the phase or of the wait, waiting (0/1)],
+    phase (4, a HumanPhase),
     intrusion (9): [active (0/1), kind index, start, reach duration, hold,
     target (3), hand (+1 right, -1 left)].
     """

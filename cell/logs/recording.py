@@ -20,10 +20,11 @@ from cell.core.skeleton import (
     JointType,
     Skeleton,
 )
-from cell.human.operator import HUMAN_PHASES
+from cell.human.operator import HUMAN_PHASES, HumanPhase
 from cell.logs.scene import cell_scene
 from cell.robot.kinematics import JOINT_NAMES
-from cell.task.sequencer import ROBOT_OPERATIONS
+from cell.task.monitor import Clearance
+from cell.task.sequencer import ROBOT_OPERATIONS, RobotStatus
 
 _log = logging.getLogger(__name__)
 
@@ -111,8 +112,8 @@ class McapRecorder(LeafSystem):
             "velocity": self._qdot.Eval(context).tolist(),
             "command": self._command.Eval(context).tolist(),
             "gripper_opening": float(self._gripper.Eval(context)[0])})
-        robot = self._robot.Eval(context)
-        op, segment = int(robot[1]), int(robot[2])
+        robot = RobotStatus(self._robot.Eval(context))
+        op, segment = int(robot.operation), int(robot.segment)
         path = self._plan[op][segment] if op >= 0 else self._plan[-1][-1]
         reference = self._reference.Eval(context)
         log.write("/robot/tcp", t, {
@@ -120,10 +121,10 @@ class McapRecorder(LeafSystem):
             "planned": reference[:3].tolist(),
             "task_velocity": reference[7:10].tolist(),
             "operation": ROBOT_OPERATIONS[op] if op >= 0 else "idle",
-            "segment": segment, "in_zone": bool(robot[5]),
+            "segment": segment, "in_zone": bool(robot.in_zone),
             "path_start": path.start.tolist(),
             "path_end": path.end.tolist()})
-        clearance = self._clearance.Eval(context)[0]
+        clearance = Clearance(self._clearance.Eval(context)).clearance
         log.write("/avoidance", t, {
             "points": diagnostics.points.tolist(),
             "point_distances": diagnostics.point_distances.tolist(),
@@ -145,10 +146,12 @@ class McapRecorder(LeafSystem):
         self._events(t, context, robot, diagnostics)
 
     def _events(self, t, context, robot, diagnostics):
-        human = self._human.Eval(context)
+        human = HumanPhase(self._human.Eval(context))
         states = {
-            "human": (int(human[0]), int(human[1]), int(human[3])),
-            "robot": (int(robot[0]), int(robot[1]), int(robot[3])),
+            "human": (int(human.cycle), int(human.phase),
+                      int(human.waiting)),
+            "robot": (int(robot.cycle), int(robot.operation),
+                      int(robot.waiting)),
             "stop": (int(diagnostics.stopped), int(diagnostics.reason)),
         }
         for agent, state in states.items():
@@ -165,7 +168,7 @@ class McapRecorder(LeafSystem):
                     ROBOT_OPERATIONS
                 name = names[index] if index >= 0 else "idle"
                 kind = "wait" if waiting else "phase"
-            event_time = human[2] if agent == "human" else t
+            event_time = human.start if agent == "human" else t
             self._log.write("/events", t, {
                 "time": float(event_time), "agent": agent, "kind": kind,
                 "name": name, "cycle": cycle})

@@ -155,7 +155,7 @@ def load_recording(path):
     for topic in ("/kinect/master/body", "/kinect/slave/body"):
         if not messages.get(topic):
             raise CellInputError(path, f"no messages on {topic}: nothing "
-                                 "to replay (see README, Log schema)")
+                                 "to replay (see docs/log-schema.md)")
     duration = max(t for topic in ("/kinect/master/body",
                                    "/kinect/slave/body")
                    for t, _ in messages[topic][-1:])

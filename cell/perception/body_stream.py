@@ -3,11 +3,12 @@ own PC, sending to the master PC): the wire message, a ZeroMQ PUB sender
 and a SUB receiver where the newest frame wins, and CurveZMQ keys so that
 only known sensors are heard.
 
-The message is one JSON object: the documented BodyFrame schema (README,
-"Log schema") with its times in Unix seconds (the PCs' clocks synchronized,
-as the fusion's clock check needs), plus `sequence` (the sender's frame
-count, to see lost frames) and `send_time` (Unix seconds). A real Kinect v2
-or Azure Kinect bridge publishing this message is a sensor to hrc-cell.
+The message is one JSON object: the documented BodyFrame schema
+(docs/log-schema.md) with its times in Unix seconds (the PCs' clocks
+synchronized, as the fusion's clock check needs), plus `sequence` (the
+sender's frame count, to see lost frames) and `send_time` (Unix
+seconds). A real Kinect v2 or Azure Kinect bridge publishing this message
+is a sensor to hrc-cell.
 """
 
 import json

@@ -104,7 +104,7 @@ class FusionConfig:
     # another): it is dropped for that frame (see _gate_bones), even when
     # no other sensor sees it to compare with. Tracked joints' noise
     # changes a bone by a few cm; the largest change in the paper's cycle
-    # is in the README.
+    # is in docs/perception.md.
     bone_gate: float = 0.25
     # A frame cannot reach the fusion sooner than its sensor's latency
     # after its sample: one stamped younger than that by more than this

@@ -89,8 +89,8 @@ class KinectConfig:
     # frontal view to a side or back view (Wang et al. 2015: accuracy
     # drops for non-frontal views). With them the SSM layer's margins keep
     # the robot stopped in the paper's layout (diagrams/ssm.yaml); it works
-    # with the operator 0.2 m back (diagrams/ssm-spaced.yaml; README,
-    # "Perception as the sensors behave").
+    # with the operator 0.2 m back (diagrams/ssm-spaced.yaml;
+    # docs/perception.md).
     bias_torso: float = 0.015
     bias_limbs: float = 0.02
     bias_hands: float = 0.025

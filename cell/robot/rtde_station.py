@@ -39,7 +39,7 @@ from cell.robot.ur3_station import (
 _log = logging.getLogger(__name__)
 # The robot's state is read this long before each control instant, and the
 # command sent this long after it (longer than the control step takes:
-# README, "The real cell") [s].
+# docs/real-cell.md) [s].
 READ_LEAD = 0.0005
 SEND_DELAY = 0.003
 # How long connect_ur3 waits for the robot's program to report playing [s].

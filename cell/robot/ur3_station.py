@@ -93,6 +93,12 @@ def ramp_travel(v, acceleration):
     return v * (v.max() / (2 * acceleration))
 
 
+# Where the speedj servo keeps each part of its state.
+_Q, _V = slice(0, NUM_JOINTS), slice(NUM_JOINTS, 2 * NUM_JOINTS)
+(_REJECTED, _STAMP, _SEEN, _TRIPS, _STOPS, _STOPPING,
+ _CENTRES) = range(2 * NUM_JOINTS, 2 * NUM_JOINTS + 7)
+
+
 class SpeedjServo(LeafSystem):
     """UR `speedj`: commanded joint velocities -> the desired state of the
     joint servos, at the plant's rate.
@@ -136,10 +142,11 @@ class SpeedjServo(LeafSystem):
         self._command = self.DeclareVectorInputPort("qdot_command",
                                                     NUM_JOINTS)
         self._stamp = self.DeclareVectorInputPort("command_stamp", 1)
-        # [q_d (6), v_d (6), rejected commands, the latest command stamp,
-        # when it arrived, watchdog trips, limit stops, whether the last
-        # step was one, then per joint_limit fault its joint's centre (NaN
-        # until it starts)]
+        # [q_d (6), v_d (6), the counters and stamps named by _SERVO (the
+        # rejected commands, the latest command stamp, when it arrived,
+        # watchdog trips, limit stops, whether the last step was one), then
+        # per joint_limit fault its joint's centre (NaN until it starts):
+        # a length that depends on the faults, so no namedview]
         self._state = self.DeclareDiscreteState(self._initial(q0))
         self.DeclareVectorOutputPort(
             "desired_state", 2 * NUM_JOINTS, self._CalcDesiredState,
@@ -150,12 +157,14 @@ class SpeedjServo(LeafSystem):
         self.DeclareVectorOutputPort(
             "watchdog_trips", 1,
             lambda context, output: output.SetFromVector(
-                context.get_discrete_state(self._state).value()[15:16]),
+                context.get_discrete_state(self._state).value()[
+                    _TRIPS:_TRIPS + 1]),
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
         self.DeclareVectorOutputPort(
             "limit_stops", 1,
             lambda context, output: output.SetFromVector(
-                context.get_discrete_state(self._state).value()[16:17]),
+                context.get_discrete_state(self._state).value()[
+                    _STOPS:_STOPS + 1]),
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=time_step, offset_sec=0.0, update=self._Update)
@@ -172,7 +181,7 @@ class SpeedjServo(LeafSystem):
     def _watchdog(self, context, x):
         """(command silent, latest stamp, when it arrived, trips)."""
         t = context.get_time()
-        stamp, seen, trips = x[13], x[14], x[15]
+        stamp, seen, trips = x[_STAMP], x[_SEEN], x[_TRIPS]
         if not self._stamp.HasValue(context):
             return False, stamp, seen, trips
         lost = any(f.active(t) for f in self._losses)
@@ -193,36 +202,37 @@ class SpeedjServo(LeafSystem):
         if silent:
             command = np.zeros(NUM_JOINTS)
         if not all(map(math.isfinite, command)):
-            if x[12] == 0:
+            if x[_REJECTED] == 0:
                 _log.warning("speedj: non-finite command %s at t = %.3f s; "
                              "commanding zero velocity", command,
                              context.get_time())
             command = np.zeros(NUM_JOINTS)
-            rejected = x[12] + 1
+            rejected = x[_REJECTED] + 1
         else:
-            rejected = x[12]
+            rejected = x[_REJECTED]
         goal = np.minimum(np.maximum(command, -VELOCITY_LIMITS),
                           VELOCITY_LIMITS)
         centres, lower, upper = self._limits(context.get_time(), x)
-        v = self._ramp(x[6:12], goal)
-        stops, was_stopping = x[16], x[17]
+        v = self._ramp(x[_V], goal)
+        stops, was_stopping = x[_STOPS], x[_STOPPING]
         # Stopping until the command no longer drives a joint past its
         # limit (then a command away from it is obeyed).
-        stopping = not self._can_stop(x[:6] + self._h * v, v, lower, upper) \
-            or (was_stopping and not self._can_stop(x[:6], goal, lower,
+        stopping = not self._can_stop(x[_Q] + self._h * v, v, lower, upper) \
+            or (was_stopping and not self._can_stop(x[_Q], goal, lower,
                                                     upper))
         if stopping:
-            v = self._ramp(x[6:12], np.zeros(NUM_JOINTS))
+            v = self._ramp(x[_V], np.zeros(NUM_JOINTS))
             if not was_stopping:
                 stops += 1
                 _log.warning("speedj: a joint would pass its limit at t = "
                              "%.3f s (q = %s); protective stop",
-                             context.get_time(), np.round(x[:6], 3))
+                             context.get_time(), np.round(x[_Q], 3))
         next_state = x.copy()
-        next_state[6:12] = v
-        next_state[:6] = x[:6] + self._h * v
-        next_state[12:18] = rejected, stamp, seen, trips, stops, stopping
-        next_state[18:] = centres
+        next_state[_V] = v
+        next_state[_Q] = x[_Q] + self._h * v
+        next_state[_REJECTED:_CENTRES] = (rejected, stamp, seen, trips, stops,
+                                          stopping)
+        next_state[_CENTRES:] = centres
         discrete_state.set_value(self._state, next_state)
 
     def _ramp(self, v, goal):
@@ -240,7 +250,7 @@ class SpeedjServo(LeafSystem):
 
     def _limits(self, time, x):
         """(the joint_limit faults' centres, lower, upper) at `time`."""
-        centres = x[18:].copy()
+        centres = x[_CENTRES:].copy()
         lower, upper = self._lower.copy(), self._upper.copy()
         for k, fault in enumerate(self._limit_faults):
             if not fault.active(time):
@@ -256,11 +266,11 @@ class SpeedjServo(LeafSystem):
 
     def _CalcDesiredState(self, context, output):
         output.SetFromVector(context.get_discrete_state(self._state)
-                             .value()[:12])
+                             .value()[:_REJECTED])
 
     def _CalcRejected(self, context, output):
         output.SetFromVector(context.get_discrete_state(self._state)
-                             .value()[12:13])
+                             .value()[_REJECTED:_REJECTED + 1])
 
 
 class Gripper(LeafSystem):

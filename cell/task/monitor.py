@@ -4,14 +4,17 @@ true clearance and the protective stops of a run at the control instants
 figures)."""
 
 import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from cell.control.controller import ControllerDiagnostics
+from cell.control.controller import ControllerDiagnostics, ControllerStatus
 from cell.core.geometry import capsule_witness, segment_distances
 from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import Capsules
+from cell.human.operator import HumanPhase
+from cell.task.sequencer import RobotStatus
 
 # Columns of a record row.
 COLUMNS = ("time", "human_cycle", "human_phase", "human_waiting",
@@ -60,7 +63,12 @@ class CycleLog:
         return view
 
 
-CLEARANCE_SIZE = 7
+# The true clearance output: the clearance [m], the body and the robot
+# capsule where it occurs (indices, -1 when either side has none), the
+# blend along the robot capsule and the unit direction body -> robot.
+Clearance = namedview("Clearance", ["clearance", "body", "robot", "blend",
+                                    "nx", "ny", "nz"])
+CLEARANCE_SIZE = len(Clearance.get_fields())
 
 
 class HumanRobotClearance(LeafSystem):
@@ -68,9 +76,7 @@ class HumanRobotClearance(LeafSystem):
     robot's capsules (negative where they overlap), computed once per
     instant for every system that reads it.
 
-    Output clearance (7): [clearance, body capsule index, robot capsule
-    index, blend along the robot capsule, unit direction body -> robot
-    (3)] (indices -1 when either side has no capsules).
+    Output clearance (7, a Clearance).
     """
 
     def __init__(self):
@@ -90,7 +96,8 @@ class HumanRobotClearance(LeafSystem):
 class CycleMonitor(LeafSystem):
     """Records the cell (LeafSystem, periodic publish at the control rate).
 
-    Inputs: human_phase (4), robot_status (7), controller_status (3),
+    Inputs: human_phase (4, a HumanPhase), robot_status (7, a
+    RobotStatus), controller_status (3, a ControllerStatus),
     diagnostics (ControllerDiagnostics), tcp_pose (RigidTransform),
     reference (13), clearance (7, from HumanRobotClearance), q and qdot
     (6 each, the measured arm).
@@ -126,30 +133,32 @@ class CycleMonitor(LeafSystem):
         own.SetAbstractState(self._log, CycleLog())
 
     def _Record(self, context):
-        human = self._human.Eval(context)
-        robot = self._robot.Eval(context)
-        controller = self._controller.Eval(context)
+        human = HumanPhase(self._human.Eval(context))
+        robot = RobotStatus(self._robot.Eval(context))
+        controller = ControllerStatus(self._controller.Eval(context))
         tcp = self._tcp.Eval(context).translation()
         reference = self._reference.Eval(context)[:3]
-        clearance = self._clearance.Eval(context)
+        clearance = Clearance(self._clearance.Eval(context))
         diagnostics = self._diagnostics.Eval(context)
         repulsive = diagnostics.repulsive[4]
         ssm = diagnostics.ssm
         deviation = self._path_deviation(robot, tcp)
-        row = [context.get_time(), human[0], human[1], human[3], human[2],
-               robot[0], robot[1], robot[2], robot[3], robot[5],
-               controller[0], controller[1], controller[2], clearance[0],
-               deviation, *tcp, *reference, *repulsive,
+        row = [context.get_time(), human.cycle, human.phase, human.waiting,
+               human.start, robot.cycle, robot.operation, robot.segment,
+               robot.waiting, robot.in_zone, controller.stopped,
+               controller.reason, controller.min_distance,
+               clearance.clearance, deviation, *tcp, *reference, *repulsive,
                ssm.separation, ssm.protective_distance, ssm.speed_scale,
                ssm.violation, np.max(np.abs(self._qdot.Eval(context))),
-               *self._q.Eval(context), *clearance[1:]]
+               *self._q.Eval(context), clearance.body, clearance.robot,
+               clearance.blend, clearance.nx, clearance.ny, clearance.nz]
         context.get_abstract_state(self._log).get_value().append(row)
 
     def _path_deviation(self, robot, tcp):
         """Distance from the TCP to the planned segment it is on."""
-        op = int(robot[1])
-        if op < 0 or not robot[4]:
+        op = int(robot.operation)
+        if op < 0 or not robot.running:
             return 0.0
-        segment = self._plan[op][int(robot[2])]
+        segment = self._plan[op][int(robot.segment)]
         return float(segment_distances(segment.start, segment.end, tcp,
                                        tcp))

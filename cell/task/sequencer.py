@@ -13,10 +13,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from cell.control.controller import ControllerStatus
 from cell.control.equations import REFERENCE_SIZE, make_reference
 from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import HAND_JOINTS_UPPER, FusedSkeleton
-from cell.human.operator import TAKE_STATIONS
+from cell.human.operator import TAKE_STATIONS, HumanPhase
 
 ROBOT_OPERATIONS = ("pick_a", "place_a_A", "pick_b", "place_b_B", "pick_c",
                     "place_c_C", "home")
@@ -31,6 +32,12 @@ TaskState = namedview("TaskState", [
     "last_human_phase", "last_human_cycle",
     *(f"cubes_{s}" for s in STATION_ORDER)])
 _INVENTORY = slice(TaskState.get_fields().index("cubes_a"), None)
+# The status output: the cycle, the operation (-1 idle), the segment,
+# whether the robot waits at the gate, runs, is in the collaborative zone,
+# and whether a start is pending (0/1 each).
+RobotStatus = namedview("RobotStatus", [
+    "cycle", "operation", "segment", "waiting", "running", "in_zone",
+    "pending"])
 
 
 @dataclasses.dataclass
@@ -180,13 +187,12 @@ class TaskSequencer(LeafSystem):
     """The robot's task (LeafSystem, 62.5 Hz).
 
     Inputs: tcp_pose (RigidTransform), fused (FusedSkeleton),
-    controller_status (3: stopped, reason, min distance), human_phase (4,
-    the operator's phase output: used only to book the cubes the operator
+    controller_status (3, a ControllerStatus), human_phase (4, a
+    HumanPhase: used only to book the cubes the operator
     takes off stations A, B, C).
     Outputs: reference (13, for the controller), gripper_command (1),
-    robot_in_zone (1), status (7: cycle, operation (-1 idle), segment,
-    waiting at the gate, running, in zone, start pending), inventory (6:
-    cubes at a, b, c, A, B, C).
+    robot_in_zone (1), status (7, a RobotStatus), inventory (6: cubes at
+    a, b, c, A, B, C).
 
     The task starts when the operator's hand (from the fused skeleton)
     enters the collaborative zone while the robot is idle or homing.
@@ -289,8 +295,13 @@ class TaskSequencer(LeafSystem):
 
     def _CalcStatus(self, context, output):
         x = self._x(context)
-        output.SetFromVector([x.cycle, x.operation, x.segment, x.waiting,
-                              x.running, float(self._in_zone(x)), x.pending])
+        status = RobotStatus(np.zeros(len(RobotStatus.get_fields())))
+        status.cycle, status.operation, status.segment = (
+            x.cycle, x.operation, x.segment)
+        status.waiting, status.running, status.pending = (
+            x.waiting, x.running, x.pending)
+        status.in_zone = float(self._in_zone(x))
+        output.SetFromVector(status[:])
 
     def _Update(self, context, discrete_state):
         x = self._x(context)
@@ -339,7 +350,7 @@ class TaskSequencer(LeafSystem):
         lag = np.linalg.norm(self.reference_position(x) - tcp)
         scale = np.clip((config.lag_stop - lag) /
                         (config.lag_stop - config.lag_start), 0.0, 1.0)
-        if self._controller.Eval(context)[0] > 0.5:
+        if ControllerStatus(self._controller.Eval(context)).stopped > 0.5:
             scale = 0.0
         remaining = segment.length - x.progress
         target = min(segment.speed * scale,
@@ -379,7 +390,8 @@ class TaskSequencer(LeafSystem):
     @staticmethod
     def _book_human_takes(x, human):
         """A take phase that just ended took the cube off its station."""
-        cycle, phase = human[0], int(human[1])
+        human = HumanPhase(human)
+        cycle, phase = human.cycle, int(human.phase)
         last_phase = int(x.last_human_phase)
         if (phase, cycle) != (last_phase, x.last_human_cycle):
             if last_phase in TAKE_STATIONS:

@@ -31,8 +31,9 @@ from cell.core.skeleton import (
 )
 from cell.perception.fusion import FusionConfig, SkeletonFusion
 from cell.perception.kinect import KinectConfig, KinectSensor
+from tests.system.shared_runs import LONG, LONG_ONLY
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # A standing operator 2 m in front of the sensor, arms down.
 TRUTH = np.zeros((25, 3))
 for joint in JointType:
@@ -323,11 +324,12 @@ class TestCampaign(unittest.TestCase):
         self.assertEqual(row["reaction"], "joint limit stop")
         self.assertTrue(row["recovered"])
         # The tool turned onto the wrist singularity: the controller stops
-        # the turn short of it (tests/test_controller.py measures how far).
+        # the turn short of it (tests/unit/test_controller.py measures how far).
         row = rows["wrist_singularity (both)"]
         self.assertEqual(row["detected_by"], "controller (wrist_singularity)")
         self.assertTrue(row["recovered"])
 
+    @unittest.skipUnless(LONG, LONG_ONLY)
     def test_every_fault_under_speed_and_separation_monitoring(self):
         # In the layout where the SSM robot works (in ssm.yaml the
         # operator's hands keep it stopped); from 2 s, its first motion

@@ -25,7 +25,7 @@ from cell.robot.ur3_station import (
     make_control_plant,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 class TestFlangeKinematics(unittest.TestCase):

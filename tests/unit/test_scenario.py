@@ -12,7 +12,7 @@ from cell.assembly.scenario import (
 )
 from cell.core.errors import CellInputError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RESPONSIVE = ROOT / "diagrams" / "responsive.yaml"
 
 

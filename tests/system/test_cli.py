@@ -7,7 +7,7 @@ import sys
 import tempfile
 import unittest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RESPONSIVE = str(ROOT / "diagrams" / "responsive.yaml")
 # A quick cell for the command line: same layout and controller, a brisk
 # robot and a short human cycle (about 40 s simulated).

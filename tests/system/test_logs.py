@@ -33,7 +33,7 @@ from cell.logs.schemas import SCHEMAS, TOPICS
 from cell.perception.wiring import perception_schedule
 from cell.task.monitor import COLUMNS
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 C = {name: i for i, name in enumerate(COLUMNS)}
 SECONDS = 24.0     # past the take-B evasion of the first cycle
 

@@ -28,7 +28,7 @@ from cell.experiments.study import load_study
 from cell.logs.mcap_file import McapLog
 from cell.logs.replay import load_recording
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RESPONSIVE = ROOT / "diagrams" / "responsive.yaml"
 BASE = load_scenario(RESPONSIVE)
 

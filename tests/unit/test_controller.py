@@ -32,7 +32,11 @@ from cell.robot.kinematics import (
 from cell.robot.models import DEFAULT_DIRECTIVES
 from cell.robot.ur3_station import make_control_plant
 from cell.task.sequencer import tool_down
-from tests.control_rig import closed_loop, line_distance, skeleton_with_hand
+from tests.unit.control_rig import (
+    closed_loop,
+    line_distance,
+    skeleton_with_hand,
+)
 
 START, END = [0.3, -0.12, 0.3], [0.3, 0.12, 0.3]
 

@@ -4,7 +4,7 @@ into the robot's path at up to 2.0 m/s: no S_p violation and no contact
 while the arm moves (measured: true capsule clearance and the arm's
 measured joint velocity), over 20 seeds each, in the layout where the
 robot works (diagrams/ssm-spaced.yaml; in the paper's, ssm.yaml, the
-operator's hands keep it stopped, README); the paper mode on the same
+operator's hands keep it stopped, docs/safety.md); the paper mode on the same
 operator counts its contacts, and that count is checked against
 independent geometry."""
 
@@ -16,23 +16,16 @@ from pydrake.systems.analysis import Simulator
 
 from cell.assembly.diagram import build_cell
 from cell.assembly.scenario import load_scenario
-from cell.assembly.simulation import simulate
 from cell.task.monitor import COLUMNS
+from tests.system.shared_runs import SEEDS, run_window, window
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 C = {name: i for i, name in enumerate(COLUMNS)}
-SEEDS = range(1, 21)
 # The operator's work area 0.2 m back, as in diagrams/ssm-spaced.yaml.
 SPACED = ("model_directives=package://hrc_cell/cell-spaced.dmd.yaml",
           "operator.position=[1.0, 0.0]",
           "operator.work_right=[0.8, 0.12, 0.1]",
           "operator.work_left=[0.8, -0.12, 0.1]")
-
-
-def window(path, seconds, *overrides):
-    scenario = load_scenario(ROOT / "diagrams" / path, list(overrides))
-    run = simulate(scenario, duration=seconds)
-    return run.summary, run.cell.monitor.log(run.context).array()
 
 
 class TestSsmHolds(unittest.TestCase):
@@ -53,7 +46,8 @@ class TestSsmHolds(unittest.TestCase):
             closest.append(summary.min_clearance)
             moving_share.append(np.mean(data[:, C["max_joint_speed"]] >
                                         0.01))
-        print(f"\n  {path} {' '.join(overrides)}: 20 seeds x {seconds} s, "
+        print(f"\n  {path} {' '.join(overrides)}: {len(SEEDS)} seeds x "
+              f"{seconds} s, "
               f"0 violations, 0 contacts while moving; closest true "
               f"clearance {min(closest):.3f} m (median "
               f"{np.median(closest):.3f}); arm moving "
@@ -120,8 +114,9 @@ class TestPaperModeCountsContacts(unittest.TestCase):
 
 class TestSsmDeterminism(unittest.TestCase):
     def test_same_seed_same_records(self):
-        a = window("ssm-spaced.yaml", 5.0, "seed=3")[1]
-        b = window("ssm-spaced.yaml", 5.0, "seed=3")[1]
+        # A run of its own against the sweep's shared run of the same seed.
+        a = run_window("ssm-spaced.yaml", 6.0, "seed=1")[1]
+        b = window("ssm-spaced.yaml", 6.0, "seed=1")[1]
         np.testing.assert_array_equal(a, b)
 
 

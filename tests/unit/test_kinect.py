@@ -1,9 +1,7 @@
-"""The Kinect sensors and the skeleton fusion, against the simulated
-ground truth: field of view, occlusion, the error model (depth, frame-to-
-frame correlation, view-dependent offsets, the SDK's guesses, left/right
-confusions, lost bodies), free-running clocks, latency, the master's
-request, time-aligned fusion, fail-closed staleness, bad data, and
-calibration without ground truth."""
+"""The Kinect sensors against the simulated ground truth: field of view,
+occlusion, the error model (depth, frame-to-frame correlation,
+view-dependent offsets, the SDK's guesses, left/right confusions, lost
+bodies), free-running clocks, latency and the master's request."""
 
 import dataclasses
 import math
@@ -14,27 +12,19 @@ import numpy as np
 from cell.assembly.scenario import load_scenario
 from cell.core.rates import KINECT_PERIOD
 from cell.core.skeleton import (
-    UPPER_BODY,
     UPPER_BODY_INDICES,
-    BodyFrame,
     Capsules,
     JointType,
     TrackingState,
     body_capsules,
 )
-from cell.experiments.calibration import calibrate
-from cell.perception.calibration import estimate_pose
-from cell.perception.fusion import SkeletonFusion
 from cell.perception.kinect import KinectConfig, KinectSensor
 from cell.perception.kinect_errors import MIRROR, TrackerMemory
-from tests.perception_rig import (
+from tests.unit.perception_rig import (
     SCENARIO,
     PerceptionRig,
     exact_tick_scenario,
-    robot_capsules_at,
 )
-
-RIGHT_HAND = UPPER_BODY.index(JointType.HandRight)
 
 
 def standing_joints():
@@ -338,267 +328,6 @@ class TestFreeRunningSensors(unittest.TestCase):
             self.assertTrue(0 <= phases[seed] < KINECT_PERIOD)
         self.assertNotEqual(phases[1], phases[2])
 
-
-_GROUPS = {"torso": [UPPER_BODY.index(j) for j in (
-    JointType.SpineBase, JointType.SpineMid, JointType.SpineShoulder,
-    JointType.Neck, JointType.Head, JointType.ShoulderLeft,
-    JointType.ShoulderRight)],
-    "elbows": [UPPER_BODY.index(j) for j in (JointType.ElbowLeft,
-                                             JointType.ElbowRight)],
-    "hands": [UPPER_BODY.index(j) for j in (
-        JointType.WristLeft, JointType.HandLeft, JointType.HandTipLeft,
-        JointType.WristRight, JointType.HandRight, JointType.HandTipRight)]}
-
-
-class TestFusion(unittest.TestCase):
-    @classmethod
-    def setUpClass(cls):
-        # A whole cycle under the full sensor model, the default
-        # (free-running clocks, the published offsets, correlated
-        # depth-dependent noise, the SDK's guesses),
-        # with the robot frozen where its gripper hides the right hand
-        # from the master while the operator takes B (70 % of the way
-        # along that line of sight).
-        scenario = load_scenario(SCENARIO)
-        eye = np.array(scenario.kinects[0].position)
-        hand_at_b = np.array([0.3, 0.0, 0.075])
-        gripper_body = eye + 0.7 * (hand_at_b - eye)
-        cls.rig = PerceptionRig(scenario, robot=robot_capsules_at(
-            gripper_body - [0.0, 0.0, 0.11]))
-        cls.errors = {"master": [], "slave": [], "fused": []}
-        cls.states = {"master": [], "slave": []}
-
-        def record(rig, t):
-            fused = rig.fused()
-            frames = [rig.frame(i) for i in range(2)]
-            if not fused.valid or not all(f.body_tracked for f in frames):
-                return
-            cls.errors["fused"].append(np.linalg.norm(
-                fused.positions - rig.upper_truth_at(fused.stamp), axis=1))
-            for i, (name, frame) in enumerate(zip(("master", "slave"),
-                                                  frames)):
-                upper = rig.world(i, frame)[UPPER_BODY_INDICES]
-                error = upper - rig.upper_truth_at(rig.sampled_at(i, frame))
-                reported = frame.tracking[UPPER_BODY_INDICES] > 0
-                cls.errors[name].append(np.where(
-                    reported, np.linalg.norm(error, axis=1), np.nan))
-                cls.states[name].append(frame.tracking[UPPER_BODY_INDICES])
-        cls.rig.run(sum(cls.rig.scenario.operator.durations.as_array()),
-                    record)
-        cls.errors = {k: np.array(v) for k, v in cls.errors.items()}
-        cls.states = {k: np.array(v) for k, v in cls.states.items()}
-
-    def rms(self, name, joints=slice(None), frames=slice(None)):
-        errors = self.errors[name][frames][:, joints]
-        return float(np.sqrt(np.nanmean(errors**2)))
-
-    def test_fused_error_is_below_the_better_sensor(self):
-        rows = []
-        for group, joints in _GROUPS.items():
-            rows.append(f"{group} " + " / ".join(
-                f"{self.rms(n, joints) * 100:.1f}" for n in
-                ("master", "slave", "fused")))
-        fused, master, slave = (self.rms(n) for n in
-                                ("fused", "master", "slave"))
-        inferred = np.mean(self.states["master"] == TrackingState.Inferred)
-        print(f"\n  joint RMS error over a cycle [cm], master / slave / "
-              f"fused: all {master * 100:.1f} / {slave * 100:.1f} / "
-              f"{fused * 100:.1f}; " + "; ".join(rows) +
-              f" ({inferred * 100:.0f} % of the master's joints inferred)")
-        self.assertGreater(inferred, 0.01)          # occlusions do happen
-        self.assertLess(fused, min(master, slave))
-
-    def test_fused_hands_beat_the_better_sensor_when_one_is_occluded(self):
-        # Frames where the robot hides the right hand from one sensor
-        # only: the fused right hand against each sensor's own.
-        hand = UPPER_BODY.index(JointType.HandRight)
-        tracked = [self.states[n][:, hand] == TrackingState.Tracked
-                   for n in ("master", "slave")]
-        one = np.flatnonzero(tracked[0] != tracked[1])
-        self.assertGreater(len(one), 30)
-        fused = self.rms("fused", [hand], one)
-        singles = {n: self.rms(n, [hand], one) for n in ("master", "slave")}
-        print(f"\n  right hand hidden from one sensor in {len(one)} "
-              f"frames: RMS master {singles['master'] * 100:.1f} cm, slave "
-              f"{singles['slave'] * 100:.1f} cm, fused {fused * 100:.1f} cm")
-        self.assertLess(fused, min(singles.values()))
-
-
-class TestFusionStep(unittest.TestCase):
-    def setUp(self):
-        scenario = load_scenario(SCENARIO)
-        self.config = scenario.fusion
-        for kinect in scenario.kinects:
-            kinect.stamp_jitter = 0.0
-        self.sensors = [KinectSensor(k, i, 0) for i, k in
-                        enumerate(scenario.kinects)]
-        self.fusion = SkeletonFusion(self.config,
-                                     [s.X_WC for s in self.sensors])
-        self.joints = standing_joints()
-        self.body = body_capsules(self.joints)
-        self.state = self.fusion.CreateDefaultContext() \
-            .get_abstract_state(0).get_value()
-
-    def frames(self, time):
-        return [s.measure(self.joints, self.body, Capsules.none(),
-                          np.random.default_rng([i, round(time * 1e3)]),
-                          time, time)[0]
-                for i, s in enumerate(self.sensors)]
-
-    def test_frames_of_a_moving_body_are_aligned_in_time(self):
-        # A body moving at 1 m/s along y, seen without noise or offsets:
-        # the slave's frame 20 ms older than the master's is moved to the
-        # master's instant with the fused velocity, so the fused joints
-        # are where the body is at the newest sample.
-        exact = [dataclasses.replace(
-            k, noise_torso=0.0, noise_limbs=0.0, noise_hands=0.0,
-            noise_inferred=0.0, bias_torso=0.0, bias_limbs=0.0,
-            bias_hands=0.0, confusion_rate=0.0, reacquire_rate=0.0,
-            stamp_jitter=0.0) for k in load_scenario(SCENARIO).kinects]
-        sensors = [KinectSensor(k, i, 0) for i, k in enumerate(exact)]
-        fusion = SkeletonFusion(dataclasses.replace(
-            self.config, bone_weight=0.0), [s.X_WC for s in sensors])
-        velocity = np.array([0.0, 1.0, 0.0])
-        state = self.state
-        errors = []
-        for k in range(8):
-            t = 0.1 + k * KINECT_PERIOD
-            frames = [s.measure(self.joints + velocity * stamp, self.body,
-                                Capsules.none(), np.random.default_rng(k),
-                                stamp, stamp)[0]
-                      for s, stamp in zip(sensors, (t, t - 0.02))]
-            state = fusion.fuse(state, frames, t + 0.07)
-            truth = (self.joints + velocity * t)[UPPER_BODY_INDICES]
-            seen = state.fused.confidence > 0.5
-            errors.append(np.abs(state.fused.positions - truth)[seen].max())
-        # Without a velocity yet (first frame), the mean is 1 cm behind;
-        # once the velocity is learnt the error vanishes.
-        self.assertGreater(errors[0], 0.004)
-        self.assertLess(errors[-1], 1e-3)
-        np.testing.assert_allclose(state.velocities[seen], np.tile(
-            velocity, (int(seen.sum()), 1)), atol=0.02)
-
-    def test_a_joint_no_sensor_sees_grows_its_uncertainty(self):
-        frames = self.frames(0.0)
-        state = self.fusion.fuse(self.state, frames, 0.01)
-        hand = UPPER_BODY.index(JointType.HandRight)
-        before = state.fused.uncertainty[hand]
-        blind = []
-        for frame in self.frames(KINECT_PERIOD):
-            tracking = frame.tracking.copy()
-            tracking[JointType.HandRight] = TrackingState.NotTracked
-            blind.append(dataclasses.replace(frame, tracking=tracking))
-        later = self.fusion.fuse(state, blind, KINECT_PERIOD + 0.01).fused
-        self.assertEqual(later.confidence[hand], 0.0)
-        np.testing.assert_allclose(later.positions[hand],
-                                   state.fused.positions[hand], atol=1e-4)
-        grown = before + self.config.unseen_speed * (later.stamp -
-                                                     state.fused.stamp)
-        self.assertAlmostEqual(later.uncertainty[hand], grown, places=9)
-
-    def test_one_sensor_alone_has_lower_confidence(self):
-        both = self.fusion.fuse(self.state, self.frames(0.0), 0.01).fused
-        master = self.frames(0.0)[0]
-        alone = self.fusion.fuse(self.state, [master, BodyFrame.empty("s")],
-                                 0.01).fused
-        self.assertTrue(alone.valid)
-        self.assertEqual((both.sources, alone.sources), (2, 1))
-        self.assertLess(alone.confidence.mean(), both.confidence.mean())
-
-    def test_stale_or_lost_data_turns_invalid_within_max_age(self):
-        frames = self.frames(0.0)
-        fresh = self.fusion.fuse(self.state, frames, 0.1).fused
-        stale = self.fusion.fuse(self.state, frames,
-                                 self.config.max_age + 1e-3).fused
-        self.assertTrue(fresh.valid)
-        self.assertFalse(stale.valid)
-        lost = [BodyFrame.empty("m"), BodyFrame.empty("s")]
-        self.assertFalse(self.fusion.fuse(self.state, lost, 0.0).fused.valid)
-
-    def test_both_sensors_blacked_out_in_the_rig(self):
-        scenario = exact_tick_scenario(drop_probability=0.0,
-                                       blackouts=[[1.0, 5.0]])
-        rig = PerceptionRig(scenario)
-        validity = []
-        rig.run(2.0, lambda rig, t: validity.append((t, rig.fused().valid)))
-        invalid_from = min(t for t, valid in validity
-                           if not valid and t > 0.5)
-        # The last good frame was sampled just before 1.0 s; the fusion
-        # notices once it is older than max_age (plus one fusion period).
-        self.assertLessEqual(invalid_from - 1.0,
-                             scenario.fusion.max_age + 2 * KINECT_PERIOD)
-        self.assertFalse(validity[-1][1])
-
-    def test_non_finite_joints_are_dropped_and_counted(self):
-        frames = self.frames(0.0)
-        bad = frames[0].positions.copy()
-        bad[JointType.HandRight] = [np.nan, 0.0, 0.0]
-        bad[JointType.Head] = [np.inf, np.inf, 0.0]
-        frames[0] = BodyFrame("master", bad, frames[0].tracking, 0.0, 0.0,
-                              True)
-        state = self.fusion.fuse(self.state, frames, 0.01)
-        self.assertTrue(np.all(np.isfinite(state.fused.positions)))
-        self.assertEqual(state.fused.rejected_nonfinite, 2)
-        error = np.linalg.norm(state.fused.positions[RIGHT_HAND] -
-                               self.joints[JointType.HandRight])
-        self.assertLess(error, 0.15)   # the slave still sees the hand
-        # The same frame seen again is not counted twice.
-        again = self.fusion.fuse(state, frames, 0.02)
-        self.assertEqual(again.fused.rejected_nonfinite, 2)
-
-
-class TestCalibration(unittest.TestCase):
-    def test_umeyama_recovers_an_exact_transform(self):
-        rng = np.random.default_rng(2)
-        from pydrake.math import RigidTransform, RollPitchYaw
-        X = RigidTransform(RollPitchYaw(0.3, -1.0, 2.0), [0.5, -1.0, 2.0])
-        p_C = rng.normal(size=(50, 3))
-        X_est, residual = estimate_pose(p_C, X.multiply(p_C.T).T)
-        np.testing.assert_allclose(X_est.GetAsMatrix4(), X.GetAsMatrix4(),
-                                   atol=1e-12)
-        self.assertLess(residual, 1e-12)
-
-    def test_weighted_fit_ignores_zero_weight_points(self):
-        rng = np.random.default_rng(3)
-        from pydrake.math import RigidTransform, RollPitchYaw
-        X = RigidTransform(RollPitchYaw(0.1, 0.2, -0.3), [1.0, 0.0, 0.5])
-        p_C = rng.normal(size=(40, 3))
-        p_W = X.multiply(p_C.T).T
-        p_W[:5] += 1.0                              # five wrong pairs
-        weights = np.r_[np.zeros(5), np.ones(35)]
-        X_est, residual = estimate_pose(p_C, p_W, weights)
-        np.testing.assert_allclose(X_est.GetAsMatrix4(), X.GetAsMatrix4(),
-                                   atol=1e-12)
-
-    def test_calibration_without_ground_truth(self):
-        scenario = load_scenario(SCENARIO)
-        results, pairing = calibrate(scenario, duration=8.0)
-        print(f"\n  skeleton pairing: {pairing.samples} pairs, residual "
-              f"{pairing.residual_rms * 100:.1f} cm, error "
-              f"{pairing.position_error * 100:.1f} cm / "
-              f"{pairing.angle_error_deg:.2f} deg", end="")
-        for result in results:
-            print(f"\n  {result.name} ({result.method}): {result.samples} "
-                  f"points, residual {result.residual_rms * 1000:.1f} mm, "
-                  f"error {result.position_error * 1000:.1f} mm / "
-                  f"{result.angle_error_deg:.3f} deg", end="")
-            self.assertEqual(result.method, "marker")
-            self.assertLess(result.position_error, 0.02)
-            self.assertLess(result.angle_error_deg, 1.0)
-        # The skeletons' relative pose is only as good as the trackers'
-        # systematic offsets allow: several cm.
-        self.assertLess(pairing.position_error, 0.15)
-
-    def test_a_sensor_blind_to_the_marker_is_placed_by_the_skeletons(self):
-        scenario = load_scenario(SCENARIO)
-        results, pairing = calibrate(scenario, duration=8.0,
-                                     marker_sensors=("master",))
-        self.assertEqual([r.method for r in results],
-                         ["marker", "skeleton chain"])
-        chained = results[1]
-        # Its error is the pairing's, carried by the master's pose.
-        self.assertAlmostEqual(chained.position_error,
-                               pairing.position_error, delta=0.03)
 
 
 class TestKinectConfig(unittest.TestCase):

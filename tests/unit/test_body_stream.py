@@ -30,7 +30,7 @@ from cell.perception.body_stream import (
 from cell.realtime.kinect_node import replayed_frames, simulated_frames, stream
 from cell.task.monitor import COLUMNS
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 HOST = f"127.0.0.{10 + sys.version_info.minor}"
 SCENARIO = ROOT / "diagrams" / "responsive.yaml"
 _ports = itertools.count(5810)

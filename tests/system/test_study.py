@@ -36,8 +36,8 @@ from cell.experiments.study_runner import (
     run_study,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
-SMALL = ROOT / "tests" / "data" / "small_study.yaml"
+ROOT = Path(__file__).resolve().parents[2]
+SMALL = ROOT / "tests" / "system" / "data" / "small_study.yaml"
 # Each Drake flavour runs the suite at the same time: its own port.
 PORT = 18700 + 10 * sys.version_info.minor
 

@@ -15,8 +15,9 @@ from cell.human.operator import HUMAN_PHASES
 from cell.logs.graph import system_graph
 from cell.task.monitor import COLUMNS
 from cell.task.sequencer import ROBOT_OPERATIONS
+from tests.system.shared_runs import paper_cycle
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 C = {name: i for i, name in enumerate(COLUMNS)}
 TAKE_B = HUMAN_PHASES.index("take_B")
 PLACE_A = ROBOT_OPERATIONS.index("place_a_A")
@@ -27,11 +28,8 @@ class TestPaperCell(unittest.TestCase):
     def setUpClass(cls):
         cls.runs = {}
         for mode in ("responsive", "sequential"):
-            scenario = load_scenario(ROOT / "diagrams" / f"{mode}.yaml")
-            run = simulate(scenario, cycles=1)
-            cls.runs[mode] = (scenario, run.summary,
-                              run.cell.monitor.log(run.context).array())
-            cls.layout = run.cell.layout
+            scenario, summary, records, cls.layout = paper_cycle(mode)
+            cls.runs[mode] = (scenario, summary, records)
         r, s = (cls.runs[m][1] for m in ("responsive", "sequential"))
         print(f"\n  responsive {r.mean_cycle_time:.1f} s, sequential "
               f"{s.mean_cycle_time:.1f} s, waits "

@@ -66,7 +66,7 @@ class TestCellProfile(unittest.TestCase):
 
         from cell.assembly.scenario import load_scenario
         from cell.experiments.bench import profile_cell
-        root = Path(__file__).resolve().parents[1]
+        root = Path(__file__).resolve().parents[2]
         scenario = load_scenario(root / "diagrams" / "responsive.yaml")
         rows = {row[0]: row for row in profile_cell(scenario, 2.0)}
         self.assertAlmostEqual(sum(row[1] for row in rows.values()), 1.0,

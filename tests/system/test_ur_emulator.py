@@ -38,7 +38,7 @@ from cell.robot.rtde_station import (
 )
 from cell.robot.ur_emulator.server import DASHBOARD_PORT, RTDE_PORT
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 HOST = f"127.0.0.{10 + sys.version_info.minor}"
 PERIOD = 0.008
 

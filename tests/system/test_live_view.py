@@ -19,7 +19,7 @@ from websockets.sync.client import connect
 from cell.logs.mcap_file import read_log
 from cell.logs.schemas import TOPICS
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # A port of this Python version's own: the two Drake flavours' suites run
 # at once.
 PORT = 8800 + sys.version_info.minor

@@ -1,0 +1,46 @@
+"""What several system tests share: the long tier's switch, the seeds of
+the randomized sweeps, and whole-cell runs made once per process.
+
+HRC_CELL_LONG=1 runs the long tier: 20 seeds in the sweeps (6 by
+default) and the campaigns that are skipped otherwise."""
+
+import functools
+import os
+from pathlib import Path
+
+from cell.assembly.scenario import load_scenario
+from cell.assembly.simulation import simulate
+
+ROOT = Path(__file__).resolve().parents[2]
+LONG = os.environ.get("HRC_CELL_LONG") == "1"
+SEEDS = range(1, 21) if LONG else range(1, 7)
+LONG_ONLY = "the long tier (HRC_CELL_LONG=1)"
+
+
+def run_window(path, seconds, *overrides):
+    """(summary, records) of `seconds` of diagrams/`path` with the
+    `overrides`, simulated now (for tests that need a run of their own)."""
+    scenario = load_scenario(ROOT / "diagrams" / path, list(overrides))
+    run = simulate(scenario, duration=seconds)
+    return run.summary, run.cell.monitor.log(run.context).array()
+
+
+@functools.cache
+def window(path, seconds, *overrides):
+    """run_window's result, made once per process and shared (read-only:
+    the records are not to be changed)."""
+    summary, records = run_window(path, seconds, *overrides)
+    records.setflags(write=False)
+    return summary, records
+
+
+@functools.cache
+def paper_cycle(mode, *overrides):
+    """(scenario, summary, records, layout) of one cycle of the paper's
+    `mode` cell (responsive or sequential), made once per process."""
+    scenario = load_scenario(ROOT / "diagrams" / f"{mode}.yaml",
+                             list(overrides))
+    run = simulate(scenario, cycles=1)
+    records = run.cell.monitor.log(run.context).array()
+    records.setflags(write=False)
+    return scenario, run.summary, records, run.cell.layout
