@@ -3,6 +3,7 @@ loaded from YAML with pydrake's yaml_load_typed (the pattern of Drake's
 examples/hardware_sim), overridable from the command line."""
 
 import dataclasses
+import difflib
 import json
 import math
 from pathlib import Path
@@ -335,6 +336,13 @@ def explain_load_error(path, error, schema=None):
     return " ".join((problem or str(error)).split())
 
 
+def _suggestion(key, fields):
+    """"; did you mean 'rho'?" for a near miss, then the block's fields."""
+    close = difflib.get_close_matches(str(key), list(fields), n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f"{hint} (its fields: {', '.join(fields)})"
+
+
 def _first_problem(schema, data, where):
     """The first field of `data` that does not fit `schema`, or None."""
     if dataclasses.is_dataclass(schema):
@@ -344,7 +352,7 @@ def _first_problem(schema, data, where):
         for key, value in data.items():
             name = f"{where}.{key}" if where else str(key)
             if key not in fields:
-                return f"unknown field {name!r}"
+                return f"unknown field {name!r}{_suggestion(key, fields)}"
             problem = _first_problem(fields[key], value, name)
             if problem:
                 return problem
@@ -390,13 +398,18 @@ def load_scenario(path, overrides=()):
     return scenario
 
 
-def recorded_scenario(recording, path):
-    """The scenario stored in a log (a logs.replay.Recording)."""
+def recorded_scenario(recording, path, overrides=()):
+    """The scenario stored in a log (a logs.replay.Recording), with
+    `overrides` as load_scenario's."""
     if not recording.scenario_yaml:
         raise CellInputError(path, "the log holds no scenario; give one with "
                              "--scenario")
-    return yaml_load_typed(schema=Scenario, data=recording.scenario_yaml,
-                           defaults=Scenario())
+    scenario = yaml_load_typed(schema=Scenario, data=recording.scenario_yaml,
+                               defaults=Scenario())
+    for override in overrides:
+        scenario = apply_override(scenario, override, path)
+    validate(scenario, path)
+    return scenario
 
 
 def apply_override(scenario, override, path="<command line>"):

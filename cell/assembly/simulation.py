@@ -97,7 +97,8 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
         Path(html_path).write_text(meshcat.StaticHtml())
     summary = summarize(monitor_log, scenario.name, scenario.collaboration,
                         scenario.seed, scenario.safety.standstill_speed,
-                        cell.controller.kinematics.effective_mass)
+                        cell.controller.kinematics.effective_mass,
+                        scenario.safety.mode)
     summary.cycles = summary.cycles[:wanted]
     summary.mean_cycle_time = (
         sum(c["time"] for c in summary.cycles) / len(summary.cycles)
@@ -106,6 +107,17 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
     summary.wall_time = wall
     summary.real_time_factor = context.get_time() / wall
     return Run(summary, cell, context)
+
+
+def requested_span(scenario, cycles=None, duration=None):
+    """The simulated seconds a run is asked for: `duration`, or what its
+    cycles take at the operator's nominal phase durations (an estimate:
+    waits and stops make a cycle longer)."""
+    if duration is not None:
+        return duration
+    nominal = float(scenario.operator.durations.as_array().sum())
+    return scenario.operator.start_delay + (cycles or scenario.cycles) * \
+        nominal
 
 
 def warm_up(scenario, seconds=1.0):

@@ -1,9 +1,12 @@
 """The commands that draw: the paper's figures from logs, the system graph."""
 
+import difflib
 from pathlib import Path
+import shutil
 import sys
 
 from cell.cli import options
+from cell.core.errors import CellInputError
 
 
 def command_plot(args):
@@ -15,6 +18,14 @@ def command_plot(args):
         plot_workflow,
     )
     from cell.logs.replay import load_recording
+    from cell.task.sequencer import ROBOT_OPERATIONS
+    if args.operation not in ROBOT_OPERATIONS:
+        close = difflib.get_close_matches(args.operation, ROBOT_OPERATIONS,
+                                          n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise CellInputError("--operation", f"unknown operation "
+                             f"{args.operation!r}{hint} (the operations: "
+                             f"{', '.join(ROBOT_OPERATIONS)})")
     logs, scenario = {}, None
     for path in args.logs:
         recording = load_recording(path)
@@ -38,10 +49,13 @@ def command_graph(args):
     from cell.assembly.diagram import build_cell
     from cell.logs.graph import write_graph
     scenario = options.load(args.scenario, args)
-    out = Path(args.out) if args.out else Path(args.scenario).parent
     name = Path(args.scenario).stem
-    for path in write_graph(build_cell(scenario).diagram, out, name):
+    for path in write_graph(build_cell(scenario).diagram, Path(args.out),
+                            name):
         print(f"wrote {path}")
+    if not shutil.which("dot"):
+        print("hrc-cell: Graphviz's `dot` is not installed: the .dot only, "
+              "no SVG (apt-get install graphviz)", file=sys.stderr)
     return 0
 
 
@@ -69,6 +83,7 @@ def add_parsers(commands):
                     "if Graphviz's `dot` is installed).")
     p.add_argument("scenario", help="scenario YAML, e.g. "
                    "diagrams/responsive.yaml")
-    p.add_argument("--out", metavar="DIR", help="output folder (default: "
-                   "the scenario's folder)")
+    p.add_argument("--out", metavar="DIR", default="graphs",
+                   help="output folder (default: graphs; the committed "
+                        "graphs are diagrams/*.dot, *.svg)")
     p.set_defaults(run=command_graph)

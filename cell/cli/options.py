@@ -61,67 +61,105 @@ def foxglove_option(p):
 def scenario_options(p, cycles=True):
     """--seed, --cycles (where `cycles`), --set and -q."""
     p.add_argument("--seed", type=count(0),
-                   help="override the scenario seed")
+                   help="override the scenario seed (default: the "
+                        "scenario's `seed`)")
     if cycles:
         p.add_argument("--cycles", type=count(1),
-                       help="assembly cycles to simulate")
+                       help="assembly cycles to simulate (default: the "
+                            "scenario's `cycles`, 3 in the committed "
+                            "scenarios)")
     p.add_argument("--set", action="append", metavar="FIELD=VALUE",
                    help="override a scenario field, e.g. "
                         "avoidance.rho_min=0.12 (repeatable)")
     p.add_argument("-q", "--quiet", action="store_true",
-                   help="no progress bar")
+                   help="no progress output")
+
+
+def overrides(args):
+    """The scenario overrides of `args`: --set, --seed and --cycles."""
+    changes = list(getattr(args, "set", None) or [])
+    if getattr(args, "seed", None) is not None:
+        changes.append(f"seed={args.seed}")
+    if getattr(args, "cycles", None) is not None:
+        changes.append(f"cycles={args.cycles}")
+    return changes
+
+
+def shorter(*durations):
+    """The shortest of the durations that are given (None: none is)."""
+    given = [d for d in durations if d is not None]
+    return min(given) if given else None
 
 
 def load(path, args):
-    """The scenario at `path` with the --set, --seed and --cycles of
-    `args` applied."""
+    """The scenario at `path` with the overrides of `args` applied."""
     from cell.assembly.scenario import load_scenario
-    overrides = list(getattr(args, "set", None) or [])
-    if getattr(args, "seed", None) is not None:
-        overrides.append(f"seed={args.seed}")
-    if getattr(args, "cycles", None) is not None:
-        overrides.append(f"cycles={args.cycles}")
-    return load_scenario(path, overrides)
+    return load_scenario(path, overrides(args))
 
 
 class Progress:
-    """A one-line progress bar on stderr (when stderr is not a terminal, a
-    plain line every 10 simulated seconds and at each finished cycle, so
-    logs stay readable)."""
+    """A run's progress against its requested span [simulated s]: tqdm's
+    bar in place on a terminal; on a log (stderr not a terminal) the same
+    line at the start, every 10 s of wall time and at the end. Each shows
+    the cycles done, the elapsed and the remaining wall time."""
 
-    def __init__(self, label, quiet=False, stream=sys.stderr):
-        self._label = label
+    FORMAT = ("{desc} [{bar:20}] {n:.1f}/{total:.0f} s simulated, "
+              "{elapsed} elapsed, {remaining} remaining{postfix}")
+
+    def __init__(self, label, span, quiet=False, stream=sys.stderr,
+                 count_cycles=True):
+        from tqdm import tqdm
         self._quiet = quiet
         self._stream = stream
         self._tty = stream.isatty()
+        self._bar = tqdm(total=span, desc=label, file=stream,
+                         bar_format=self.FORMAT, ascii=" #",
+                         disable=quiet or not self._tty)
+        self._label = label
+        self._span = span
         self._start = time.perf_counter()
         self._last = None
+        self._line = None
+        self._count_cycles = count_cycles
 
     def __call__(self, sim_time, done, wanted):
         if self._quiet:
             return
-        wall = time.perf_counter() - self._start
-        fraction = min(1.0, done / wanted)
-        bar = "#" * int(20 * fraction) + "-" * (20 - int(20 * fraction))
-        line = (f"{self._label} [{bar}] cycle {done}/{wanted}, "
-                f"{sim_time:6.1f} s simulated, {sim_time / wall:4.1f}x "
-                "real time")
+        # A cycle may take longer than its estimate: the span grows.
+        self._span = max(self._span, sim_time)
+        # A run cut at a duration promises no number of cycles.
+        postfix = f", cycle {done}/{wanted}" if self._count_cycles else \
+            f", {done} cycles done"
         if self._tty:
-            self._stream.write("\r" + line)
-            self._stream.flush()
-        elif (int(sim_time // 10), done) != self._last:
-            self._last = (int(sim_time // 10), done)
-            self._stream.write(line + "\n")
+            self._bar.total = self._span
+            self._bar.n = sim_time
+            self._bar.set_postfix_str(postfix, refresh=False)
+            self._bar.refresh()
+            return
+        from tqdm import tqdm
+        wall = time.perf_counter() - self._start
+        self._line = tqdm.format_meter(
+            sim_time, self._span, wall, prefix=self._label,
+            bar_format=self.FORMAT, ascii=" #", postfix=postfix[2:])
+        if self._last is None or wall - self._last >= 10.0:
+            self._last = wall
+            self._stream.write(self._line + "\n")
 
     def close(self):
-        if self._tty and not self._quiet:
-            self._stream.write("\n")
+        """Ends the bar (a log gets its last line)."""
+        if self._tty:
+            self._bar.close()
+        elif not self._quiet and self._line is not None:
+            self._stream.write(self._line + "\n")
 
 
 def run_cell(scenario, quiet, **options):
     """simulate() with a progress bar (unless quiet); returns its Run."""
-    from cell.assembly.simulation import simulate
-    progress = Progress(scenario.name, quiet)
+    from cell.assembly.simulation import requested_span, simulate
+    span = requested_span(scenario, options.get("cycles"),
+                          options.get("duration"))
+    progress = Progress(scenario.name, span, quiet,
+                        count_cycles=options.get("duration") is None)
     try:
         return simulate(scenario, progress=progress, **options)
     finally:

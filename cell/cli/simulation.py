@@ -53,7 +53,8 @@ def command_compare(args):
         options.load(args.responsive, args),
         options.load(args.sequential, args),
         lambda scenario, duration=None: options.run_cell(
-            scenario, args.quiet, duration=duration).summary)
+            scenario, args.quiet, duration=options.shorter(
+                duration, args.duration)).summary)
     print(format_comparison(runs))
     if args.json:
         options.write_json(args.json, {
@@ -63,17 +64,19 @@ def command_compare(args):
 
 
 def command_replay(args):
-    from cell.assembly.scenario import load_scenario, recorded_scenario
+    from cell.assembly.scenario import recorded_scenario
     from cell.logs.replay import compare_tcp, load_recording
     recording = load_recording(args.log_file)
-    scenario = (load_scenario(args.scenario) if args.scenario
-                else recorded_scenario(recording, args.log_file))
+    scenario = (options.load(args.scenario, args) if args.scenario
+                else recorded_scenario(recording, args.log_file,
+                                       options.overrides(args)))
+    duration = options.shorter(args.duration, recording.duration)
     live = options.live_view(args)
     try:
         run = options.run_cell(scenario, args.quiet, recording=recording,
-                   duration=recording.duration, log_path=args.log,
-                   cycles=scenario.cycles, live=live,
-                   realtime=live is not None)
+                               duration=duration, log_path=args.log,
+                               cycles=scenario.cycles, live=live,
+                               realtime=live is not None)
     finally:
         options.close(live)
     print(f"replayed {recording.duration:.1f} s of body frames from "
@@ -125,7 +128,8 @@ def add_parsers(commands):
     p.add_argument("--html", metavar="FILE.html",
                    help="write a self-contained HTML replay of the run")
     p.add_argument("--duration", type=options.positive, metavar="S",
-                   help="stop after S simulated seconds")
+                   help="stop after S simulated seconds (default: when "
+                        "the cycles are done)")
     p.set_defaults(run=command_simulate)
 
     p = commands.add_parser(
@@ -134,7 +138,7 @@ def add_parsers(commands):
                     "(paper and ssm) and a sequential scenario, and prints "
                     "their mean cycle times, the saving, the S_p "
                     "violations and the contacts while moving beside the "
-                    "paper's 112 s, 138 s and 18 %%.")
+                    "paper's 112 s, 138 s and 18 %.")
     p.add_argument("responsive", nargs="?",
                    default=str(options.DIAGRAMS / "responsive.yaml"),
                    help="the responsive scenario (default: "
@@ -144,6 +148,9 @@ def add_parsers(commands):
                    help="the sequential scenario (default: "
                         "diagrams/sequential.yaml)")
     options.scenario_options(p)
+    p.add_argument("--duration", type=options.positive, metavar="S",
+                   help="stop each run after S simulated seconds (default: "
+                        "when its cycles are done)")
     p.add_argument("--json", metavar="FILE", help="also write JSON")
     p.set_defaults(run=command_compare)
 
@@ -162,6 +169,8 @@ def add_parsers(commands):
     p.add_argument("--log", metavar="FILE.mcap",
                    help="record the replayed run as a new log")
     p.add_argument("--json", metavar="FILE", help="also write JSON")
-    p.add_argument("-q", "--quiet", action="store_true",
-                   help="no progress bar")
+    p.add_argument("--duration", type=options.positive, metavar="S",
+                   help="replay only the first S seconds (default: the "
+                        "whole log)")
+    options.scenario_options(p, cycles=False)
     p.set_defaults(run=command_replay)

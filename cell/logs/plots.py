@@ -129,16 +129,19 @@ def workflow_data(messages):
             intervals.append((a["name"], a["time"], b["time"],
                               a["kind"] == "wait", a["cycle"]))
         result[agent] = intervals
-    # The human's first cycle, and the robot's matching one.
+    # The human's first cycle, and the robot's matching one; the cycle is
+    # complete once the operator has started the next one.
     human = [i for i in result["human"] if i[4] == 0 and i[0] != "idle"]
     robot = [i for i in result["robot"] if i[4] == 1 and i[0] != "idle"]
-    return {"human": human, "robot": robot}
+    complete = any(e["cycle"] >= 1 for e in events if e["agent"] == "human")
+    return {"human": human, "robot": robot, "complete": complete}
 
 
 def plot_workflow(logs, out_dir):
     """logs: {label: messages}, e.g. responsive and sequential."""
     figure, axes = plt.subplots(len(logs), 1, figsize=(10, 1.8 * len(logs)),
-                                squeeze=False)
+                                squeeze=False, sharex=True)
+    longest = 1.0
     for ax, (label, messages) in zip(axes[:, 0], logs.items()):
         data = workflow_data(messages)
         start = data["human"][0][1] if data["human"] else 0.0
@@ -157,8 +160,12 @@ def plot_workflow(logs, out_dir):
         ax.set_yticks([0, 1], ["robot", "operator"])
         end = max(i[2] for i in data["human"] + data["robot"]) - start \
             if data["human"] else 0.0
-        ax.set_title(f"{label}: cycle {end:.1f} s", fontsize=9)
-        ax.set_xlim(0, max(end, 1.0))
+        ax.set_title(f"{label}: cycle {end:.1f} s" if data["complete"] else
+                     f"{label}: no cycle completed ({end:.1f} s logged)",
+                     fontsize=9)
+        longest = max(longest, end)
+    # One time axis for every panel, so that the cycles compare.
+    axes[-1, 0].set_xlim(0, longest)
     axes[-1, 0].set_xlabel("time from take A [s]")
     figure.tight_layout()
     return _save(figure, out_dir, "fig11_workflow")

@@ -151,6 +151,11 @@ def load_recording(path):
     has no body frames."""
     if not Path(path).is_file():
         raise CellInputError(path, "log file not found")
+    with open(path, "rb") as stream:
+        if stream.read(1) == b"{":
+            raise CellInputError(path, "this is a --json summary; replay "
+                                 "and plot need the .mcap log of "
+                                 "`hrc-cell simulate --log`")
     messages, metadata = read_log(path)
     for topic in ("/kinect/master/body", "/kinect/slave/body"):
         if not messages.get(topic):

@@ -58,6 +58,10 @@ class RunSummary:
         default_factory=lambda: {"count": 0, "seconds": 0.0})
     max_contact_speed: float = 0.0
     contacts: list = dataclasses.field(default_factory=list)
+    # How long the arm moved (its measured joint speeds above standstill)
+    # [s], and the safety mode it ran under (paper or ssm).
+    moving_time: float = 0.0
+    safety_mode: str = ""
     # ssm mode: stops because S < S_p even at the lowest speed.
     ssm_stops: int = 0
     ssm_stop_time: float = 0.0
@@ -123,6 +127,7 @@ def safety_figures(data, standstill_speed, effective_mass=None):
         if np.any(finite) else float("inf"),
         "ssm_violations": _count_and_seconds(t, violation),
         "contacts_while_moving": _count_and_seconds(t, contact),
+        "moving_time": float(_flag_runs(t, moving)[1]),
     }
     contacts = []
     for k in _run_starts(contact):
@@ -202,7 +207,7 @@ def _finished_cycles(data):
 
 
 def summarize(log, scenario_name="", collaboration="", seed=0,
-              standstill_speed=0.01, effective_mass=None):
+              standstill_speed=0.01, effective_mass=None, safety_mode=""):
     """Cycle times, waits and safety figures from a CycleLog's records.
 
     A cycle starts when the operator begins "take A" and ends when both
@@ -246,6 +251,7 @@ def summarize(log, scenario_name="", collaboration="", seed=0,
         if worst_op >= 0 else "idle",
         ssm_stops=ssm_stops,
         ssm_stop_time=float(ssm_time),
+        safety_mode=safety_mode,
         **safety_figures(data, standstill_speed, effective_mass),
     )
 
@@ -256,10 +262,42 @@ def completed_cycles(log):
     return len(_finished_cycles(log.array()))
 
 
+# What an S_p violation means under each safety mode.
+_VIOLATION_MEANING = {
+    "paper": "measured, not enforced in paper mode",
+    "ssm": "the SSM layer failed: each is a defect",
+}
+
+
+def format_verdict(summary):
+    """The lines a safety engineer reads first: the mode, the worst true
+    clearance, the contacts while the arm moved (and above Annex A's
+    speeds), the S_p violations and what they mean, how much the arm
+    moved."""
+    contacts = summary.contacts_while_moving["count"]
+    above = sum(1 for c in summary.contacts if not c.get("within_pfl", True))
+    violations = summary.ssm_violations
+    moved = summary.moving_time / summary.simulated_time \
+        if summary.simulated_time > 0 else 0.0
+    meaning = _VIOLATION_MEANING.get(summary.safety_mode, "")
+    return [
+        f"safety (mode {summary.safety_mode or '?'}):",
+        f"  worst true clearance        {summary.min_clearance:8.3f} m   "
+        "(body to robot; <= 0: touching)",
+        f"  contacts while moving       {contacts:8d}     "
+        f"({above} above Annex A's speed)",
+        f"  S_p violations while moving {violations['count']:8d}     "
+        f"({violations['seconds']:.2f} s; {meaning})",
+        f"  arm moving                  {100 * moved:8.0f} %   "
+        f"of {summary.simulated_time:.1f} s",
+    ]
+
+
 def format_summary(summary):
-    """The run summary as a table a person reads."""
+    """The run summary as a person reads it: the safety verdict first,
+    then the cycles and the figures."""
     lines = [f"scenario {summary.scenario} ({summary.collaboration}), seed "
-             f"{summary.seed}", "",
+             f"{summary.seed}", "", *format_verdict(summary), "",
              f"{'cycle':>5s} {'start [s]':>10s} {'time [s]':>9s} "
              f"{'human end':>10s} {'robot end':>10s}  waits"]
     for c in summary.cycles:
@@ -272,7 +310,10 @@ def format_summary(summary):
                      f"{c['robot_end']:10.2f}  {'; '.join(waits) or '-'}")
     lines += [
         "",
-        f"mean cycle time               {summary.mean_cycle_time:8.2f} s",
+        f"mean cycle time               {summary.mean_cycle_time:8.2f} s"
+        if summary.cycles else
+        f"mean cycle time               no cycle completed in "
+        f"{summary.simulated_time:.1f} s",
         f"min control-point distance    "
         f"{summary.min_control_point_distance:8.3f} m",
         f"min true clearance            {summary.min_clearance:8.3f} m",

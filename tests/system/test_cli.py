@@ -5,6 +5,7 @@ from pathlib import Path
 import subprocess
 import sys
 import tempfile
+import time
 import unittest
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -143,6 +144,151 @@ class TestCommandLine(unittest.TestCase):
             systems = {row["system"] for row in profile}
             self.assertLessEqual({"PotentialFieldController", "KinectSensor",
                                   "SkeletonFusion"}, systems)
+
+
+# Each command with the arguments it requires, for the parser tests.
+REQUIRED = {
+    "simulate": [RESPONSIVE], "compare": [], "replay": ["run.mcap"],
+    "study": ["studies/paper.yaml"], "faults": [], "stopping": [],
+    "calibrate": [RESPONSIVE], "bench": [], "plot": ["run.mcap"],
+    "graph": [RESPONSIVE], "run": [RESPONSIVE, "--robot", "127.0.0.1"],
+    "kinect-node": [RESPONSIVE, "--sensor", "master", "--simulate",
+                    "--publish", "tcp://127.0.0.1:1"],
+    "keys": ["keys"], "ur-emulator": [],
+}
+
+
+class TestOptions(unittest.TestCase):
+    """The options every command shares, parsed as the user types them."""
+
+    def setUp(self):
+        import argparse
+
+        from cell.cli.main import make_parser
+        self.parser = make_parser()
+        self.commands = next(
+            a for a in self.parser._actions
+            if isinstance(a, argparse._SubParsersAction)).choices
+
+    def test_every_command_is_listed_here(self):
+        self.assertEqual(set(self.commands), set(REQUIRED))
+
+    def test_v_and_q_after_every_command(self):
+        for name, required in REQUIRED.items():
+            with self.subTest(command=name):
+                plain = self.parser.parse_args([name, *required])
+                self.assertFalse(plain.verbose)
+                self.assertFalse(plain.quiet)
+                args = self.parser.parse_args([name, *required, "-v", "-q"])
+                self.assertTrue(args.verbose)
+                self.assertTrue(args.quiet)
+                # Before the command, -v still works.
+                self.assertTrue(self.parser.parse_args(
+                    ["-v", name, *required]).verbose)
+
+    def test_duration_and_overrides_where_a_run_is_made(self):
+        for name in ("simulate", "compare", "replay"):
+            args = self.parser.parse_args(
+                [name, *REQUIRED[name], "--duration", "10", "--set",
+                 "seed=2", "--seed", "3"])
+            self.assertEqual(args.duration, 10.0, name)
+            self.assertEqual(args.set, ["seed=2"], name)
+            self.assertEqual(args.seed, 3, name)
+
+    def test_every_help_shows_its_defaults(self):
+        for name, sub in self.commands.items():
+            text = sub.format_help()
+            for action in sub._actions:
+                if not action.option_strings or action.default in (
+                        None, False, "==SUPPRESS=="):
+                    continue
+                with self.subTest(command=name, option=action.dest):
+                    helped = sub._get_formatter()._get_help_string(action)
+                    self.assertIn("default", helped)
+            self.assertNotIn("%%", text)
+
+    def test_version(self):
+        result = hrc_cell("--version")
+        self.assertEqual(result.returncode, 0)
+        self.assertRegex(result.stdout, r"^hrc-cell \S+ \(drake 1\.\d+")
+
+
+class TestHelpWhenWrong(unittest.TestCase):
+    """Mistakes get an error that says what to do, before any work."""
+
+    def test_a_mistyped_command_gets_the_nearest(self):
+        result = hrc_cell("simulat", RESPONSIVE)
+        self.assertEqual(result.returncode, 2)
+        self.assertIn("did you mean 'simulate'?", result.stderr)
+
+    def test_a_mistyped_field_gets_the_nearest_and_its_block(self):
+        result = hrc_cell("simulate", RESPONSIVE, "--set",
+                          "avoidance.rhoo=0.3")
+        self.assertEqual(result.returncode, 2)
+        self.assertIn("did you mean 'rho'?", result.stderr)
+        self.assertIn("rho_min", result.stderr)      # the block's fields
+        self.assertNotIn("Traceback", result.stderr)
+
+    def test_an_unknown_operation_lists_them(self):
+        result = hrc_cell("plot", "run.mcap", "--operation", "place_a")
+        self.assertEqual(result.returncode, 2)
+        self.assertIn("did you mean 'place_a_A'?", result.stderr)
+        self.assertIn("pick_a, place_a_A", result.stderr)
+
+    def test_a_bad_output_path_fails_before_the_run(self):
+        for option in ("--json", "--records", "--log", "--html"):
+            with self.subTest(option=option):
+                start = time.monotonic()
+                result = hrc_cell("simulate", RESPONSIVE, option,
+                                  "/nonexistent/out.file")
+                self.assertEqual(result.returncode, 2)
+                self.assertIn("/nonexistent does not exist", result.stderr)
+                # No simulation ran (one would take far longer).
+                self.assertLess(time.monotonic() - start, 5.0)
+                self.assertNotIn("simulated", result.stderr)
+
+    def test_a_json_summary_is_not_a_log(self):
+        with tempfile.TemporaryDirectory() as out:
+            path = Path(out) / "summary.json"
+            path.write_text('{"mean_cycle_time": 112.0}\n')
+            for command in ("replay", "plot"):
+                result = hrc_cell(command, str(path))
+                self.assertEqual(result.returncode, 2, command)
+                self.assertIn("this is a --json summary", result.stderr)
+                self.assertIn("simulate --log", result.stderr)
+
+    def test_graph_writes_into_its_own_folder(self):
+        import os
+        with tempfile.TemporaryDirectory() as out:
+            result = subprocess.run(
+                [sys.executable, "-m", "cell.cli", "graph", RESPONSIVE],
+                cwd=out, capture_output=True, text=True, timeout=600,
+                env={**os.environ, "PYTHONPATH": str(ROOT)})
+            self.assertEqual(result.returncode, 0, result.stderr)
+            self.assertTrue((Path(out) / "graphs" / "responsive.dot")
+                            .is_file())
+            svg = (Path(out) / "graphs" / "responsive.svg").is_file()
+            self.assertEqual(svg, "not installed" not in result.stderr)
+
+
+class TestShortRun(unittest.TestCase):
+    def test_progress_and_summary_of_a_run_shorter_than_a_cycle(self):
+        result = hrc_cell("simulate", RESPONSIVE, "--duration", "20")
+        self.assertEqual(result.returncode, 0, result.stderr)
+        # The progress (a log's lines: stderr is not a terminal) against
+        # the 20 s asked for, with the remaining time; no cycle promised.
+        lines = [line for line in result.stderr.splitlines()
+                 if "s simulated" in line]
+        self.assertGreaterEqual(len(lines), 2)
+        self.assertIn("remaining", lines[0])
+        self.assertIn("20.0/20 s simulated", lines[-1])
+        self.assertNotIn("/3", lines[-1])
+        # The summary says what happened, the safety verdict first.
+        self.assertIn("no cycle completed in 20.0 s", result.stdout)
+        self.assertNotIn("nan", result.stdout)
+        self.assertLess(result.stdout.index("worst true clearance"),
+                        result.stdout.index("mean cycle time"))
+        self.assertIn("safety (mode paper)", result.stdout)
 
 
 if __name__ == "__main__":
