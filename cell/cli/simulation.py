@@ -31,12 +31,13 @@ def command_simulate(args):
         options.write_json(args.json, run.summary.to_dict())
         print(f"\nsummary written to {args.json}")
     if args.records:
-        from cell.task.monitor import COLUMNS
+        from cell.task.monitor import COLUMNS, named_rows
+        parts = [c.name for c in run.cell.controller.kinematics.capsules]
         with open(args.records, "w", newline="") as f:
             writer = csv.writer(f)
             writer.writerow(COLUMNS)
-            writer.writerows(run.cell.monitor.log(run.context).array()
-                             .tolist())
+            writer.writerows(named_rows(
+                run.cell.monitor.log(run.context).array(), parts))
         print(f"records ({len(COLUMNS)} columns at the control rate) "
               f"written to {args.records}")
     return 0

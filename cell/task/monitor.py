@@ -9,12 +9,17 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from cell.control.controller import ControllerDiagnostics, ControllerStatus
+from cell.control.controller import (
+    ControllerDiagnostics,
+    ControllerStatus,
+    StopReason,
+)
+from cell.control.safety import BODY_REGIONS
 from cell.core.geometry import capsule_witness, segment_distances
 from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import Capsules
-from cell.human.operator import HumanPhase
-from cell.task.sequencer import RobotStatus
+from cell.human.operator import HUMAN_PHASES, HumanPhase
+from cell.task.sequencer import ROBOT_OPERATIONS, RobotStatus
 
 # Columns of a record row.
 COLUMNS = ("time", "human_cycle", "human_phase", "human_waiting",
@@ -162,3 +167,22 @@ class CycleMonitor(LeafSystem):
         segment = self._plan[op][int(robot.segment)]
         return float(segment_distances(segment.start, segment.end, tcp,
                                        tcp))
+
+
+def named_rows(data, robot_parts):
+    """Record rows (`CycleLog.array()`) for a CSV a person reads: the
+    operator's phase, the robot's operation, the stop reason and the
+    capsules of the true clearance by name ("" for none), every other
+    column a number. robot_parts: the robot capsules' names."""
+    names = {"human_phase": HUMAN_PHASES,
+             "robot_operation": ROBOT_OPERATIONS,
+             "stop_reason": [r.name.lower() for r in StopReason],
+             "clearance_body": BODY_REGIONS,
+             "clearance_robot": tuple(robot_parts)}
+    columns = [(COLUMNS.index(c), n) for c, n in names.items()]
+    rows = data.tolist()
+    for row in rows:
+        for k, labels in columns:
+            index = int(row[k])
+            row[k] = labels[index] if 0 <= index < len(labels) else ""
+    return rows

@@ -84,6 +84,19 @@ class TestCommandLine(unittest.TestCase):
             lines = records.read_text().splitlines()
             self.assertTrue(lines[0].startswith("time,human_cycle"))
             self.assertGreater(len(lines), 1000)
+            # Categories by name: every phase of the cycle, the robot's
+            # operations, the stop reasons.
+            import csv
+            rows = list(csv.DictReader(lines))
+            phases = {row["human_phase"] for row in rows}
+            self.assertLessEqual({"take_A", "glue_A", "check_deliver"},
+                                 phases)
+            self.assertIn("place_a_A", {row["robot_operation"]
+                                        for row in rows})
+            self.assertLessEqual({row["stop_reason"] for row in rows},
+                                 {"none", "too_close", "skeleton_invalid",
+                                  "skeleton_stale", "separation"})
+            float(rows[-1]["clearance"])                # still numbers
 
     def test_graph_and_calibrate(self):
         with tempfile.TemporaryDirectory() as out:
