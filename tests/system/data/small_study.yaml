@@ -1,5 +1,5 @@
 # A small study for the tests: 4 short trials over a 2-cell grid.
-scenario: ../../diagrams/responsive.yaml
+scenario: ../../../diagrams/responsive.yaml
 trials: 4
 seed: 5
 cycles: 1
