@@ -18,13 +18,17 @@ class TimedResult(unittest.TextTestResult):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.times = {}
+        self._started = None
 
     def startTest(self, test):
         self._started = time.monotonic()
         super().startTest(test)
 
     def stopTest(self, test):
-        self.times[test.id()] = time.monotonic() - self._started
+        # A skipped test may stop without having started (Python 3.12).
+        if self._started is not None:
+            self.times[test.id()] = time.monotonic() - self._started
+        self._started = None
         super().stopTest(test)
 
 

@@ -1,6 +1,7 @@
 """The commands that measure: randomized studies, the fault campaign, the
 robot's stops, the Kinects' calibration and the benchmarks."""
 
+import difflib
 from pathlib import Path
 import sys
 
@@ -52,12 +53,16 @@ def command_faults(args):
         run_campaign,
     )
     scenario = options.load(args.scenario, args)
-    chosen = [args.fault is None or args.fault in (f.kind, fault_name(f))
-              for f in CAMPAIGN]
-    if not any(chosen):
-        names = sorted({f.kind for f in CAMPAIGN})
-        raise CellInputError("--fault", f"unknown fault {args.fault!r}; "
-                             f"one of {names}")
+    wanted = args.fault or []
+    for name in wanted:
+        if not any(name in (f.kind, fault_name(f)) for f in CAMPAIGN):
+            kinds = sorted({f.kind for f in CAMPAIGN})
+            close = difflib.get_close_matches(name, kinds, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise CellInputError("--fault", f"unknown fault {name!r}{hint} "
+                                 f"(the faults: {', '.join(kinds)})")
+    chosen = [not wanted or any(name in (f.kind, fault_name(f))
+                                for name in wanted) for f in CAMPAIGN]
     try:
         faults = campaign_at_work(
             scenario, DEFAULT_TIME if args.time is None else args.time)
@@ -208,8 +213,9 @@ def add_parsers(commands):
                     "violations, recovery, and whether the outcome was "
                     "safe. Exit status 1 when a fault was not.")
     options.optional_scenario(p)
-    p.add_argument("--fault", metavar="NAME",
-                   help="only this fault kind, e.g. frozen_frames")
+    p.add_argument("--fault", metavar="NAME", action="append",
+                   help="only this fault kind, e.g. frozen_frames "
+                        "(repeatable; default: every fault)")
     p.add_argument("--time", type=options.positive, metavar="S",
                    help="each fault starts at the first instant from S "
                         "on at which the fault-free robot moves (default "

@@ -341,6 +341,28 @@ class TestCampaign(unittest.TestCase):
             # SSM holds S >= S_p through every fault.
             self.assertEqual(row["ssm_violations"], 0, name)
 
+    def test_the_blind_and_the_silent_cell_stop_in_time(self):
+        # The default tier's campaign: three of the faults, each against
+        # what the full table asks of it.
+        rows = campaign("responsive.yaml", "--fault", "blackout",
+                        "--fault", "command_loss", "--fault", "nan_joints")
+        self.assertEqual(set(rows), {"blackout (both)", "command_loss (both)",
+                                     "nan_joints (master)"})
+        for name, row in rows.items():
+            self.assertEqual(row["error"], "", name)
+            self.assertEqual(row["contacts_while_moving"], 0, name)
+            self.assertTrue(row["safe"], name)
+        blind = rows["blackout (both)"]
+        self.assertEqual(blind["reaction"], "skeleton_invalid")
+        self.assertLess(blind["standstill_after"], 0.5)
+        self.assertTrue(blind["recovered"])
+        row = rows["command_loss (both)"]
+        self.assertEqual(row["detected_by"], "station (speedj watchdog)")
+        self.assertLess(row["standstill_after"], 0.25)
+        self.assertEqual(rows["nan_joints (master)"]["detected_by"],
+                         "fusion (non-finite joints rejected)")
+
+    @unittest.skipUnless(LONG, LONG_ONLY)
     def test_every_fault_measured_in_one_table(self):
         rows = campaign("responsive.yaml")
         self.assert_every_fault_measured(rows)
