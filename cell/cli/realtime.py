@@ -8,6 +8,14 @@ from cell.cli import options
 from cell.core.errors import CellInputError
 
 
+def interrupted(error):
+    """Whether `error` is Ctrl-C or SIGTERM: a KeyboardInterrupt, or the
+    SystemError numba raises when one arrives inside a compiled kernel
+    (with the KeyboardInterrupt as its cause)."""
+    return isinstance(error, KeyboardInterrupt) or isinstance(
+        error.__cause__ or error.__context__, KeyboardInterrupt)
+
+
 def command_run(args):
     import signal
 
@@ -32,10 +40,12 @@ def command_run(args):
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         run = options.run_cell(scenario, args.quiet, log_path=log,
-                               realtime=True,
-                   duration=args.duration, go_home=args.go_home,
-                   skeletons=receivers, live=live)
-    except KeyboardInterrupt:
+                               realtime=True, duration=args.duration,
+                               go_home=args.go_home, skeletons=receivers,
+                               live=live)
+    except (KeyboardInterrupt, SystemError) as e:
+        if not interrupted(e):
+            raise
         print("hrc-cell: interrupted; the robot was stopped (speedStop)",
               file=sys.stderr)
         return 130
@@ -94,7 +104,9 @@ def command_kinect_node(args):
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         sent, skipped = stream(frames, publisher, epoch, args.duration)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, SystemError) as e:
+        if not interrupted(e):
+            raise
         sent, skipped = publisher.sent, None
     finally:
         publisher.close()
