@@ -27,6 +27,7 @@ from cell.core.skeleton import BodyFrame
 from cell.experiments.study import load_study
 from cell.logs.mcap_file import McapLog
 from cell.logs.replay import load_recording
+from tests.system.shared_runs import LONG
 
 ROOT = Path(__file__).resolve().parents[2]
 RESPONSIVE = ROOT / "diagrams" / "responsive.yaml"
@@ -83,8 +84,8 @@ class TestEveryNumberOfAScenario(unittest.TestCase):
 
     @given(st.sampled_from(FIELDS),
            st.sampled_from([-1e9, -1.0, -1e-3, 0.0, 1e-9, 1e9]))
-    @settings(max_examples=150, deadline=None, derandomize=True,
-              suppress_health_check=[HealthCheck.too_slow])
+    @settings(max_examples=150 if LONG else 60, deadline=None,
+              derandomize=True, suppress_health_check=[HealthCheck.too_slow])
     def test_any_value_is_refused_or_runs(self, field, value):
         # Refused with the field named, or a cell that builds and runs for
         # a moment: never another exception.
