@@ -128,8 +128,8 @@ class Progress:
         # A cycle may take longer than its estimate: the span grows.
         self._span = max(self._span, sim_time)
         # A run cut at a duration promises no number of cycles.
-        postfix = f", cycle {done}/{wanted}" if self._count_cycles else \
-            f", {done} cycles done"
+        postfix = f"cycle {done}/{wanted}" if self._count_cycles else \
+            f"{done} cycles done"
         if self._tty:
             self._bar.total = self._span
             self._bar.n = sim_time
@@ -140,7 +140,7 @@ class Progress:
         wall = time.perf_counter() - self._start
         self._line = tqdm.format_meter(
             sim_time, self._span, wall, prefix=self._label,
-            bar_format=self.FORMAT, ascii=" #", postfix=postfix[2:])
+            bar_format=self.FORMAT, ascii=" #", postfix=postfix)
         if self._last is None or wall - self._last >= 10.0:
             self._last = wall
             self._stream.write(self._line + "\n")
