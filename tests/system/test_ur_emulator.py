@@ -143,13 +143,17 @@ class TestUrEmulator(unittest.TestCase):
 
     def test_speedj_at_the_commanded_speed_and_ramp_then_speed_stop(self):
         v, a, seconds = 0.2, 1.0, 1.0
-        q0 = self.q()
+        q0, t0 = self.q(), self.receive.getTimestamp()
         speedj_for(self.control, [v, 0, 0, 0, 0, 0], a, seconds)
         travelled = self.q()[0] - q0[0]
+        # How long it streamed, on the controller's clock (a loaded
+        # machine's client overruns its periods and streams longer).
+        streamed = self.receive.getTimestamp() - t0
+        self.assertGreater(streamed, seconds - 2 * PERIOD)
         self.assertAlmostEqual(self.qd()[0], v, delta=2e-3)
         # v t - v^2 / (2 a): the ramp from rest, then constant speed
         # (a few servo periods of timing slack either way).
-        self.assertAlmostEqual(travelled, v * seconds - v * v / (2 * a),
+        self.assertAlmostEqual(travelled, v * streamed - v * v / (2 * a),
                                delta=3 * v * PERIOD)
         np.testing.assert_allclose(self.q()[1:], q0[1:], atol=1e-3)
         # speedStop(2 rad/s^2): at rest within v / a_stop + slack, after
