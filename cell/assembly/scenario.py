@@ -3,7 +3,6 @@ loaded from YAML with pydrake's yaml_load_typed (the pattern of Drake's
 examples/hardware_sim), overridable from the command line."""
 
 import dataclasses
-import difflib
 import json
 import math
 from pathlib import Path
@@ -15,7 +14,7 @@ from yaml import safe_load
 
 from cell.control.controller import AvoidanceConfig
 from cell.control.safety import SafetyConfig, validate_safety
-from cell.core.errors import CellInputError
+from cell.core.errors import CellInputError, did_you_mean
 from cell.core.faults import Fault, validate_faults
 from cell.core.rates import CONTROL_PERIOD, KINECT_PERIOD
 from cell.human.operator import (
@@ -338,9 +337,7 @@ def explain_load_error(path, error, schema=None):
 
 def _suggestion(key, fields):
     """"; did you mean 'rho'?" for a near miss, then the block's fields."""
-    close = difflib.get_close_matches(str(key), list(fields), n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    return f"{hint} (its fields: {', '.join(fields)})"
+    return f"{did_you_mean(key, fields)} (its fields: {', '.join(fields)})"
 
 
 def _first_problem(schema, data, where):

@@ -1,12 +1,11 @@
 """The commands that measure: randomized studies, the fault campaign, the
 robot's stops, the Kinects' calibration and the benchmarks."""
 
-import difflib
 from pathlib import Path
 import sys
 
 from cell.cli import options
-from cell.core.errors import CellInputError
+from cell.core.errors import CellInputError, did_you_mean
 
 
 def command_study(args):
@@ -57,8 +56,7 @@ def command_faults(args):
     for name in wanted:
         if not any(name in (f.kind, fault_name(f)) for f in CAMPAIGN):
             kinds = sorted({f.kind for f in CAMPAIGN})
-            close = difflib.get_close_matches(name, kinds, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
+            hint = did_you_mean(name, kinds)
             raise CellInputError("--fault", f"unknown fault {name!r}{hint} "
                                  f"(the faults: {', '.join(kinds)})")
     chosen = [not wanted or any(name in (f.kind, fault_name(f))

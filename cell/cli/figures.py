@@ -1,12 +1,11 @@
 """The commands that draw: the paper's figures from logs, the system graph."""
 
-import difflib
 from pathlib import Path
 import shutil
 import sys
 
 from cell.cli import options
-from cell.core.errors import CellInputError
+from cell.core.errors import CellInputError, did_you_mean
 
 
 def command_plot(args):
@@ -20,9 +19,7 @@ def command_plot(args):
     from cell.logs.replay import load_recording
     from cell.task.sequencer import ROBOT_OPERATIONS
     if args.operation not in ROBOT_OPERATIONS:
-        close = difflib.get_close_matches(args.operation, ROBOT_OPERATIONS,
-                                          n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
+        hint = did_you_mean(args.operation, ROBOT_OPERATIONS)
         raise CellInputError("--operation", f"unknown operation "
                              f"{args.operation!r}{hint} (the operations: "
                              f"{', '.join(ROBOT_OPERATIONS)})")

@@ -5,7 +5,6 @@ errors turned into exit codes (2: bad input, named; 1: a failure, with
 -v for its traceback)."""
 
 import argparse
-import difflib
 from importlib.metadata import version
 import logging
 from pathlib import Path
@@ -14,7 +13,7 @@ import sys
 
 from cell import __version__
 from cell.cli import experiments, figures, realtime, simulation
-from cell.core.errors import CellInputError
+from cell.core.errors import CellInputError, did_you_mean
 
 GROUPS = (simulation, experiments, figures, realtime)
 
@@ -40,9 +39,7 @@ class Parser(argparse.ArgumentParser):
                           message)
         if match:
             choices = re.findall(r"'([^']*)'", match.group(2))
-            close = difflib.get_close_matches(match.group(1), choices, n=1)
-            if close:
-                message += f"; did you mean {close[0]!r}?"
+            message += did_you_mean(match.group(1), choices)
         super().error(message)
 
 
