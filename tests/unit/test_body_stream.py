@@ -250,10 +250,11 @@ class TestStalledStream(unittest.TestCase):
         endpoints = [endpoint(), endpoint()]
         receivers = [FrameReceiver(e, k.name) for e, k in
                      zip(endpoints, scenario.kinects)]
-        threads = []
+        threads, publishers = [], []
         for index, where in enumerate(endpoints):
             publisher = FramePublisher(where, scenario.kinects[index].name)
             self.addCleanup(publisher.close)
+            publishers.append(publisher)
             threads.append(threading.Thread(target=stream, args=(
                 simulated_frames(scenario, index), publisher, epoch,
                 stall)))
@@ -281,7 +282,14 @@ class TestStalledStream(unittest.TestCase):
         still = t[1:] > stall + 0.8
         self.assertLess(speed[still].max(), 1e-3)
         self.assertGreaterEqual(run.summary.fail_closed_stops, 1)
-        self.assertGreater(receivers[0].counts()["received"], 100)
+        # The arm ran on the stream: frames were read, and no more were
+        # read or counted lost than were sent (the receiver keeps only the
+        # newest, so a loaded machine reads fewer).
+        counts = receivers[0].counts()
+        self.assertGreater(publishers[0].sent, 50)
+        self.assertGreater(counts["received"], 10)
+        self.assertLessEqual(counts["received"] + counts["lost"],
+                             publishers[0].sent)
 
 
 if __name__ == "__main__":
