@@ -10,6 +10,7 @@ from pydrake.systems.analysis import Simulator
 from cell.assembly.diagram import build_cell
 from cell.assembly.scenario import dump_scenario
 from cell.logs.mcap_file import McapLog, TeeLog
+from cell.logs.visualization import REPLAY_FRAMES_PER_SECOND, html_replay
 from cell.task.summary import completed_cycles, summarize
 
 
@@ -61,9 +62,9 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
         context = simulator.get_mutable_context()
         cell.initialize(context)
         if html_path:
-            meshcat.StartRecording(frames_per_second=30.0,
-                                   set_visualizations_while_recording=bool(
-                                       realtime))
+            meshcat.StartRecording(
+                frames_per_second=REPLAY_FRAMES_PER_SECOND,
+                set_visualizations_while_recording=bool(realtime))
         simulator.Initialize()
         monitor_log = cell.monitor.log(context)
         limit = scenario.operator.start_delay + \
@@ -94,7 +95,7 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
         meshcat.StopRecording()
         cell.drawer.draw_trace()
         meshcat.PublishRecording()
-        Path(html_path).write_text(meshcat.StaticHtml())
+        Path(html_path).write_text(html_replay(meshcat, scenario.name))
     summary = summarize(monitor_log, scenario.name, scenario.collaboration,
                         scenario.seed, scenario.safety.standstill_speed,
                         cell.controller.kinematics.effective_mass,

@@ -4,6 +4,8 @@ skeleton, both Kinects' view frusta, the zones, the planned path, the TCP
 trace and the repulsive velocity. Everything that moves is set with
 time_in_recording, so a recorded run becomes an offline HTML replay."""
 
+import html
+import json
 import math
 
 import numpy as np
@@ -36,6 +38,13 @@ HUMAN = Rgba(0.9, 0.35, 0.2, 1.0)
 BODY = Rgba(0.9, 0.55, 0.4, 0.35)
 FUSED = Rgba(0.2, 0.4, 0.95, 0.8)
 REPULSIVE = Rgba(1.0, 0.8, 0.0, 1.0)
+# The opening view [m, world frame]: from behind the robot's left, at the
+# collaborative zone.
+CAMERA_EYE = (-0.35, -1.0, 0.75)
+CAMERA_TARGET = (0.35, 0.05, 0.15)
+# The HTML replay's frames per second: the browser interpolates between
+# them, and a cycle stays under 10 MB.
+REPLAY_FRAMES_PER_SECOND = 8.0
 
 
 def _along(start, end):
@@ -55,11 +64,26 @@ def _along(start, end):
         length
 
 
+def _inside_the_body(joints, a, b):
+    """Whether the bone a-b lies within one of the body capsules of the
+    joint positions `joints` (both its ends within the capsule's radius of
+    its axis)."""
+    def within(point, start, end, radius):
+        axis = end - start
+        s = np.clip(np.dot(point - start, axis) / np.dot(axis, axis), 0, 1)
+        return np.linalg.norm(point - start - s * axis) <= radius
+    return any(within(joints[a], joints[c], joints[d], r) and
+               within(joints[b], joints[c], joints[d], r)
+               for _, c, d, r in BODY_CAPSULES)
+
+
 class CellDrawer(LeafSystem):
     """Draws the operator, the fused skeleton, the repulsive velocity and
     the TCP trace (publish at 30 Hz)."""
 
-    def __init__(self, meshcat, bone_lengths, prefix="cell"):
+    def __init__(self, meshcat, standing, prefix="cell"):
+        """standing: the operator's 25 joints (25, 3) [m], for the lengths
+        of the drawn bones and body capsules."""
         super().__init__()
         self._meshcat = meshcat
         self._prefix = prefix
@@ -73,25 +97,23 @@ class CellDrawer(LeafSystem):
             "diagnostics", AbstractValue.Make(ControllerDiagnostics.empty(9)))
         self._tcp = self.DeclareAbstractInputPort(
             "tcp_pose", AbstractValue.Make(RigidTransform()))
-        radii = {(int(a), int(b)): r for _, a, b, r in BODY_CAPSULES}
-        for j in range(NUM_KINECT_JOINTS):
-            meshcat.SetObject(f"{prefix}/operator/joint_{j}", Sphere(0.02),
-                              HUMAN)
-        for k, (a, b) in enumerate(BONES):
-            key = (int(a), int(b))
-            length = bone_lengths[k]
-            meshcat.SetObject(f"{prefix}/operator/bone_{k}",
-                              Cylinder(0.008, length), HUMAN)
-            if key in radii:
-                meshcat.SetObject(f"{prefix}/operator/body_{k}",
-                                  Cylinder(radii[key], length), BODY)
+        # The true body, as the clearance and the contacts judge it (each
+        # capsule drawn as its cylinder), and the skeleton's bones that lie
+        # outside it.
+        self._limbs = [(name, a, b, radius, BODY)
+                       for name, a, b, radius in BODY_CAPSULES]
+        self._limbs += [(f"bone_{k}", a, b, 0.008, HUMAN)
+                        for k, (a, b) in enumerate(BONES)
+                        if not _inside_the_body(standing, a, b)]
+        for name, a, b, radius, color in self._limbs:
+            length = float(np.linalg.norm(standing[a] - standing[b]))
+            meshcat.SetObject(f"{prefix}/operator/{name}",
+                              Cylinder(radius, length), color)
         for j in range(len(UPPER_BODY)):
             meshcat.SetObject(f"{prefix}/fused/joint_{j}", Sphere(0.025),
                               FUSED)
         meshcat.SetObject(f"{prefix}/repulsive/arrow", Cylinder(0.006, 1.0),
                           REPULSIVE)
-        self._body_bones = [k for k, (a, b) in enumerate(BONES)
-                            if (int(a), int(b)) in radii]
         self.DeclarePeriodicPublishEvent(
             period_sec=KINECT_PERIOD, offset_sec=0.0, publish=self._Draw)
 
@@ -99,16 +121,10 @@ class CellDrawer(LeafSystem):
         meshcat, prefix = self._meshcat, self._prefix
         t = context.get_time()
         p = self._skeleton.Eval(context).positions
-        for j in range(NUM_KINECT_JOINTS):
-            meshcat.SetTransform(f"{prefix}/operator/joint_{j}",
-                                 RigidTransform(p[j]), time_in_recording=t)
-        for k, (a, b) in enumerate(BONES):
+        for name, a, b, _, _ in self._limbs:
             X, _ = _along(p[a], p[b])
-            meshcat.SetTransform(f"{prefix}/operator/bone_{k}", X,
+            meshcat.SetTransform(f"{prefix}/operator/{name}", X,
                                  time_in_recording=t)
-            if k in self._body_bones:
-                meshcat.SetTransform(f"{prefix}/operator/body_{k}", X,
-                                     time_in_recording=t)
         fused = self._fused.Eval(context)
         meshcat.SetProperty(f"{prefix}/fused", "visible", bool(fused.valid),
                             time_in_recording=t)
@@ -141,6 +157,32 @@ class CellDrawer(LeafSystem):
                                   Rgba(0.1, 0.6, 0.1, 1.0))
 
 
+def html_replay(meshcat, title):
+    """The Meshcat recording as a self-contained HTML page titled `title`,
+    with the replay's time shown in its corner."""
+    page = meshcat.StaticHtml().replace(
+        "<title>Drake MeshCat</title>",
+        f"<title>{html.escape(title)}</title>", 1)
+    clock = f"""
+<div id="hrc-cell-clock" style="position: fixed; left: 12px; top: 10px;
+  font: 16px sans-serif; background: rgba(255, 255, 255, 0.8);
+  padding: 4px 8px; border-radius: 4px;"></div>
+<script>
+(function () {{
+  const clock = document.getElementById("hrc-cell-clock");
+  const title = {json.dumps(title)};
+  function show() {{
+    clock.textContent = title + "   t = " +
+        viewer.animator.time.toFixed(1) + " s";
+  }}
+  show();
+  setInterval(show, 100);
+}})();
+</script>
+"""
+    return page.replace("</body>", clock + "</body>", 1)
+
+
 def frustum_segments(X_WC, horizontal_deg, vertical_deg, depth=1.5):
     """Start and end points (3, n) of the edges of a camera's view
     pyramid."""
@@ -171,14 +213,16 @@ def add_cell_visualization(builder, meshcat, scenario, layout, station,
         MeshcatVisualizerParams(role=Role.kIllustration, prefix="robot"))
     prefix = "cell"
     # Meshcat's grid on the floor, not the table top; the camera on the
-    # robot's side, looking at the collaborative zone.
+    # robot's side, close enough that the robot and the operator's upper
+    # body fill the view.
     meshcat.SetTransform("/Grid", RigidTransform(
         [0.0, 0.0, scenario.operator.floor_z]))
-    meshcat.SetCameraPose([-0.6, -1.6, 1.1], [0.35, 0.0, 0.1])
+    meshcat.SetCameraPose(CAMERA_EYE, CAMERA_TARGET)
     for kinect in scenario.kinects:
+        # Short frusta: where each sensor looks, not its 4.5 m range.
         starts, ends = frustum_segments(kinect.pose(),
                                         kinect.horizontal_fov_deg,
-                                        kinect.vertical_fov_deg)
+                                        kinect.vertical_fov_deg, depth=0.3)
         meshcat.SetLineSegments(f"{prefix}/kinects/{kinect.name}", starts,
                                 ends, 1.5, Rgba(0.3, 0.3, 0.3, 1.0))
     # The zones as footprints on the table (a box would tint the robot).
@@ -196,10 +240,9 @@ def add_cell_visualization(builder, meshcat, scenario, layout, station,
             for segment in operation] + [sequencer.plan[-1][-1].end]
     meshcat.SetLine(f"{prefix}/planned_path", np.array(path).T, 1.5,
                     Rgba(0.2, 0.2, 0.8, 1.0))
-    truth = operator.skeleton_at([0, -1, 0.0, 0], 0.0)
-    lengths = [float(np.linalg.norm(truth[a] - truth[b])) for a, b in BONES]
+    standing = operator.skeleton_at([0, -1, 0.0, 0], 0.0)
     drawer = builder.AddNamedSystem("meshcat_drawer",
-                                    CellDrawer(meshcat, lengths, prefix))
+                                    CellDrawer(meshcat, standing, prefix))
     builder.Connect(operator.GetOutputPort("skeleton"),
                     drawer.GetInputPort("skeleton"))
     builder.Connect(fusion.GetOutputPort("fused"),

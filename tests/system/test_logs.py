@@ -104,28 +104,55 @@ class TestRunArtifacts(unittest.TestCase):
                 checked += 1
         self.assertGreater(checked, SECONDS * 30)
 
-    def test_html_replay_renders_in_headless_chromium(self):
+    def test_html_replay_opens_on_the_cell_in_headless_chromium(self):
         browser = shutil.which("chromium") or shutil.which("chromium-browser")
         if not browser:
             self.skipTest("Debian's chromium is not installed (tools/test "
                           "installs it where it can)")
+        page = self.html_path.read_text()
+        self.assertIn(f"<title>{self.scenario.name}</title>", page)
         shot = self.out / "shot.png"
         subprocess.run(
             [browser, "--headless=new", "--no-sandbox", "--disable-gpu",
              "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-             "--window-size=1280,800", "--virtual-time-budget=4000",
+             "--window-size=960,600", "--virtual-time-budget=1500",
              f"--screenshot={shot}", self.html_path.as_uri()],
             capture_output=True, timeout=180)
         import matplotlib.image
         image = matplotlib.image.imread(shot)[:, :, :3] * 255
-        self.assertGreater(image.std(), 10, "the page is blank")
         r, g, b = image[..., 0], image[..., 1], image[..., 2]
-        # The UR3's light-blue links (0.55, 0.7, 0.85 in the model).
+        # The UR3's light-blue links (0.55, 0.7, 0.85 in the model) and the
+        # operator's orange bones (0.9, 0.35, 0.2).
         robot = (abs(r - 140) < 35) & (abs(g - 178) < 35) & \
             (abs(b - 217) < 35) & (b - r > 45)
-        print(f"\n  screenshot: {robot.sum()} robot-blue pixels, "
-              f"std {image.std():.0f}")
+        operator = (abs(r - 230) < 40) & (abs(g - 89) < 45) & \
+            (abs(b - 51) < 45)
+        # The cell (table, zones, robot, operator) is what is coloured; the
+        # background, the grid, the frusta and the labels are grey.
+        coloured = image.max(axis=2) - image.min(axis=2) > 40
+        rows, columns = np.nonzero(coloured)
+        box = (np.ptp(rows) + 1) * (np.ptp(columns) + 1) / coloured.size
+        print(f"\n  screenshot: {robot.sum()} robot-blue and "
+              f"{operator.sum()} operator-orange pixels, the cell's box "
+              f"{box:.0%} of the frame")
         self.assertGreater(robot.sum(), 300, "no robot in the page")
+        self.assertGreater(operator.sum(), 100, "no operator in the page")
+        self.assertGreater(box, 0.25, "the cell is too small to see")
+
+    def test_html_replay_of_a_cycle_fits_in_10_mb(self):
+        # Two replays of different spans give the page's fixed part and the
+        # bytes per recorded second; a cycle of the paper's 112 s and the
+        # operator's start delay, with a 10 % margin, under 10 MB.
+        short = self.out / "short.html"
+        simulate(self.scenario, meshcat=Meshcat(MeshcatParams(port=0)),
+                 html_path=short, duration=2.0)
+        per_second = (self.html_path.stat().st_size -
+                      short.stat().st_size) / (SECONDS - 2.0)
+        cycle = 1.1 * (112.0 + self.scenario.operator.start_delay)
+        size = short.stat().st_size + per_second * (cycle - 2.0)
+        print(f"\n  HTML replay: {per_second / 1e3:.0f} kB per second, "
+              f"{size / 1e6:.1f} MB for {cycle:.0f} s")
+        self.assertLess(size, 10e6)
 
     def test_figures_show_what_the_log_holds(self):
         figures = self.out / "figures"
