@@ -1,6 +1,7 @@
-"""Runs the unittest suite (tests/) and ends with the ten slowest tests
-(the default suite has a 10-minute budget on 2 cores; HRC_CELL_LONG=1
-adds the long tier) and one summary line,
+"""Runs the unittest suite (tests/) and ends with the ten slowest tests,
+the five slowest modules (their shared set-up included; the default suite
+has a 10-minute budget on 2 cores; HRC_CELL_LONG=1 adds the long tier) and
+one summary line,
 'N passed, N failed, N skipped'; exits non-zero on any failure or when
 no test ran."""
 
@@ -13,12 +14,16 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 class TimedResult(unittest.TextTestResult):
-    """A text result that also keeps each test's wall time [s]."""
+    """A text result that also keeps each test's wall time [s], and each
+    module's (the time since the previous test ended: its class set-ups
+    included)."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.times = {}
+        self.module_times = {}
         self._started = None
+        self._last_stop = time.monotonic()
 
     def startTest(self, test):
         self._started = time.monotonic()
@@ -29,6 +34,11 @@ class TimedResult(unittest.TextTestResult):
         if self._started is not None:
             self.times[test.id()] = time.monotonic() - self._started
         self._started = None
+        now = time.monotonic()
+        module = test.id().rsplit(".", 2)[0]
+        self.module_times[module] = self.module_times.get(module, 0.0) + \
+            now - self._last_stop
+        self._last_stop = now
         super().stopTest(test)
 
 
@@ -42,6 +52,10 @@ def main():
     print("slowest tests:")
     for name, seconds in sorted(result.times.items(),
                                 key=lambda item: -item[1])[:10]:
+        print(f"  {seconds:6.1f} s  {name}")
+    print("slowest modules (with their set-up):")
+    for name, seconds in sorted(result.module_times.items(),
+                                key=lambda item: -item[1])[:5]:
         print(f"  {seconds:6.1f} s  {name}")
     failed = len(result.failures) + len(result.errors) + len(
         result.unexpectedSuccesses)

@@ -134,7 +134,9 @@ def command_bench(args):
     )
     from cell.experiments.profiling import format_profile
     scenario = options.load(args.scenario, args)
-    rows = run_benchmarks(scenario, repeats=args.repeats)
+    rows = run_benchmarks(scenario, repeats=args.repeats,
+                          cell_seconds=args.duration,
+                          plant_seconds=args.duration / 2)
     if args.real_time:
         rows += real_time_rows(args.scenario, args.real_time,
                                args.real_time_host)
@@ -264,6 +266,11 @@ def add_parsers(commands):
     options.optional_scenario(p)
     p.add_argument("--repeats", type=options.count(1), default=1000,
                    help="calls per component row (default 1000)")
+    p.add_argument("--duration", type=options.positive, default=10.0,
+                   metavar="S",
+                   help="simulated seconds of each real-time-factor run of "
+                        "the full cell (default 10; the station alone runs "
+                        "half of it)")
     p.add_argument("--memory-cycles", type=options.count(0), default=3,
                    metavar="N",
                    help="measure the peak memory of an N-cycle run in a "

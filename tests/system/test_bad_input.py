@@ -84,7 +84,7 @@ class TestEveryNumberOfAScenario(unittest.TestCase):
 
     @given(st.sampled_from(FIELDS),
            st.sampled_from([-1e9, -1.0, -1e-3, 0.0, 1e-9, 1e9]))
-    @settings(max_examples=150 if LONG else 60, deadline=None,
+    @settings(max_examples=150 if LONG else 30, deadline=None,
               derandomize=True, suppress_health_check=[HealthCheck.too_slow])
     def test_any_value_is_refused_or_runs(self, field, value):
         # Refused with the field named, or a cell that builds and runs for

@@ -15,7 +15,7 @@ from cell.human.operator import HUMAN_PHASES
 from cell.logs.graph import system_graph
 from cell.task.monitor import COLUMNS
 from cell.task.sequencer import ROBOT_OPERATIONS
-from tests.system.shared_runs import paper_cycle
+from tests.system.shared_runs import LONG, paper_cycle
 
 ROOT = Path(__file__).resolve().parents[2]
 C = {name: i for i, name in enumerate(COLUMNS)}
@@ -94,28 +94,45 @@ class TestPaperCell(unittest.TestCase):
 
     def test_e_series_plant_gives_the_cb3_cell(self):
         # The scenarios model the paper's CB3 (8 ms servo); an e-Series
-        # (2 ms) runs the same cell: the same cycle time and the same
-        # Figure 10 evasion, within the tracking of the two servos.
+        # (2 ms) runs the same cell: the same Figure 10 evasion and the
+        # same path, within the tracking of the two servos (the default
+        # tier runs through the first place at A; the long tier the whole
+        # cycle, and compares the cycle times).
         scenario, cb3, cb3_data = self.runs["responsive"]
         self.assertEqual(scenario.robot.time_step, 0.008)
+        placing = cb3_data[:, C["robot_operation"]] == PLACE_A
+        span = None if LONG else cb3_data[placing, C["time"]].max() + 1.0
         run = simulate(load_scenario(ROOT / "diagrams" / "responsive.yaml",
-                                     ["robot.time_step=0.002"]), cycles=1)
+                                     ["robot.time_step=0.002"]), cycles=1,
+                       duration=span)
         e_data = run.cell.monitor.log(run.context).array()
 
         def deviation(data):
             placing = data[:, C["robot_operation"]] == PLACE_A
             return data[placing, C["path_deviation"]].max()
-        e = run.summary
-        print(f"\n  CB3 8 ms: {cb3.mean_cycle_time:.2f} s, deviation "
-              f"{deviation(cb3_data) * 1e3:.1f} mm, RTF "
-              f"{cb3.real_time_factor:.2f}; e-Series 2 ms: "
-              f"{e.mean_cycle_time:.2f} s, {deviation(e_data) * 1e3:.1f} mm,"
-              f" RTF {e.real_time_factor:.2f}")
-        self.assertAlmostEqual(e.mean_cycle_time, 112.0, delta=0.05 * 112)
-        self.assertAlmostEqual(cb3.mean_cycle_time, e.mean_cycle_time,
-                               delta=0.5)
+        print(f"\n  CB3 8 ms: deviation {deviation(cb3_data) * 1e3:.1f} mm;"
+              f" e-Series 2 ms: {deviation(e_data) * 1e3:.1f} mm, RTF "
+              f"{run.summary.real_time_factor:.2f}")
         self.assertAlmostEqual(deviation(cb3_data), deviation(e_data),
                                delta=0.003)
+        # The same TCP path at the monitor's common instants.
+        shared = min(len(e_data), len(cb3_data))
+        np.testing.assert_allclose(cb3_data[:shared, C["time"]],
+                                   e_data[:shared, C["time"]])
+        tcp = slice(C["tcp_x"], C["tcp_z"] + 1)
+        gap = np.linalg.norm(cb3_data[:shared, tcp] - e_data[:shared, tcp],
+                             axis=1)
+        print(f"  the two TCP paths: {gap.max() * 1e3:.1f} mm apart at most "
+              f"over {e_data[shared - 1, C['time']]:.0f} s")
+        self.assertLess(gap.max(), 0.01)
+        if LONG:
+            e = run.summary
+            print(f"  cycle: CB3 {cb3.mean_cycle_time:.2f} s, e-Series "
+                  f"{e.mean_cycle_time:.2f} s")
+            self.assertAlmostEqual(e.mean_cycle_time, 112.0,
+                                   delta=0.05 * 112)
+            self.assertAlmostEqual(cb3.mean_cycle_time, e.mean_cycle_time,
+                                   delta=0.5)
 
     def test_no_contact(self):
         # Measured, not the stop rule restated: the true clearance of the

@@ -142,9 +142,9 @@ class TestCommandLine(unittest.TestCase):
     def test_bench_prints_its_table(self):
         with tempfile.TemporaryDirectory() as out:
             path = Path(out) / "bench.json"
-            result = hrc_cell("bench", "--repeats", "20", "--memory-cycles",
-                              "0", "--profile", "--profile-seconds", "1",
-                              "--json", str(path))
+            result = hrc_cell("bench", "--repeats", "20", "--duration", "2",
+                              "--memory-cycles", "0", "--profile",
+                              "--profile-seconds", "1", "--json", str(path))
             self.assertEqual(result.returncode, 0, result.stderr)
             for row in ("controller update", "fusion step", "Kinect step",
                         "kinematics", "full cell", "UR3 station alone, 2 ms",

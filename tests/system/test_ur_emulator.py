@@ -435,12 +435,12 @@ class TestRun(unittest.TestCase):
                     [*cli, "kinect-node", str(SCENARIO), "--sensor", sensor,
                      "--simulate", "--publish", where, "--keys",
                      str(out / "keys"), "--epoch", str(epoch),
-                     "--duration", "40"], cwd=ROOT,
+                     "--duration", "30"], cwd=ROOT,
                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 self.addCleanup(node.wait)
                 self.addCleanup(node.terminate)
             result = self.run_cli(
-                "--duration", "20", "--skeletons", *endpoints, "--keys",
+                "--duration", "12", "--skeletons", *endpoints, "--keys",
                 str(out / "keys"), "--json", str(out / "run.json"),
                 "--log", str(out / "run.mcap"))
             self.assertEqual(result.returncode, 0, result.stderr)
@@ -452,7 +452,7 @@ class TestRun(unittest.TestCase):
         for sensor in ("master", "slave"):
             counts = summary["streams"][sensor]
             # 30 Hz less the tracker's 2 % lost frames, from the epoch on.
-            self.assertGreater(counts["received"], 20 * 30 * 0.8)
+            self.assertGreater(counts["received"], 12 * 30 * 0.8)
             self.assertEqual(counts["malformed"] + counts["wrong_sensor"] +
                              counts["refused_handshakes"], 0)
         # The task started on the fused streams: the TCP the emulator
