@@ -29,7 +29,8 @@ class Run:
 
 def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
              meshcat=None, html_path=None, realtime=False, duration=None,
-             recording=None, go_home=False, skeletons=None, live=None):
+             recording=None, go_home=False, skeletons=None, live=None,
+             wall_time=None):
     """Simulates `cycles` assembly cycles (default: scenario.cycles).
 
     progress(sim_time, cycles_done, cycles_wanted) is called after every
@@ -44,7 +45,8 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
     home is moved there (else refused); skeletons: FrameReceivers of
     networked Kinects (body_stream.py) instead of the simulated ones;
     live: a live_view.FoxgloveLiveView to serve the log's channels on (as
-    they are made; the caller closes it).
+    they are made; the caller closes it); wall_time: stop after this many
+    wall-clock seconds (a real-time run's limit).
     Raises RunTimeout when the cycles take longer than
     scenario.max_cycle_time each. The log is closed (readable) whatever
     happens.
@@ -74,6 +76,9 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
         while done < wanted:
             if duration is not None and context.get_time() >= duration:
                 break
+            if wall_time is not None and \
+                    time.perf_counter() - start >= wall_time:
+                break
             t = context.get_time() + chunk
             if duration is not None:
                 t = min(t, duration)
@@ -96,18 +101,26 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
         cell.drawer.draw_trace()
         meshcat.PublishRecording()
         Path(html_path).write_text(html_replay(meshcat, scenario.name))
-    summary = summarize(monitor_log, scenario.name, scenario.collaboration,
-                        scenario.seed, scenario.safety.standstill_speed,
+    return Run(run_summary(scenario, cell, context, wall, wanted), cell,
+               context)
+
+
+def run_summary(scenario, cell, context, wall, cycles=None):
+    """The RunSummary of a cell's run so far (its first `cycles` cycles,
+    default all), `wall` [s] its wall time."""
+    summary = summarize(cell.monitor.log(context), scenario.name,
+                        scenario.collaboration, scenario.seed,
+                        scenario.safety.standstill_speed,
                         cell.controller.kinematics.effective_mass,
                         scenario.safety.mode)
-    summary.cycles = summary.cycles[:wanted]
+    summary.cycles = summary.cycles[:cycles]
     summary.mean_cycle_time = (
         sum(c["time"] for c in summary.cycles) / len(summary.cycles)
         if summary.cycles else float("nan"))
     summary.simulated_time = context.get_time()
     summary.wall_time = wall
     summary.real_time_factor = context.get_time() / wall
-    return Run(summary, cell, context)
+    return summary
 
 
 def requested_span(scenario, cycles=None, duration=None):

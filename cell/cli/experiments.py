@@ -5,21 +5,33 @@ from pathlib import Path
 import sys
 
 from cell.cli import options
+from cell.cli.results import requested_span
 from cell.core.errors import CellInputError, did_you_mean
 
 
 def command_study(args):
-    from cell.experiments.study import load_study, run_trial
+    from cell.experiments.study import load_study, run_trial_summary
     loaded = load_study(args.study)
     if args.trial is not None:
         if args.trial >= loaded.study.trials:
             raise CellInputError(args.study, f"--trial {args.trial}: the "
                                  f"study has {loaded.study.trials} trials")
-        row = run_trial(loaded, args.trial, log_path=args.log)
+        row, scenario, summary = run_trial_summary(loaded, args.trial,
+                                                   log_path=args.log)
         for key, value in row.items():
             print(f"{key:24s} {value}")
         if args.json:
-            options.write_json(args.json, row)
+            values = {column: row[column] for column in loaded.columns()}
+            if scenario is None:    # the trial's values were refused
+                scenario = options.load(loaded.scenario_source, args)
+            options.write_result(
+                args.json, "study", scenario,
+                requested_span(loaded.study.cycles,
+                               loaded.study.duration or None),
+                trial={"index": row["trial"], "seed": row["seed"],
+                       "values": values, "error": row["error"],
+                       "wall_time": row["wall_time"]},
+                summary=summary and summary.to_dict())
         if args.log:
             print(f"wrote {args.log}")
         return 0 if row["error"] is None else 1
@@ -79,8 +91,11 @@ def command_faults(args):
           f"{scenario.safety.mode}):")
     print(format_campaign(results))
     if args.json:
-        options.write_json(args.json,
-            {"faults": [r.to_dict() for r in results]})
+        options.write_result(
+            args.json, "faults", scenario,
+            # Without a window each fault's run lasts until its cycle.
+            requested_span(cycles=None if args.window else 1),
+            faults=[r.to_dict() for r in results])
     return 0 if all(r.safe for r in results) else 1
 
 
@@ -94,7 +109,8 @@ def command_stopping(args):
           f"{scenario.safety.stop_delay * 1e3:.0f} ms), from home:")
     print(format_stopping_table(rows))
     if args.json:
-        options.write_json(args.json, {"rows": rows})
+        options.write_result(args.json, "stopping", scenario,
+                             requested_span(), rows=rows)
     return 0
 
 
@@ -150,6 +166,7 @@ def command_bench(args):
     print(f"machine: {machine()}")
     print(format_table(rows))
     result = {"machine": machine(), "rows": rows}
+    span = requested_span(duration=args.duration)
     if args.profile:
         profile = profile_cell(scenario, args.profile_seconds)
         print(f"\nfull cell, {args.profile_seconds:g} s simulated: where "
@@ -159,7 +176,7 @@ def command_bench(args):
                                        "calls_per_second"), row))
                              for row in profile]
     if args.json:
-        options.write_json(args.json, result)
+        options.write_result(args.json, "bench", scenario, span, **result)
     return 0
 
 

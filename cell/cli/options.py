@@ -156,10 +156,11 @@ class Progress:
 def run_cell(scenario, quiet, **options):
     """simulate() with a progress bar (unless quiet); returns its Run."""
     from cell.assembly.simulation import requested_span, simulate
-    span = requested_span(scenario, options.get("cycles"),
-                          options.get("duration"))
+    # A real-time run's wall-clock limit is its simulated span too.
+    limit = options.get("duration") or options.get("wall_time")
+    span = requested_span(scenario, options.get("cycles"), limit)
     progress = Progress(scenario.name, span, quiet,
-                        count_cycles=options.get("duration") is None)
+                        count_cycles=limit is None)
     try:
         return simulate(scenario, progress=progress, **options)
     finally:
@@ -228,6 +229,13 @@ def dumps_strict(data):
 def write_json(path, data):
     """Writes `data` as strict JSON (non-finite numbers as null)."""
     Path(path).write_text(dumps_strict(data) + "\n")
+
+
+def write_result(path, command, scenario, requested, **results):
+    """Writes the result document of `command` (cell/cli/results.py)."""
+    from cell.cli.results import result_document, scenario_reference
+    write_json(path, result_document(command, scenario_reference(scenario),
+                                     requested, **results))
 
 
 def print_summary(summary):

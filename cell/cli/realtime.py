@@ -5,6 +5,7 @@ import sys
 import time
 
 from cell.cli import options
+from cell.cli.results import requested_span
 from cell.core.errors import CellInputError
 
 
@@ -40,7 +41,7 @@ def command_run(args):
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         run = options.run_cell(scenario, args.quiet, log_path=log,
-                               realtime=True, duration=args.duration,
+                               realtime=True, wall_time=args.wall_time,
                                go_home=args.go_home, skeletons=receivers,
                                live=live)
     except (KeyboardInterrupt, SystemError) as e:
@@ -68,13 +69,12 @@ def command_run(args):
     if log:
         print(f"\nMCAP log (open it in Foxglove): {log}")
     if args.json:
-        result = run.summary.to_dict()
-        result["control_loop_jitter_p99"] = jitter["p99"]
-        result["control_loop_jitter_median"] = jitter["median"]
-        result["frame_to_command_latency_p99"] = latency["p99"]
-        result["frame_to_command_latency_median"] = latency["median"]
-        result["streams"] = streams
-        options.write_json(args.json, result)
+        extra = {"streams": streams} if receivers else {}
+        options.write_result(
+            args.json, "run", scenario,
+            requested_span(args.cycles or scenario.cycles,
+                           wall_time=args.wall_time),
+            summary=run.summary.to_dict(), control_loop=loop, **extra)
         print(f"\nsummary written to {args.json}")
     return 0
 
@@ -103,7 +103,7 @@ def command_kinect_node(args):
           f"{epoch:.3f}. Ctrl-C stops.", flush=True)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
-        sent, skipped = stream(frames, publisher, epoch, args.duration)
+        sent, skipped = stream(frames, publisher, epoch, args.wall_time)
     except (KeyboardInterrupt, SystemError) as e:
         if not interrupted(e):
             raise
@@ -156,7 +156,7 @@ def command_ur_emulator(args):
     done = threading.Event()
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, lambda *_: done.set())
-    done.wait(args.duration)
+    done.wait(args.wall_time)
     emulator.stop()
     return 0
 
@@ -180,8 +180,9 @@ def add_parsers(commands):
     p.add_argument("--go-home", action="store_true",
                    help="move a robot that is not at home there (moveJ at "
                         "0.2 rad/s) instead of refusing")
-    p.add_argument("--duration", type=options.positive, metavar="S",
-                   help="stop after S seconds")
+    p.add_argument("--wall-time", type=options.positive, metavar="S",
+                   help="stop after S seconds of wall-clock time (default: "
+                        "when the cycles are done)")
     p.add_argument("--json", metavar="FILE",
                    help="also write the summary as JSON")
     p.add_argument("--log", nargs="?", const="auto", metavar="FILE.mcap",
@@ -228,8 +229,9 @@ def add_parsers(commands):
                    help="the Unix time of the operator's (or log's) time "
                         "zero (default: now); simulated nodes of one "
                         "operator need the same epoch")
-    p.add_argument("--duration", type=options.positive, metavar="S",
-                   help="stop after S seconds of frames")
+    p.add_argument("--wall-time", type=options.positive, metavar="S",
+                   help="stop after S wall-clock seconds of frames from the "
+                        "epoch (default: never)")
     options.scenario_options(p, cycles=False)
     p.set_defaults(run=command_kinect_node)
 
@@ -259,7 +261,8 @@ def add_parsers(commands):
     options.optional_scenario(p)
     p.add_argument("--host", default="127.0.0.1",
                    help="the address to serve on (default 127.0.0.1)")
-    p.add_argument("--duration", type=options.positive, metavar="S",
-                   help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--wall-time", type=options.positive, metavar="S",
+                   help="stop after S seconds of wall-clock time (default: "
+                        "until Ctrl-C)")
     options.scenario_options(p, cycles=False)
     p.set_defaults(run=command_ur_emulator)

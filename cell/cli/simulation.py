@@ -5,6 +5,7 @@ import csv
 import sys
 
 from cell.cli import options
+from cell.cli.results import requested_span, scenario_reference
 
 
 def command_simulate(args):
@@ -28,7 +29,9 @@ def command_simulate(args):
     if args.meshcat and sys.stdin.isatty():
         input("Meshcat stays open until you press Enter... ")
     if args.json:
-        options.write_json(args.json, run.summary.to_dict())
+        options.write_result(args.json, "simulate", scenario, requested_span(
+            args.cycles or scenario.cycles, args.duration),
+            summary=run.summary.to_dict())
         print(f"\nsummary written to {args.json}")
     if args.records:
         from cell.task.monitor import COLUMNS, named_rows
@@ -50,17 +53,26 @@ def command_compare(args):
         format_comparison,
         run_label,
     )
-    runs = compare_modes(
-        options.load(args.responsive, args),
-        options.load(args.sequential, args),
-        lambda scenario, duration=None: options.run_cell(
-            scenario, args.quiet, duration=options.shorter(
-                duration, args.duration)).summary)
+    spans = {}
+
+    def run(scenario, duration=None):
+        spans[id(scenario)] = requested_span(
+            scenario.cycles, options.shorter(duration, args.duration))
+        return options.run_cell(scenario, args.quiet,
+                                duration=spans[id(scenario)]["duration"]
+                                ).summary
+    responsive = options.load(args.responsive, args)
+    runs = compare_modes(responsive, options.load(args.sequential, args),
+                         run)
     print(format_comparison(runs))
     if args.json:
-        options.write_json(args.json, {
-            "runs": {run_label(s): r.to_dict() for s, r in runs},
-            "paper": PAPER})
+        options.write_result(
+            args.json, "compare", responsive,
+            requested_span(responsive.cycles, args.duration),
+            runs=[{"label": run_label(s), "scenario": scenario_reference(s),
+                   "requested": spans[id(s)], "summary": r.to_dict()}
+                  for s, r in runs],
+            paper=PAPER)
     return 0
 
 
@@ -98,9 +110,10 @@ def command_replay(args):
               f"{comparison['rms'] * 1000:.3f} mm over "
               f"{comparison['samples']} control instants")
     if args.json:
-        options.write_json(args.json,
-            {"summary": run.summary.to_dict(), "tcp_vs_recording":
-             comparison})
+        options.write_result(
+            args.json, "replay", scenario,
+            requested_span(scenario.cycles, duration),
+            summary=run.summary.to_dict(), tcp_vs_recording=comparison)
     return 0
 
 

@@ -334,7 +334,7 @@ def real_time_rows(scenario_path, seconds, host):
                 subprocess.run(
                     [sys.executable, "-m", "cell.cli", "run",
                      str(scenario_path), "--robot", host, "-q",
-                     "--duration", str(seconds), "--json", str(summary),
+                     "--wall-time", str(seconds), "--json", str(summary),
                      *options], check=True, stdout=subprocess.DEVNULL)
                 result = json.loads(summary.read_text())
         finally:

@@ -59,7 +59,8 @@ def format_comparison(runs):
             ("min true clearance [m]", [r.min_clearance for r in summaries],
              "{:.3f}", [None] * 3),
             ("stops (rho_min + SSM)",
-             [r.protective_stops + r.ssm_stops for r in summaries], "{:d}",
+             [r.protective_stops["count"] + r.ssm_stops["count"]
+              for r in summaries], "{:d}",
              [None] * 3)]
     lines = [f"{'':26s}" + "".join(f"{run_label(s):>22s}" for s, _ in runs)
              + f"{'paper':>16s}"]

@@ -7,12 +7,14 @@ the robot moved again afterwards."""
 import copy
 import dataclasses
 import math
+import time
 import typing
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from cell.assembly.diagram import build_cell
+from cell.assembly.simulation import run_summary
 from cell.control.controller import StopReason
 from cell.core.faults import Fault
 from cell.core.rates import CONTROL_PERIOD
@@ -74,12 +76,15 @@ class FaultResult:
     detection_delay: float      # [s] after injection (nan: not detected)
     reaction: str               # the controller's stop reason, or "none"
     standstill_after: float     # [s] from injection to a stopped arm (nan)
-    contacts_while_moving: int
-    ssm_violations: int
+    # From the injection on, as {count, seconds}.
+    contacts_while_moving: dict
+    ssm_violations: dict
     recovered: bool             # the arm moved again after the fault
     cycle_completed: bool
     safe: bool
     error: str = ""
+    # The whole run's RunSummary, as a dict (None when it crashed).
+    summary: dict = None
 
     def to_dict(self):
         return dataclasses.asdict(self)
@@ -223,6 +228,7 @@ def run_fault(scenario, fault, window=None, baseline=None):
     if baseline is None:
         baseline = baseline_trace(scenario, fault.time, end + 0.5)
     standstill = scenario.safety.standstill_speed
+    start = time.perf_counter()
     cell, simulator, context = _start(scenario, [fault])
     simulator.AdvanceTo(fault.time)
     limit = scenario.operator.start_delay + scenario.max_cycle_time
@@ -266,17 +272,20 @@ def run_fault(scenario, fault, window=None, baseline=None):
     data = log.array()
     after = data[data[:, _C["time"]] >= fault.time]
     figures = safety_figures(after, standstill)
-    contacts = figures["contacts_while_moving"]["count"]
-    violations = figures["ssm_violations"]["count"]
+    contacts = figures["contacts_while_moving"]
     detected = bool(detected_by)
+    summary = run_summary(scenario, cell, context,
+                          time.perf_counter() - start)
     return FaultResult(
         fault=fault_name(fault), injected=fault.time,
         duration=fault.duration, detected_by=detected_by,
         detection_delay=detected_at - fault.time,
         reaction=reaction, standstill_after=standstill_at - fault.time,
-        contacts_while_moving=contacts, ssm_violations=violations,
-        recovered=moved_after, cycle_completed=completed_cycles(log) >= 1,
-        safe=contacts == 0 and detected)
+        contacts_while_moving=contacts,
+        ssm_violations=figures["ssm_violations"],
+        recovered=moved_after, cycle_completed=len(summary.cycles) >= 1,
+        safe=contacts["count"] == 0 and detected,
+        summary=summary.to_dict())
 
 
 def run_campaign(scenario, faults=CAMPAIGN, window=None, progress=None):
@@ -297,7 +306,8 @@ def run_campaign(scenario, faults=CAMPAIGN, window=None, progress=None):
         except Exception as e:  # a crash is a finding, not the end
             results.append(FaultResult(
                 fault_name(fault), fault.time, fault.duration, "", math.nan,
-                "none", math.nan, 0, 0, False, False, False,
+                "none", math.nan, {"count": 0, "seconds": 0.0},
+                {"count": 0, "seconds": 0.0}, False, False, False,
                 error=f"{type(e).__name__}: {e}"))
     return results
 
@@ -316,7 +326,8 @@ def format_campaign(results):
             f"{r.fault:28s} {r.injected:6.1f} {r.detected_by or '-':36s} "
             f"{seconds(r.detection_delay):>6s} {r.reaction:18s} "
             f"{seconds(r.standstill_after):>6s} "
-            f"{r.contacts_while_moving:8d} {r.ssm_violations:9d} "
+            f"{r.contacts_while_moving['count']:8d} "
+            f"{r.ssm_violations['count']:9d} "
             f"{'yes' if r.recovered else 'no':>9s} "
             f"{'yes' if r.cycle_completed else 'no':>5s} "
             f"{'yes' if r.safe else 'NO':>4s}"

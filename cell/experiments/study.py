@@ -232,11 +232,18 @@ def trial_scenario(loaded, trial):
 def run_trial(loaded, trial, log_path=None):
     """Runs one trial; returns its row (a dict of plain values). A trial
     that fails is recorded with its error message, never raised."""
+    return run_trial_summary(loaded, trial, log_path)[0]
+
+
+def run_trial_summary(loaded, trial, log_path=None):
+    """Runs one trial; returns (its row, its scenario, its RunSummary), the
+    summary None when the trial failed (the row says why)."""
     seed, values = trial_values(loaded, trial)
     row = {"trial": int(trial), "seed": seed}
     row.update({k: (v if isinstance(v, float) else str(v))
                 for k, v in values.items()})
     start = time.perf_counter()
+    scenario = summary = None
     try:
         scenario = trial_scenario(loaded, trial)
         duration = loaded.study.duration or None
@@ -249,7 +256,7 @@ def run_trial(loaded, trial, log_path=None):
                     for k, kind in METRICS.items()})
         row["error"] = f"{type(e).__name__}: {e}"
     row["wall_time"] = time.perf_counter() - start
-    return row
+    return row, scenario, summary
 
 
 def _metrics(summary):
@@ -260,8 +267,8 @@ def _metrics(summary):
         "min_separation": float(summary.min_separation),
         "contacts_while_moving": int(summary.contacts_while_moving["count"]),
         "ssm_violations": int(summary.ssm_violations["count"]),
-        "protective_stops": int(summary.protective_stops),
-        "protective_stop_time": float(summary.protective_stop_time),
-        "fail_closed_time": float(summary.fail_closed_time),
+        "protective_stops": summary.protective_stops["count"],
+        "protective_stop_time": summary.protective_stops["seconds"],
+        "fail_closed_time": summary.fail_closed_stops["seconds"],
         "max_path_deviation": float(summary.max_path_deviation),
     }

@@ -41,10 +41,10 @@ class RunSummary:
     mean_cycle_time: float
     min_control_point_distance: float
     min_clearance: float
-    protective_stops: int
-    protective_stop_time: float
-    fail_closed_stops: int
-    fail_closed_time: float
+    # Each count of episodes as {count, seconds}: how many, how long in
+    # total.
+    protective_stops: dict
+    fail_closed_stops: dict
     max_path_deviation: float
     max_path_deviation_operation: str
     # Speed and separation monitoring: S as the controller saw it, the
@@ -63,8 +63,8 @@ class RunSummary:
     moving_time: float = 0.0
     safety_mode: str = ""
     # ssm mode: stops because S < S_p even at the lowest speed.
-    ssm_stops: int = 0
-    ssm_stop_time: float = 0.0
+    ssm_stops: dict = dataclasses.field(
+        default_factory=lambda: {"count": 0, "seconds": 0.0})
     simulated_time: float = 0.0
     wall_time: float = 0.0
     real_time_factor: float = 0.0
@@ -219,15 +219,12 @@ def summarize(log, scenario_name="", collaboration="", seed=0,
     cycles = _finished_cycles(data)
     t = data[:, _C["time"]]
     reason = data[:, _C["stop_reason"]]
-    stops, stop_time = _flag_runs(t, reason == StopReason.TOO_CLOSE)
     blind = (reason == StopReason.SKELETON_INVALID) | \
         (reason == StopReason.SKELETON_STALE)
     # Before the operator is first seen the controller is blind by design.
     seen = np.flatnonzero(~blind)
     first_seen = t[seen[0]] if len(seen) else np.inf
-    blind_stops, blind_time = _flag_runs(t, blind & (t > first_seen))
     distance = data[:, _C["min_distance"]]
-    ssm_stops, ssm_time = _flag_runs(t, reason == StopReason.SEPARATION)
     deviation = data[:, _C["path_deviation"]]
     worst = int(np.argmax(deviation)) if len(t) else 0
     worst_op = int(data[worst, _C["robot_operation"]]) if len(t) else -1
@@ -242,15 +239,13 @@ def summarize(log, scenario_name="", collaboration="", seed=0,
             distance)])) if np.any(np.isfinite(distance)) else float("inf"),
         min_clearance=float(np.min(data[:, _C["clearance"]]))
         if len(t) else float("inf"),
-        protective_stops=stops,
-        protective_stop_time=float(stop_time),
-        fail_closed_stops=blind_stops,
-        fail_closed_time=float(blind_time),
+        protective_stops=_count_and_seconds(
+            t, reason == StopReason.TOO_CLOSE),
+        fail_closed_stops=_count_and_seconds(t, blind & (t > first_seen)),
         max_path_deviation=float(deviation[worst]) if len(t) else 0.0,
         max_path_deviation_operation=ROBOT_OPERATIONS[worst_op]
         if worst_op >= 0 else "idle",
-        ssm_stops=ssm_stops,
-        ssm_stop_time=float(ssm_time),
+        ssm_stops=_count_and_seconds(t, reason == StopReason.SEPARATION),
         safety_mode=safety_mode,
         **safety_figures(data, standstill_speed, effective_mass),
     )
@@ -293,6 +288,12 @@ def format_verdict(summary):
     ]
 
 
+def _episodes(label, episodes, more=""):
+    """A summary line of a {count, seconds} figure."""
+    return (f"{label:29s} {episodes['count']:8d}   "
+            f"({episodes['seconds']:.2f} s in total{more})")
+
+
 def format_summary(summary):
     """The run summary as a person reads it: the safety verdict first,
     then the cycles and the figures."""
@@ -317,20 +318,13 @@ def format_summary(summary):
         f"min control-point distance    "
         f"{summary.min_control_point_distance:8.3f} m",
         f"min true clearance            {summary.min_clearance:8.3f} m",
-        f"protective stops              {summary.protective_stops:8d}   "
-        f"({summary.protective_stop_time:.2f} s in total)",
-        f"fail-closed stops (blind)     {summary.fail_closed_stops:8d}   "
-        f"({summary.fail_closed_time:.2f} s in total)",
+        _episodes("protective stops", summary.protective_stops),
+        _episodes("fail-closed stops (blind)", summary.fail_closed_stops),
         f"min separation S (controller) {summary.min_separation:8.3f} m",
-        f"S_p violations while moving   "
-        f"{summary.ssm_violations['count']:8d}   "
-        f"({summary.ssm_violations['seconds']:.2f} s in total)",
-        f"contacts while moving         "
-        f"{summary.contacts_while_moving['count']:8d}   "
-        f"({summary.contacts_while_moving['seconds']:.2f} s in total, "
-        f"fastest {summary.max_contact_speed:.2f} m/s)",
-        f"SSM stops                     {summary.ssm_stops:8d}   "
-        f"({summary.ssm_stop_time:.2f} s in total)",
+        _episodes("S_p violations while moving", summary.ssm_violations),
+        _episodes("contacts while moving", summary.contacts_while_moving,
+                  f", fastest {summary.max_contact_speed:.2f} m/s"),
+        _episodes("SSM stops", summary.ssm_stops),
         f"largest path deviation        "
         f"{summary.max_path_deviation * 1000:8.1f} mm "
         f"(during {summary.max_path_deviation_operation})",

@@ -142,7 +142,7 @@ class TestPaperCell(unittest.TestCase):
             self.assertGreater(data[:, C["clearance"]].min(), 0.0, mode)
             self.assertEqual(summary.contacts_while_moving["count"], 0, mode)
             self.assertGreater(np.max(data[:, C["max_joint_speed"]]), 0.1)
-            self.assertEqual(summary.fail_closed_stops, 0, mode)
+            self.assertEqual(summary.fail_closed_stops["count"], 0, mode)
 
     def test_paper_mode_shows_its_ssm_violations(self):
         # The paper's fixed rho does not respect SSM (paper §4): S_p is
@@ -152,7 +152,7 @@ class TestPaperCell(unittest.TestCase):
         print(f"\n  paper mode: {summary.ssm_violations} S_p violations, "
               f"min S {summary.min_separation:.3f} m")
         self.assertGreater(summary.ssm_violations["count"], 0)
-        self.assertEqual(summary.ssm_stops, 0)
+        self.assertEqual(summary.ssm_stops["count"], 0)
 
 
 class TestDeterminism(unittest.TestCase):

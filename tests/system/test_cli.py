@@ -1,12 +1,13 @@
 """The hrc-cell command line, run as a user runs it (a subprocess)."""
 
-import json
 from pathlib import Path
 import subprocess
 import sys
 import tempfile
 import time
 import unittest
+
+from tests.system.results_schema import check_result
 
 ROOT = Path(__file__).resolve().parents[2]
 RESPONSIVE = str(ROOT / "diagrams" / "responsive.yaml")
@@ -71,7 +72,7 @@ class TestCommandLine(unittest.TestCase):
             self.assertEqual(result.returncode, 0, result.stderr)
             self.assertIn("mean cycle time", result.stdout)
             self.assertIn("cycle 1/1", result.stderr)       # progress
-            data = json.loads(summary.read_text())
+            data = check_result(summary, "simulate")["summary"]
             self.assertEqual(len(data["cycles"]), 1)
             for key in ("mean_cycle_time", "min_control_point_distance",
                         "min_clearance", "protective_stops",
@@ -153,7 +154,7 @@ class TestCommandLine(unittest.TestCase):
                         "empty Python updates/s"):
                 self.assertIn(row, result.stdout)
             self.assertIn("machine:", result.stdout)
-            profile = json.loads(path.read_text())["profile"]
+            profile = check_result(path, "bench")["profile"]
             systems = {row["system"] for row in profile}
             self.assertLessEqual({"PotentialFieldController", "KinectSensor",
                                   "SkeletonFusion"}, systems)

@@ -3,7 +3,6 @@ against the truth, the fusion's answers to a frozen stream and to an
 outlier, and the fault campaign of `hrc-cell faults`, measured."""
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 import subprocess
@@ -31,6 +30,7 @@ from cell.core.skeleton import (
 )
 from cell.perception.fusion import FusionConfig, SkeletonFusion
 from cell.perception.kinect import KinectConfig, KinectSensor
+from tests.system.results_schema import check_result
 from tests.system.shared_runs import LONG, LONG_ONLY
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -300,7 +300,8 @@ def campaign(scenario, *options):
         if result.returncode not in (0, 1):
             raise AssertionError(result.stderr)
         print("\n" + result.stdout)
-        return {r["fault"]: r for r in json.loads(path.read_text())["faults"]}
+        document = check_result(path, "faults")
+        return {r["fault"]: r for r in document["faults"]}
 
 
 class TestCampaign(unittest.TestCase):
@@ -308,7 +309,7 @@ class TestCampaign(unittest.TestCase):
         self.assertEqual(len(rows), 17)
         for name, row in rows.items():
             self.assertEqual(row["error"], "", name)
-            self.assertEqual(row["contacts_while_moving"], 0, name)
+            self.assertEqual(row["contacts_while_moving"]["count"], 0, name)
             self.assertEqual(row["safe"], bool(row["detected_by"]), name)
         # A slave clock ahead: its frames are younger than its latency
         # allows, so not used.
@@ -339,7 +340,7 @@ class TestCampaign(unittest.TestCase):
         for name, row in rows.items():
             self.assertTrue(row["safe"], name)
             # SSM holds S >= S_p through every fault.
-            self.assertEqual(row["ssm_violations"], 0, name)
+            self.assertEqual(row["ssm_violations"]["count"], 0, name)
 
     def test_the_blind_and_the_silent_cell_stop_in_time(self):
         # The default tier's campaign: three of the faults, each against
@@ -350,7 +351,7 @@ class TestCampaign(unittest.TestCase):
                                      "nan_joints (master)"})
         for name, row in rows.items():
             self.assertEqual(row["error"], "", name)
-            self.assertEqual(row["contacts_while_moving"], 0, name)
+            self.assertEqual(row["contacts_while_moving"]["count"], 0, name)
             self.assertTrue(row["safe"], name)
         blind = rows["blackout (both)"]
         self.assertEqual(blind["reaction"], "skeleton_invalid")

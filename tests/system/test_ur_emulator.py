@@ -7,7 +7,6 @@ runs in its own process (ur_rtde's constructors hold the GIL) on a
 loopback address of this Python version's own (the ports are UR's,
 fixed), so that the two Drake flavours' suites can run at once."""
 
-import json
 import math
 from pathlib import Path
 import signal
@@ -37,6 +36,7 @@ from cell.robot.rtde_station import (
     connect_ur3,
 )
 from cell.robot.ur_emulator.server import DASHBOARD_PORT, RTDE_PORT
+from tests.system.results_schema import check_result
 
 ROOT = Path(__file__).resolve().parents[2]
 HOST = f"127.0.0.{10 + sys.version_info.minor}"
@@ -82,7 +82,7 @@ def setUpModule():
     EMULATOR = subprocess.Popen(
         [sys.executable, "-m", "cell.cli", "ur-emulator", str(SCENARIO),
          "--host", HOST,
-         "--duration", "600"],
+         "--wall-time", "600"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
         text=True)
     # The compiled kernels' warm-up prints two lines (stderr) first.
@@ -398,10 +398,12 @@ class TestRun(unittest.TestCase):
     def test_the_cell_drives_the_robot_in_real_time(self):
         with tempfile.TemporaryDirectory() as out:
             path = Path(out) / "run.json"
-            result = self.run_cli("--duration", "8", "--json", str(path))
+            result = self.run_cli("--wall-time", "8", "--json", str(path))
             self.assertEqual(result.returncode, 0, result.stderr)
             print("\n" + result.stdout)
-            summary = json.loads(path.read_text())
+            document = check_result(path, "run")
+        summary = document["summary"]
+        self.assertEqual(document["requested"]["wall_time"], 8.0)
         self.assertGreater(summary["real_time_factor"], 0.8)
         self.assertLess(summary["real_time_factor"], 1.25)
         # The task started: the robot left home toward cube a, and the
@@ -410,12 +412,12 @@ class TestRun(unittest.TestCase):
         self.assertGreater(np.abs(np.array(self.receive.getActualQ()) -
                                   HOME).max(), 0.05)
         self.assertEqual(summary["contacts_while_moving"]["count"], 0)
-        self.assertIn("control_loop_jitter_p99", summary)
+        self.assertGreater(document["control_loop"]["jitter"]["count"], 300)
         # The first command that uses a frame goes out at least the
         # sensors' latency (2 frames) after its sample, and within the
         # issue's 100 ms (2 frames, the slave's handover, the fusion and
         # at most one control period).
-        latency = summary["frame_to_command_latency_p99"]
+        latency = document["control_loop"]["latency"]["p99"]
         self.assertGreater(latency, 2 / 30)
         self.assertLess(latency, 0.1)
 
@@ -435,22 +437,23 @@ class TestRun(unittest.TestCase):
                     [*cli, "kinect-node", str(SCENARIO), "--sensor", sensor,
                      "--simulate", "--publish", where, "--keys",
                      str(out / "keys"), "--epoch", str(epoch),
-                     "--duration", "30"], cwd=ROOT,
+                     "--wall-time", "30"], cwd=ROOT,
                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 self.addCleanup(node.wait)
                 self.addCleanup(node.terminate)
             result = self.run_cli(
-                "--duration", "12", "--skeletons", *endpoints, "--keys",
+                "--wall-time", "12", "--skeletons", *endpoints, "--keys",
                 str(out / "keys"), "--json", str(out / "run.json"),
                 "--log", str(out / "run.mcap"))
             self.assertEqual(result.returncode, 0, result.stderr)
             print("\n" + result.stdout)
-            summary = json.loads((out / "run.json").read_text())
+            document = check_result(out / "run.json", "run")
             messages, _ = read_log(out / "run.mcap")
+        summary = document["summary"]
         self.assertGreater(summary["real_time_factor"], 0.8)
         self.assertLess(summary["real_time_factor"], 1.25)
         for sensor in ("master", "slave"):
-            counts = summary["streams"][sensor]
+            counts = document["streams"][sensor]
             # 30 Hz less the tracker's 2 % lost frames, from the epoch on.
             self.assertGreater(counts["received"], 12 * 30 * 0.8)
             self.assertEqual(counts["malformed"] + counts["wrong_sensor"] +
@@ -469,7 +472,7 @@ class TestRun(unittest.TestCase):
             with open(errors, "w") as stderr:
                 run = subprocess.Popen(
                     [sys.executable, "-m", "cell.cli", "run",
-                     str(SCENARIO), "--robot", HOST, "-q", "--duration",
+                     str(SCENARIO), "--robot", HOST, "-q", "--wall-time",
                      "60", "--log", str(log)], cwd=ROOT,
                     stdout=subprocess.DEVNULL, stderr=stderr)
             self.addCleanup(run.kill)
@@ -495,7 +498,7 @@ class TestRun(unittest.TestCase):
         control = rtde_control.RTDEControlInterface(HOST)
         control.moveJ(list(HOME + [0.2, 0, 0, 0, 0, 0]), 3.0, 6.0)
         control.disconnect()
-        result = self.run_cli("--duration", "1")
+        result = self.run_cli("--wall-time", "1")
         self.assertEqual(result.returncode, 2)
         self.assertIn("not at the scenario's home", result.stderr)
 

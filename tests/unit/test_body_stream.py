@@ -281,7 +281,7 @@ class TestStalledStream(unittest.TestCase):
         # fusion's max_age (0.2 s) and the speedj ramp has braked (0.5 s).
         still = t[1:] > stall + 0.8
         self.assertLess(speed[still].max(), 1e-3)
-        self.assertGreaterEqual(run.summary.fail_closed_stops, 1)
+        self.assertGreaterEqual(run.summary.fail_closed_stops["count"], 1)
         # The arm ran on the stream: frames were read, and no more were
         # read or counted lost than were sent (the receiver keeps only the
         # newest, so a loaded machine reads fewer).
