@@ -2,7 +2,6 @@
 robot's stops, the Kinects' calibration and the benchmarks."""
 
 from pathlib import Path
-import sys
 
 from cell.cli import options
 from cell.cli.results import requested_span
@@ -36,12 +35,13 @@ def command_study(args):
             print(f"wrote {args.log}")
         return 0 if row["error"] is None else 1
 
+    from cell.cli.progress import StudyProgress
     from cell.experiments.study_report import format_report, write_figures
     from cell.experiments.study_runner import run_study
     out = Path(args.out or Path(args.study).with_suffix(""))
     store, ran, wall = run_study(
         loaded, out, args.trials, args.workers, args.scheduler, args.force,
-        args.quiet)
+        progress=lambda total: StudyProgress(total, args.quiet))
     table = store.table()
     print(f"{ran} trials run now in {wall:.0f} s, {table.num_rows} in "
           f"{out}/trials")
@@ -55,6 +55,7 @@ def command_study(args):
 
 
 def command_faults(args):
+    from cell.cli.progress import ITEMS, Bar
     from cell.experiments.fault_campaign import (
         CAMPAIGN,
         DEFAULT_TIME,
@@ -81,10 +82,15 @@ def command_faults(args):
     limit = next(f for f in faults if f.kind == "joint_limit")
     faults = [f for f, keep in zip(faults, chosen) if keep]
 
+    bar = Bar("faults", len(faults), ITEMS, "faults", args.quiet)
+
     def progress(i, n, name):
-        if not args.quiet:
-            print(f"[{i + 1}/{n}] {name}", file=sys.stderr, flush=True)
-    results = run_campaign(scenario, faults, args.window, progress)
+        bar.show(i, f"now {name}")
+    try:
+        results = run_campaign(scenario, faults, args.window, progress)
+        bar.show(len(faults))
+    finally:
+        bar.close()
     print(f"faults injected at t = {limit.time:.3f} s (the robot at work,"
           f" {limit.robot_joint} the fastest joint, its limits closing in "
           f"to {limit.angle:.2f} deg) into {args.scenario} (safety mode "
@@ -96,6 +102,7 @@ def command_faults(args):
             # Without a window each fault's run lasts until its cycle.
             requested_span(cycles=None if args.window else 1),
             faults=[r.to_dict() for r in results])
+        print(f"campaign written to {args.json}")
     return 0 if all(r.safe for r in results) else 1
 
 

@@ -97,70 +97,15 @@ def load(path, args):
     return load_scenario(path, overrides(args))
 
 
-class Progress:
-    """A run's progress against its requested span [simulated s]: tqdm's
-    bar in place on a terminal; on a log (stderr not a terminal) the same
-    line at the start, every 10 s of wall time and at the end. Each shows
-    the cycles done, the elapsed and the remaining wall time."""
-
-    FORMAT = ("{desc} [{bar:20}] {n:.1f}/{total:.0f} s simulated, "
-              "{elapsed} elapsed, {remaining} remaining{postfix}")
-
-    def __init__(self, label, span, quiet=False, stream=sys.stderr,
-                 count_cycles=True):
-        from tqdm import tqdm
-        self._quiet = quiet
-        self._stream = stream
-        self._tty = stream.isatty()
-        self._bar = tqdm(total=span, desc=label, file=stream,
-                         bar_format=self.FORMAT, ascii=" #",
-                         disable=quiet or not self._tty)
-        self._label = label
-        self._span = span
-        self._start = time.perf_counter()
-        self._last = None
-        self._line = None
-        self._count_cycles = count_cycles
-
-    def __call__(self, sim_time, done, wanted):
-        if self._quiet:
-            return
-        # A cycle may take longer than its estimate: the span grows.
-        self._span = max(self._span, sim_time)
-        # A run cut at a duration promises no number of cycles.
-        postfix = f"cycle {done}/{wanted}" if self._count_cycles else \
-            f"{done} cycles done"
-        if self._tty:
-            self._bar.total = self._span
-            self._bar.n = sim_time
-            self._bar.set_postfix_str(postfix, refresh=False)
-            self._bar.refresh()
-            return
-        from tqdm import tqdm
-        wall = time.perf_counter() - self._start
-        self._line = tqdm.format_meter(
-            sim_time, self._span, wall, prefix=self._label,
-            bar_format=self.FORMAT, ascii=" #", postfix=postfix)
-        if self._last is None or wall - self._last >= 10.0:
-            self._last = wall
-            self._stream.write(self._line + "\n")
-
-    def close(self):
-        """Ends the bar (a log gets its last line)."""
-        if self._tty:
-            self._bar.close()
-        elif not self._quiet and self._line is not None:
-            self._stream.write(self._line + "\n")
-
-
 def run_cell(scenario, quiet, **options):
     """simulate() with a progress bar (unless quiet); returns its Run."""
     from cell.assembly.simulation import requested_span, simulate
+    from cell.cli.progress import RunProgress
     # A real-time run's wall-clock limit is its simulated span too.
     limit = options.get("duration") or options.get("wall_time")
     span = requested_span(scenario, options.get("cycles"), limit)
-    progress = Progress(scenario.name, span, quiet,
-                        count_cycles=limit is None)
+    progress = RunProgress(scenario.name, span, quiet,
+                           count_cycles=limit is None)
     try:
         return simulate(scenario, progress=progress, **options)
     finally:

@@ -10,7 +10,6 @@ import math
 import os
 from pathlib import Path
 import shutil
-import sys
 import time
 
 import pyarrow as pa
@@ -92,42 +91,14 @@ def read_results(out):
     return table.sort_by("trial")
 
 
-class StudyProgress:
-    """One line on stderr per finished trial (or a bar on a terminal):
-    trials done, failures, and the time left at the rate so far."""
-
-    def __init__(self, total, quiet, stream):
-        self._total = total
-        self._quiet = quiet
-        self._stream = stream
-        self._start = time.perf_counter()
-        self.done = self.failed = 0
-
-    def __call__(self, row):
-        self.done += 1
-        self.failed += row["error"] is not None
-        if self._quiet:
-            return
-        wall = time.perf_counter() - self._start
-        left = wall / self.done * (self._total - self.done)
-        line = (f"study: {self.done}/{self._total} trials, {self.failed} "
-                f"failed, {self.done / wall * 3600:.0f} trials/h, "
-                f"{left / 60:.1f} min left")
-        if self._stream.isatty():
-            self._stream.write("\r" + line)
-            if self.done == self._total:
-                self._stream.write("\n")
-        else:
-            self._stream.write(line + "\n")
-        self._stream.flush()
-
-
 def run_study(loaded, out, trials=None, workers=None, scheduler=None,
-              force=False, quiet=False, stream=None):
+              force=False, progress=None):
     """Runs the study's unfinished trials (all of 0 .. trials-1 that have
     no result in `out`). workers: processes of the default LocalCluster
     (default: one per core); scheduler: the address of a running Dask
-    scheduler instead. Returns (store, trials run now, wall time [s])."""
+    scheduler instead; progress(total) makes a callable that is handed
+    each finished trial's row. Returns (store, trials run now, wall time
+    [s])."""
 
     from distributed import Client, LocalCluster, as_completed
     logging.getLogger("distributed").setLevel(logging.WARNING)
@@ -136,7 +107,7 @@ def run_study(loaded, out, trials=None, workers=None, scheduler=None,
     todo = sorted(set(range(wanted)) - store.finished())
     if not todo:
         return store, 0, 0.0
-    progress = StudyProgress(len(todo), quiet, stream or sys.stderr)
+    report = progress(len(todo)) if progress else None
     start = time.perf_counter()
     if scheduler:
         client, cluster = Client(scheduler), None
@@ -154,8 +125,11 @@ def run_study(loaded, out, trials=None, workers=None, scheduler=None,
         for future in as_completed(futures):
             row = future.result()
             store.write(row)
-            progress(row)
+            if report:
+                report(row)
     finally:
+        if report:
+            report.close()
         client.close()
         if cluster is not None:
             cluster.close()

@@ -26,6 +26,7 @@ from cell.experiments.study import (
     trial_values,
 )
 from cell.experiments.study_report import (
+    figure_omissions,
     format_report,
     group_figures,
     pareto_front,
@@ -188,13 +189,30 @@ class TestStudyFile(unittest.TestCase):
         self.assertAlmostEqual(f["cycle_mean"], 120.0)
 
 
+    def test_figures_say_what_they_leave_out(self):
+        # The SSM cell of the 1000-trial run: no trial finished a cycle.
+        nan = float("nan")
+
+        def rows(errors, cycles):
+            return {"error": np.array(errors, dtype=object),
+                    "mean_cycle_time": np.array(cycles, dtype=object)}
+        groups = [("safety.mode=paper", rows([None, None, "boom"],
+                                             [110.0, nan, nan])),
+                  ("safety.mode=ssm", rows([None, None], [nan, nan]))]
+        self.assertEqual(
+            figure_omissions(groups, "mean_cycle_time", "finished a cycle"),
+            ["safety.mode=paper: 1 of 2 trials finished a cycle",
+             "safety.mode=paper: 1 trials failed, not shown",
+             "safety.mode=ssm: 0 of 2 trials finished a cycle, not shown"])
+
+
 class TestStudyOnDask(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.loaded = load_study(SMALL)
         cls.out = Path(tempfile.mkdtemp(prefix="hrc-study-"))
         cls.local, cls.local_ran, _ = run_study(
-            cls.loaded, cls.out / "local", workers=2, quiet=True)
+            cls.loaded, cls.out / "local", workers=2)
         cls.local_table = cls.local.table()
 
     @classmethod
@@ -238,7 +256,7 @@ class TestStudyOnDask(unittest.TestCase):
         self.addCleanup(self._stop, worker)
         self._wait_for_worker(address)
         store, ran, _ = run_study(self.loaded, self.out / "remote",
-                                  scheduler=address, quiet=True)
+                                  scheduler=address)
         self.assertEqual(ran, 4)
         remote = rows(store.table())
         for a, b in zip(rows(self.local_table), remote):
@@ -253,7 +271,7 @@ class TestStudyOnDask(unittest.TestCase):
                     "avoidance.rho", ["0.4"]), GridAxis(
                     "operator.stature_jitter", ["0.0", "1.5"])]))
         store, ran, _ = run_study(broken, self.out / "broken",
-                                  scheduler=address, quiet=True)
+                                  scheduler=address)
         result = rows(store.table())
         self.assertIsNone(result[0]["error"])
         self.assertIn("operator.stature_jitter", result[1]["error"])
@@ -287,12 +305,12 @@ class TestStudyOnDask(unittest.TestCase):
         files = sorted((self.out / "local" / "trials").glob("*.parquet"))
         stamps = [os.stat(f).st_mtime_ns for f in files]
         store, ran, _ = run_study(self.loaded, self.out / "local",
-                                  workers=1, quiet=True)
+                                  workers=1)
         self.assertEqual(ran, 0)
         self.assertEqual([os.stat(f).st_mtime_ns for f in files], stamps)
         changed = dataclasses.replace(self.loaded, fingerprint="other")
         with self.assertRaises(CellInputError) as caught:
-            run_study(changed, self.out / "local", workers=1, quiet=True)
+            run_study(changed, self.out / "local", workers=1)
         self.assertIn("--force", str(caught.exception))
         # A partial file (a kill mid-write) is not a result.
         (self.out / "local" / "trials" / "trial-000009.partial").write_text(
