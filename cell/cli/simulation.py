@@ -73,6 +73,7 @@ def command_compare(args):
                    "requested": spans[id(s)], "summary": r.to_dict()}
                   for s, r in runs],
             paper=PAPER)
+        print(f"comparison written to {args.json}")
     return 0
 
 
@@ -114,6 +115,9 @@ def command_replay(args):
             args.json, "replay", scenario,
             requested_span(scenario.cycles, duration),
             summary=run.summary.to_dict(), tcp_vs_recording=comparison)
+        print(f"summary written to {args.json}")
+    if args.log:
+        print(f"MCAP log of the replay (open it in Foxglove): {args.log}")
     return 0
 
 

@@ -85,8 +85,10 @@ def format_report(table, loaded):
         lines.append(
             f"{label:{width}s} {f['trials']:6d} {f['failed']:6d} "
             f"{f['timed']:6d} "
-            f"{f['cycle_mean']:8.1f} [{f['cycle_p5']:6.1f}-"
-            f"{f['cycle_p95']:6.1f}]   {f['contacts']:8d} "
+            + (f"{f['cycle_mean']:8.1f} [{f['cycle_p5']:6.1f}-"
+               f"{f['cycle_p95']:6.1f}]" if f["timed"] else
+               f"{'no cycle finished':>23s}")
+            + f"   {f['contacts']:8d} "
             f"{f['trials_with_contact']:5d} "
             f"{f['contact_rate_upper95']:6.3f} {f['violations']:9d} "
             f"{f['trials_with_violation']:5d} "
@@ -105,40 +107,86 @@ def pareto_front(points):
     return sorted(p for p in points if not beaten(p))
 
 
+# The figures' histograms: column, title, axis label.
+_HISTOGRAMS = (
+    ("mean_cycle_time", "cycle time per trial", "mean cycle time [s]",
+     "finished a cycle"),
+    ("min_clearance", "minimum true clearance per trial",
+     "minimum true clearance, body to robot [m]", "had a true body"),
+    ("min_separation", "minimum separation S per trial",
+     "minimum separation S seen by the controller [m]", "saw the operator"))
+
+
+def figure_omissions(groups, name, what):
+    """The notes on what a figure of column `name` leaves out: "ssm: 0 of
+    500 trials finished a cycle, not shown", and the trials that failed."""
+    notes = []
+    for label, rows in groups:
+        ok = int(sum(e is None for e in rows["error"]))
+        shown = len(_finite_values(rows, name))
+        failed = len(rows["error"]) - ok
+        if shown < ok:
+            notes.append(f"{label}: {shown} of {ok} trials {what}"
+                         + (", not shown" if shown == 0 else ""))
+        if failed:
+            notes.append(f"{label}: {failed} trials failed, not shown")
+    return notes
+
+
+def _note(figure, notes):
+    """Writes the omission notes under a figure's axes."""
+    if notes:
+        figure.text(0.01, 0.01, "\n".join(notes), fontsize=7,
+                    va="bottom", ha="left", color="#555555")
+
+
 def write_figures(table, loaded, out):
     """Cycle-time distributions, clearance and separation histograms and
-    the Pareto front, as PNG and SVG in `out`; returns the paths."""
+    the Pareto front, as PNG and SVG in `out`; returns the paths. Each
+    figure says which trials it leaves out (no cycle finished, failed)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
     out = Path(out)
     groups = _groups(table, loaded)
     written = []
 
-    def save(figure, name):
+    def save(figure, name, notes):
+        _note(figure, notes)
+        figure.tight_layout(rect=(0, 0.03 * (len(notes) + 1) if notes else 0,
+                                  1, 1))
         for suffix in (".png", ".svg"):
             path = out / f"{name}{suffix}"
             figure.savefig(path, dpi=120)
             written.append(path)
         plt.close(figure)
 
-    for name, title, unit in (
-            ("mean_cycle_time", "cycle time per trial", "s"),
-            ("min_clearance", "minimum true clearance per trial", "m"),
-            ("min_separation", "minimum separation S per trial", "m")):
-        figure, axes = plt.subplots(figsize=(7, 4))
-        for label, rows in groups:
-            values = _finite_values(rows, name)
-            if len(values):
-                axes.hist(values, bins=30, alpha=0.6, label=label)
-        axes.set_xlabel(f"{name} [{unit}]")
+    for name, title, axis_label, what in _HISTOGRAMS:
+        figure, axes = plt.subplots(figsize=(7, 4.2))
+        shown = [(label, _finite_values(rows, name)) for label, rows in groups]
+        shown = [(label, values) for label, values in shown if len(values)]
+        # One set of bins for every cell, so that the bars compare.
+        bins = np.histogram_bin_edges(
+            np.concatenate([values for _, values in shown]), bins=30) \
+            if shown else 30
+        # Outlines where many cells would hide each other's bars.
+        style = dict(histtype="step", linewidth=1.5) if len(shown) > 2 \
+            else dict(alpha=0.6)
+        for label, values in shown:
+            axes.hist(values, bins=bins, label=f"{label} ({len(values)} "
+                                               "trials)", **style)
+        if name == "min_clearance":
+            axes.axvline(0.0, color="#e45756", lw=1.0,
+                         label="contact (0 m)")
+        axes.yaxis.set_major_locator(MaxNLocator(integer=True))
+        axes.set_xlabel(axis_label)
         axes.set_ylabel("trials")
         axes.set_title(title)
         if axes.get_legend_handles_labels()[0]:
             axes.legend(fontsize=7)
-        figure.tight_layout()
-        save(figure, name)
-    figure, axes = plt.subplots(figsize=(6, 5))
+        save(figure, name, figure_omissions(groups, name, what))
+    figure, axes = plt.subplots(figsize=(6.5, 5.2))
     points = []
     for label, rows in groups:
         cycle = _finite_values(rows, "mean_cycle_time")
@@ -147,17 +195,23 @@ def write_figures(table, loaded, out):
             points.append((float(cycle.mean()),
                            float(np.percentile(clearance, 5)), label))
     front = pareto_front(points)
-    for x, y, label in points:
-        axes.plot(x, y, "o", color="tab:red" if (x, y, label) in front
-                  else "tab:gray")
-        axes.annotate(label, (x, y), fontsize=6)
+    others = [p for p in points if p not in front]
+    if others:
+        axes.plot([p[0] for p in others], [p[1] for p in others], "o",
+                  color="tab:gray", label="beaten by a cell of the front")
     if front:
-        axes.plot([p[0] for p in front], [p[1] for p in front], "--",
-                  color="tab:red", label="Pareto front")
-        axes.legend()
-    axes.set_xlabel("mean cycle time [s]")
-    axes.set_ylabel("5th percentile of the minimum clearance [m]")
-    axes.set_title("cycle time against safety margin")
-    figure.tight_layout()
-    save(figure, "pareto")
+        axes.plot([p[0] for p in front], [p[1] for p in front], "o-",
+                  color="tab:red", label=f"Pareto front ({len(front)} of "
+                                         f"{len(points)} cells)")
+    for x, y, label in points:
+        axes.annotate(label, (x, y), fontsize=6, xytext=(3, 3),
+                      textcoords="offset points")
+    axes.axhline(0.0, color="#e45756", lw=0.8, ls=":",
+                 label="contact (0 m)")
+    axes.set_xlabel("mean cycle time of the trials that finished one [s]")
+    axes.set_ylabel("5th percentile of the minimum true clearance [m]")
+    axes.set_title("cycle time against safety margin, per grid cell")
+    axes.legend(fontsize=7)
+    save(figure, "pareto", figure_omissions(groups, "mean_cycle_time",
+                                            "finished a cycle"))
     return written

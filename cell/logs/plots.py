@@ -1,9 +1,10 @@
 """The paper's figures from MCAP logs (PNG and SVG): Figure 7 (the
 repulsive speed law), Figure 10 (planned and actual TCP path in the
 collaborative zone with the repulsive vectors), Figure 11 (both agents'
-workflow as a Gantt chart, with the waits), and distance and clearance
-over time. Each `*_data` function returns what its figure draws, so the
-figures can be checked against the logs."""
+workflow as a Gantt chart, with the waits), and the distances over time
+(the controller's, S and S_p, the true clearance). Each `*_data` function
+returns what its figure draws, so the figures can be checked against the
+logs."""
 
 from pathlib import Path
 
@@ -17,6 +18,17 @@ from cell.control.equations import repulsive_speed  # noqa: E402
 from cell.core.geometry import segment_distances  # noqa: E402
 
 _ROBOT_COLORS = {"pick": "#4c78a8", "place": "#f58518", "home": "#9d9d9d"}
+_OPERATOR_COLOR = "#54a24b"
+
+
+def readable(name):
+    """A phase or operation as a reader says it: "place_a_A" -> "place a
+    at A", "check_deliver" -> "check and deliver", "take_B" -> "take B"."""
+    parts = name.split("_")
+    if parts[0] == "place" and len(parts) == 3:
+        return f"place {parts[1]} at {parts[2]}"
+    return " and ".join(parts) if name == "check_deliver" else \
+        " ".join(parts)
 
 
 def _save(figure, out_dir, name):
@@ -134,12 +146,17 @@ def workflow_data(messages):
     human = [i for i in result["human"] if i[4] == 0 and i[0] != "idle"]
     robot = [i for i in result["robot"] if i[4] == 1 and i[0] != "idle"]
     complete = any(e["cycle"] >= 1 for e in events if e["agent"] == "human")
-    return {"human": human, "robot": robot, "complete": complete}
+    logged = max((samples[-1][0] for samples in messages.values()
+                  if samples), default=0.0)
+    return {"human": human, "robot": robot, "complete": complete,
+            "logged": logged}
 
 
 def plot_workflow(logs, out_dir):
     """logs: {label: messages}, e.g. responsive and sequential."""
-    figure, axes = plt.subplots(len(logs), 1, figsize=(10, 1.8 * len(logs)),
+    from matplotlib.patches import Patch
+    figure, axes = plt.subplots(len(logs), 1, figsize=(10, 1.9 * len(logs)
+                                                       + 0.6),
                                 squeeze=False, sharex=True)
     longest = 1.0
     for ax, (label, messages) in zip(axes[:, 0], logs.items()):
@@ -149,25 +166,33 @@ def plot_workflow(logs, out_dir):
             for name, a, b, waiting, _ in data[agent]:
                 color = "white" if waiting else (
                     _ROBOT_COLORS[name.split("_")[0]] if agent == "robot"
-                    else "#54a24b")
+                    else _OPERATOR_COLOR)
                 ax.barh(row, b - a, left=a - start, color=color,
                         edgecolor="black", hatch="//" if waiting else None,
                         lw=0.5)
                 if b - a > 4:
                     ax.text((a + b) / 2 - start, row,
-                            ("wait " if waiting else "") + name,
+                            ("wait: " if waiting else "") + readable(name),
                             ha="center", va="center", fontsize=6)
         ax.set_yticks([0, 1], ["robot", "operator"])
         end = max(i[2] for i in data["human"] + data["robot"]) - start \
             if data["human"] else 0.0
         ax.set_title(f"{label}: cycle {end:.1f} s" if data["complete"] else
-                     f"{label}: no cycle completed ({end:.1f} s logged)",
-                     fontsize=9)
+                     f"{label}: no cycle completed in the "
+                     f"{data['logged']:.1f} s logged", fontsize=9)
         longest = max(longest, end)
     # One time axis for every panel, so that the cycles compare.
     axes[-1, 0].set_xlim(0, longest)
-    axes[-1, 0].set_xlabel("time from take A [s]")
-    figure.tight_layout()
+    axes[-1, 0].set_xlabel("time from the operator's take A [s]")
+    legend = [Patch(facecolor=_ROBOT_COLORS[k], edgecolor="black",
+                    label=f"robot: {k}") for k in ("pick", "place", "home")]
+    legend += [Patch(facecolor=_OPERATOR_COLOR, edgecolor="black",
+                     label="operator: work"),
+               Patch(facecolor="white", edgecolor="black", hatch="//",
+                     label="waiting")]
+    figure.legend(handles=legend, loc="lower center", ncol=5, fontsize=7,
+                  frameon=False)
+    figure.tight_layout(rect=(0, 0.08, 1, 1))
     return _save(figure, out_dir, "fig11_workflow")
 
 
@@ -184,19 +209,43 @@ def distance_data(messages):
     return time, distance, clearance, stopped
 
 
+def separation_data(messages):
+    """Time, the separation S the controller saw and its protective
+    separation distance S_p [m] (NaN where there was none: no skeleton)."""
+    samples = messages.get("/safety", [])
+    time = np.array([t for t, _ in samples])
+
+    def value(m, key):
+        return np.nan if m[key] is None else m[key]
+    return (time, np.array([value(m, "separation") for _, m in samples]),
+            np.array([value(m, "protective_distance") for _, m in samples]))
+
+
 def plot_distances(messages, avoidance, out_dir):
+    """The distances over time (docs/safety.md, "The three distances"):
+    the controller's control-point distance with ρ and ρ_min, the
+    separation S with its S_p, the true clearance with the contact line
+    at 0 m, and the stops."""
     time, distance, clearance, stopped = distance_data(messages)
-    figure, ax = plt.subplots(figsize=(10, 3.2))
-    ax.plot(time, distance, lw=0.8, label="min control-point distance")
-    ax.plot(time, clearance, lw=0.8, label="true clearance")
+    safety_time, separation, protective = separation_data(messages)
+    figure, ax = plt.subplots(figsize=(10, 3.6))
+    ax.plot(time, distance, lw=0.8,
+            label="control-point distance |d| (eq. 1)")
+    ax.plot(safety_time, separation, lw=0.8,
+            label="separation S (controller)")
+    ax.plot(safety_time, protective, lw=0.8, color="#b279a2",
+            label="protective separation S_p")
+    ax.plot(time, clearance, lw=0.8, color="#54a24b",
+            label="true clearance (body to robot)")
     ax.axhline(avoidance.rho, color="grey", ls="--", lw=0.8, label="ρ")
     ax.axhline(avoidance.rho_min, color="black", ls=":", lw=0.8,
                label="ρ_min")
-    ax.fill_between(time, 0, 1, where=stopped, color="#e45756", alpha=0.2,
+    ax.axhline(0.0, color="#e45756", lw=0.8, label="contact (0 m)")
+    ax.fill_between(time, 0, 1, where=stopped, color="#e45756", alpha=0.15,
                     transform=ax.get_xaxis_transform(), label="stopped")
-    ax.set_ylim(bottom=min(0.0, np.nanmin(clearance)))
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("[m]")
-    ax.legend(fontsize=7, ncol=5)
+    ax.set_ylim(bottom=min(-0.02, np.nanmin(clearance)))
+    ax.set_xlabel("simulated time [s]")
+    ax.set_ylabel("distance [m]")
+    ax.legend(fontsize=7, ncol=4, loc="upper right")
     ax.grid(alpha=0.3)
     return _save(figure, out_dir, "distance_clearance")

@@ -125,17 +125,23 @@ class TestCommandLine(unittest.TestCase):
                               "--log", str(log), "-q")
             self.assertEqual(result.returncode, 0, result.stderr)
             self.assertIn(str(log), result.stdout)
-            result = hrc_cell("replay", str(log), "-q")
+            again = Path(out) / "replayed.mcap"
+            result = hrc_cell("replay", str(log), "-q", "--log", str(again))
             self.assertEqual(result.returncode, 0, result.stderr)
             self.assertIn("TCP path against the recording: largest "
                           "difference 0.000 mm", result.stdout)
+            self.assertIn(f"MCAP log of the replay (open it in Foxglove): "
+                          f"{again}", result.stdout)
+            self.assertTrue(again.is_file())
             result = hrc_cell("plot", str(log), "--out", out)
             # Six seconds hold no place a->A: Figure 10 is skipped, said so.
             self.assertEqual(result.returncode, 0, result.stderr)
             self.assertIn("Figure 10 skipped", result.stderr)
             for name in ("fig7_repulsive_speed", "fig11_workflow",
                          "distance_clearance"):
-                self.assertTrue((Path(out) / f"{name}.png").is_file())
+                path = Path(out) / f"{name}.png"
+                self.assertTrue(path.is_file())
+                self.assertIn(f"wrote {path}", result.stdout)
             result = hrc_cell("replay", str(Path(out) / "missing.mcap"))
             self.assertEqual(result.returncode, 2)
             self.assertIn("missing.mcap: log file not found", result.stderr)

@@ -25,6 +25,7 @@ from cell.logs.plots import (
     plot_repulsive_speed,
     plot_tcp_path,
     plot_workflow,
+    separation_data,
     tcp_path_data,
     workflow_data,
 )
@@ -181,10 +182,22 @@ class TestRunArtifacts(unittest.TestCase):
             self.assertAlmostEqual(end - start,
                                    durations[HUMAN_PHASES.index(name)],
                                    delta=1e-6, msg=name)
-        # Distances: the monitor's numbers.
+        workflow = workflow_data(self.messages)
+        self.assertFalse(workflow["complete"])          # 24 s: no cycle
+        self.assertAlmostEqual(workflow["logged"], SECONDS, delta=0.05)
+        # Distances: the monitor's numbers, S and S_p too.
         t, distance, clearance, _ = distance_data(self.messages)
         monitor = np.array([rows[round(x, 4)][C["clearance"]] for x in t])
         np.testing.assert_allclose(clearance, monitor, atol=1e-9)
+        t, separation, protective = separation_data(self.messages)
+        for name, drawn in (("separation", separation),
+                            ("protective_distance", protective)):
+            monitor = np.array([rows[round(x, 4)][C[name]] for x in t])
+            # No skeleton: infinite in the records, null in the log.
+            monitor[~np.isfinite(monitor)] = np.nan
+            self.assertGreater(np.isfinite(monitor).sum(), len(t) / 2)
+            np.testing.assert_allclose(drawn, monitor, atol=1e-9,
+                                       err_msg=name)
 
     def test_replay_reproduces_the_robot_path(self):
         recording = load_recording(self.log_path)

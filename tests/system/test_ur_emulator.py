@@ -143,17 +143,28 @@ class TestUrEmulator(unittest.TestCase):
 
     def test_speedj_at_the_commanded_speed_and_ramp_then_speed_stop(self):
         v, a, seconds = 0.2, 1.0, 1.0
-        q0, t0 = self.q(), self.receive.getTimestamp()
-        speedj_for(self.control, [v, 0, 0, 0, 0, 0], a, seconds)
-        travelled = self.q()[0] - q0[0]
-        # How long it streamed, on the controller's clock (a loaded
-        # machine's client overruns its periods and streams longer).
-        streamed = self.receive.getTimestamp() - t0
-        self.assertGreater(streamed, seconds - 2 * PERIOD)
+        q0 = self.q()
+        # The base joint on the controller's clock while the client
+        # streams (a loaded machine's client starts late and overruns its
+        # periods: the clock, not the loop, says how long it moved).
+        samples = []
+        for _ in range(round(seconds / PERIOD)):
+            start = self.control.initPeriod()
+            self.control.speedJ([v, 0, 0, 0, 0, 0], a, PERIOD)
+            self.control.waitPeriod(start)
+            samples.append((self.receive.getTimestamp(), self.q()[0]))
+        t, q = np.array(samples).T
+        travelled = q - q0[0]
+        # The ramp from rest began sqrt(2 x / a) before the first sample
+        # that had moved x.
+        first = int(np.argmax(travelled > 1e-6))
+        began = t[first] - np.sqrt(2 * travelled[first] / a)
+        self.assertGreater(t[-1] - began, seconds - 2 * PERIOD)
         self.assertAlmostEqual(self.qd()[0], v, delta=2e-3)
         # v t - v^2 / (2 a): the ramp from rest, then constant speed
         # (a few servo periods of timing slack either way).
-        self.assertAlmostEqual(travelled, v * streamed - v * v / (2 * a),
+        self.assertAlmostEqual(travelled[-1],
+                               v * (t[-1] - began) - v * v / (2 * a),
                                delta=3 * v * PERIOD)
         np.testing.assert_allclose(self.q()[1:], q0[1:], atol=1e-3)
         # speedStop(2 rad/s^2): at rest within v / a_stop + slack, after
