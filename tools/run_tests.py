@@ -1,9 +1,9 @@
-"""Runs the unittest suite (tests/) and ends with the ten slowest tests,
-the five slowest modules (their shared set-up included; the default suite
-has a 10-minute budget on 2 cores; HRC_CELL_LONG=1 adds the long tier) and
-one summary line,
-'N passed, N failed, N skipped'; exits non-zero on any failure or when
-no test ran."""
+"""Runs the unittest suite (tests/) and ends with the ten slowest tests
+(every test's time in build/test-times-VENV.txt), the five slowest
+modules (their shared set-up included; the default suite has a 10-minute
+budget on 2 cores; HRC_CELL_LONG=1 adds the long tier) and one summary
+line, 'N passed, N failed, N skipped'; exits non-zero on any failure or
+when no test ran."""
 
 from pathlib import Path
 import sys
@@ -53,6 +53,12 @@ def main():
     for name, seconds in sorted(result.times.items(),
                                 key=lambda item: -item[1])[:10]:
         print(f"  {seconds:6.1f} s  {name}")
+    # Every test's time, for finding where the suite's budget goes.
+    times = ROOT / "build" / f"test-times-{Path(sys.prefix).name}.txt"
+    times.parent.mkdir(exist_ok=True)
+    times.write_text("".join(
+        f"{seconds:7.2f} {name}\n" for name, seconds in sorted(
+            result.times.items(), key=lambda item: -item[1])))
     print("slowest modules (with their set-up):")
     for name, seconds in sorted(result.module_times.items(),
                                 key=lambda item: -item[1])[:5]:

@@ -30,7 +30,7 @@ class Run:
 def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
              meshcat=None, html_path=None, realtime=False, duration=None,
              recording=None, go_home=False, skeletons=None, live=None,
-             wall_time=None):
+             wall_time=None, stop_requested=None):
     """Simulates `cycles` assembly cycles (default: scenario.cycles).
 
     progress(sim_time, cycles_done, cycles_wanted) is called after every
@@ -46,7 +46,8 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
     networked Kinects (body_stream.py) instead of the simulated ones;
     live: a live_view.FoxgloveLiveView to serve the log's channels on (as
     they are made; the caller closes it); wall_time: stop after this many
-    wall-clock seconds (a real-time run's limit).
+    wall-clock seconds (a real-time run's limit); stop_requested(): checked
+    every `chunk`, True ends the run there (Ctrl-C or SIGTERM).
     Raises RunTimeout when the cycles take longer than
     scenario.max_cycle_time each. The log is closed (readable) whatever
     happens.
@@ -74,6 +75,8 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
         start = time.perf_counter()
         done = 0
         while done < wanted:
+            if stop_requested is not None and stop_requested():
+                break
             if duration is not None and context.get_time() >= duration:
                 break
             if wall_time is not None and \

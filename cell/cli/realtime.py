@@ -8,20 +8,35 @@ from cell.cli import options
 from cell.cli.results import requested_span
 from cell.core.errors import CellInputError
 
+# [s] of a real-time run between two checks for Ctrl-C or SIGTERM (the arm
+# stays under the controller until then).
+REAL_TIME_CHUNK = 0.25
 
-def interrupted(error):
-    """Whether `error` is Ctrl-C or SIGTERM: a KeyboardInterrupt, or the
-    SystemError numba raises when one arrives inside a compiled kernel
-    (with the KeyboardInterrupt as its cause)."""
-    return isinstance(error, KeyboardInterrupt) or isinstance(
-        error.__cause__ or error.__context__, KeyboardInterrupt)
+
+class StopSignals:
+    """Ctrl-C and SIGTERM as a flag that the run loops check between their
+    steps (callable: whether one came), installed for the program's life:
+    a signal then never lands inside a compiled kernel or a Drake
+    callback, and the program ends with the robot stopped wherever it
+    arrives."""
+
+    def __init__(self):
+        import signal
+        self.received = None
+        for number in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(number, self._receive)
+
+    def _receive(self, number, frame):
+        self.received = number
+
+    def __call__(self):
+        return self.received is not None
 
 
 def command_run(args):
-    import signal
-
     from cell.perception.body_stream import FrameReceiver
     from cell.robot.rtde_station import stop_robots
+    stop = StopSignals()
     args.set = list(args.set or []) + ["robot.interface=rtde",
                                         f"robot.host={args.robot}"]
     scenario = options.load(args.scenario, args)
@@ -37,24 +52,21 @@ def command_run(args):
     if log:
         print(f"logging to {log}", file=sys.stderr)
     live = options.live_view(args)
-    # SIGTERM as Ctrl-C: the robot is stopped before the process ends.
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         run = options.run_cell(scenario, args.quiet, log_path=log,
                                realtime=True, wall_time=args.wall_time,
                                go_home=args.go_home, skeletons=receivers,
-                               live=live)
-    except (KeyboardInterrupt, SystemError) as e:
-        if not interrupted(e):
-            raise
-        print("hrc-cell: interrupted; the robot was stopped (speedStop)",
-              file=sys.stderr)
-        return 130
+                               live=live, stop_requested=stop,
+                               chunk=REAL_TIME_CHUNK)
     finally:
         stop_robots()
         for receiver in receivers or ():
             receiver.close()
         options.close(live)
+    if stop():
+        print("hrc-cell: interrupted; the robot was stopped (speedStop)",
+              file=sys.stderr)
+        return 130
     loop = run.cell.station.control_loop()
     jitter, latency = loop["jitter"], loop["latency"]
     options.print_summary(run.summary)
@@ -80,8 +92,6 @@ def command_run(args):
 
 
 def command_kinect_node(args):
-    import signal
-
     from cell.perception.body_stream import FramePublisher
     from cell.realtime.kinect_node import (
         replayed_frames,
@@ -91,6 +101,7 @@ def command_kinect_node(args):
     )
     scenario = options.load(args.scenario, args)
     index = sensor_index(scenario, args.sensor)
+    stop = StopSignals()
     options.warm_up(scenario)
     frames = (simulated_frames(scenario, index) if args.simulate else
               replayed_frames(args.replay, scenario, index))
@@ -101,17 +112,13 @@ def command_kinect_node(args):
           f", publishing on {args.publish}"
           f"{' (CurveZMQ)' if args.keys else ''}, time zero at Unix "
           f"{epoch:.3f}. Ctrl-C stops.", flush=True)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
-        sent, skipped = stream(frames, publisher, epoch, args.wall_time)
-    except (KeyboardInterrupt, SystemError) as e:
-        if not interrupted(e):
-            raise
-        sent, skipped = publisher.sent, None
+        sent, skipped = stream(frames, publisher, epoch, args.wall_time,
+                               stop_requested=stop)
     finally:
         publisher.close()
-    print(f"kinect-node {args.sensor}: {sent} frames sent"
-          f"{'' if skipped is None else f', {skipped} overdue skipped'}")
+    print(f"kinect-node {args.sensor}: {sent} frames sent, {skipped} "
+          "overdue skipped")
     return 0
 
 

@@ -101,12 +101,14 @@ def replayed_frames(path, scenario, index):
             yield t, frame
 
 
-def stream(frames, publisher, epoch, duration=None):
+def stream(frames, publisher, epoch, duration=None, stop_requested=None):
     """Sends each (delivery time, frame) at Unix time epoch + its delivery
     time, the frame's times moved by the epoch; stops after `duration`
-    [s]. A frame more than a frame period overdue (the node started after
-    the epoch, or fell behind) is skipped, not sent late. Returns (sent,
-    skipped)."""
+    [s], or when stop_requested() says so. A frame more than a frame period
+    overdue (the node started after the epoch, or fell behind) is skipped,
+    not sent late. Returns (sent, skipped)."""
+    def stopped():
+        return stop_requested is not None and stop_requested()
     skipped = 0
     for t, frame in frames:
         if duration is not None and t > duration:
@@ -115,7 +117,11 @@ def stream(frames, publisher, epoch, duration=None):
         if wait < -KINECT_PERIOD:
             skipped += 1
             continue
-        if wait > 0:
-            time.sleep(wait)
+        # In slices, so that a stop is seen while waiting for the epoch.
+        while wait > 0 and not stopped():
+            time.sleep(min(wait, 0.1))
+            wait = epoch + t - time.time()
+        if stopped():
+            break
         publisher.send(frame, time.time(), epoch)
     return publisher.sent, skipped

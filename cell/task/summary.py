@@ -4,6 +4,7 @@ while the arm moved (each assessed against ISO/TS 15066 Annex A); and
 the summary as the table `hrc-cell simulate` prints."""
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -277,7 +278,7 @@ def format_verdict(summary):
     meaning = _VIOLATION_MEANING.get(summary.safety_mode, "")
     return [
         f"safety (mode {summary.safety_mode or '?'}):",
-        f"  worst true clearance        {summary.min_clearance:8.3f} m   "
+        f"  worst true clearance        {_metres(summary.min_clearance)}   "
         "(body to robot; <= 0: touching)",
         f"  contacts while moving       {contacts:8d}     "
         f"({above} above Annex A's speed)",
@@ -286,6 +287,13 @@ def format_verdict(summary):
         f"  arm moving                  {100 * moved:8.0f} %   "
         f"of {summary.simulated_time:.1f} s",
     ]
+
+
+def _metres(distance):
+    """A distance of the summary; none where there was nothing to measure
+    (no true body: a real cell's trackers)."""
+    return f"{distance:8.3f} m" if math.isfinite(distance) else \
+        f"{'none':>8s}  "
 
 
 def _episodes(label, episodes, more=""):
@@ -317,7 +325,7 @@ def format_summary(summary):
         f"{summary.simulated_time:.1f} s",
         f"min control-point distance    "
         f"{summary.min_control_point_distance:8.3f} m",
-        f"min true clearance            {summary.min_clearance:8.3f} m",
+        f"min true clearance            {_metres(summary.min_clearance)}",
         _episodes("protective stops", summary.protective_stops),
         _episodes("fail-closed stops (blind)", summary.fail_closed_stops),
         f"min separation S (controller) {summary.min_separation:8.3f} m",

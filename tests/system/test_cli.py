@@ -291,24 +291,6 @@ class TestHelpWhenWrong(unittest.TestCase):
             self.assertEqual(svg, "not installed" not in result.stderr)
 
 
-class TestInterrupt(unittest.TestCase):
-    def test_sigterm_inside_a_compiled_kernel_is_an_interrupt(self):
-        # numba reports a KeyboardInterrupt raised while its dispatcher ran
-        # as a SystemError caused by it (`run` then exits 130, as for one
-        # raised anywhere else); a SystemError of its own is not one.
-        from cell.cli.realtime import interrupted
-        self.assertTrue(interrupted(KeyboardInterrupt()))
-        try:
-            try:
-                raise KeyboardInterrupt
-            except KeyboardInterrupt as e:
-                raise SystemError("returned a result with an exception "
-                                  "set") from e
-        except SystemError as wrapped:
-            self.assertTrue(interrupted(wrapped))
-        self.assertFalse(interrupted(SystemError("a bug")))
-
-
 class TestShortRun(unittest.TestCase):
     def test_progress_and_summary_of_a_run_shorter_than_a_cycle(self):
         result = hrc_cell("simulate", RESPONSIVE, "--duration", "20")

@@ -37,6 +37,7 @@ from cell.robot.rtde_station import (
 )
 from cell.robot.ur_emulator.server import DASHBOARD_PORT, RTDE_PORT
 from tests.system.results_schema import check_result
+from tests.system.shared_runs import LONG
 
 ROOT = Path(__file__).resolve().parents[2]
 HOST = f"127.0.0.{10 + sys.version_info.minor}"
@@ -448,12 +449,12 @@ class TestRun(unittest.TestCase):
                     [*cli, "kinect-node", str(SCENARIO), "--sensor", sensor,
                      "--simulate", "--publish", where, "--keys",
                      str(out / "keys"), "--epoch", str(epoch),
-                     "--wall-time", "30"], cwd=ROOT,
+                     "--wall-time", "40"], cwd=ROOT,
                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 self.addCleanup(node.wait)
                 self.addCleanup(node.terminate)
             result = self.run_cli(
-                "--wall-time", "12", "--skeletons", *endpoints, "--keys",
+                "--wall-time", "20", "--skeletons", *endpoints, "--keys",
                 str(out / "keys"), "--json", str(out / "run.json"),
                 "--log", str(out / "run.mcap"))
             self.assertEqual(result.returncode, 0, result.stderr)
@@ -466,7 +467,7 @@ class TestRun(unittest.TestCase):
         for sensor in ("master", "slave"):
             counts = document["streams"][sensor]
             # 30 Hz less the tracker's 2 % lost frames, from the epoch on.
-            self.assertGreater(counts["received"], 12 * 30 * 0.8)
+            self.assertGreater(counts["received"], 20 * 30 * 0.8)
             self.assertEqual(counts["malformed"] + counts["wrong_sensor"] +
                              counts["refused_handshakes"], 0)
         # The task started on the fused streams: the TCP the emulator
@@ -477,33 +478,48 @@ class TestRun(unittest.TestCase):
         # so no contact count can be checked here).
         self.assertIsNone(summary["min_clearance"])
 
-    def test_sigterm_stops_the_robot_and_closes_the_log(self):
-        with tempfile.TemporaryDirectory() as out:
-            log, errors = Path(out) / "run.mcap", Path(out) / "stderr"
-            with open(errors, "w") as stderr:
-                run = subprocess.Popen(
-                    [sys.executable, "-m", "cell.cli", "run",
-                     str(SCENARIO), "--robot", HOST, "-q", "--wall-time",
-                     "60", "--log", str(log)], cwd=ROOT,
-                    stdout=subprocess.DEVNULL, stderr=stderr)
-            self.addCleanup(run.kill)
-            # Until the robot works (the task starts after 1.6 s).
-            self.assertTrue(wait_until(
-                lambda: np.abs(self.receive.getActualQd()).max() > 0.01,
-                30.0))
-            run.send_signal(signal.SIGTERM)
-            try:
-                run.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                run.kill()
-                self.fail("run did not exit after SIGTERM: " +
-                          errors.read_text()[-2000:])
-            self.assertEqual(run.returncode, 130, errors.read_text())
-            self.assertIn("stopped", errors.read_text())
-            self.assertTrue(wait_until(
-                lambda: np.abs(self.receive.getActualQd()).max() < 1e-3,
-                0.5))
+    def test_sigterm_wherever_it_lands_stops_the_robot(self):
+        # SIGTERM at random moments of `run` (seeded): while it compiles,
+        # builds, connects, or drives the arm; each time exit 130, the arm
+        # at rest and the log closed (3 moments; the long tier 10).
+        moments = np.random.default_rng(7).uniform(0.0, 6.0,
+                                                   10 if LONG else 3)
+        for moment in moments:
+            with self.subTest(moment=round(moment, 2)), \
+                    tempfile.TemporaryDirectory() as out:
+                self.sigterm_at(moment, Path(out))
+
+    def sigterm_at(self, moment, out):
+        """SIGTERM `moment` [s] after `run` has said it started."""
+        log, errors = out / "run.mcap", out / "stderr"
+        with open(errors, "w") as stderr:
+            run = subprocess.Popen(
+                [sys.executable, "-m", "cell.cli", "run", str(SCENARIO),
+                 "--robot", HOST, "-q", "--wall-time", "60", "--log",
+                 str(log)], cwd=ROOT, stdout=subprocess.DEVNULL,
+                stderr=stderr)
+        self.addCleanup(run.kill)
+        # Its first line (the kernels' warm-up) comes after the handlers.
+        self.assertTrue(wait_until(lambda: "loading the compiled kernels"
+                                   in errors.read_text(), 60.0))
+        time.sleep(moment)
+        run.send_signal(signal.SIGTERM)
+        try:
+            run.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            run.kill()
+            self.fail("run did not exit after SIGTERM: " +
+                      errors.read_text()[-2000:])
+        self.assertEqual(run.returncode, 130, errors.read_text())
+        self.assertIn("stopped", errors.read_text())
+        self.assertTrue(wait_until(
+            lambda: np.abs(self.receive.getActualQd()).max() < 1e-3, 0.5))
+        if log.exists():
             self.assertTrue(log_is_complete(log))
+        # The next run starts from home.
+        control = rtde_control.RTDEControlInterface(HOST)
+        control.moveJ(list(HOME), 3.0, 6.0)
+        control.disconnect()
 
     def test_a_robot_away_from_home_is_refused_by_name(self):
         control = rtde_control.RTDEControlInterface(HOST)
