@@ -124,11 +124,20 @@ _RANGES = {
     "avoidance.gain_orientation": _POSITIVE,
     "avoidance.singular_threshold": _POSITIVE,
     "avoidance.max_skeleton_age": _POSITIVE,
+    # Equation (1): the paper's 0.3 m/s and 0.4 m; a UR3's TCP moves at
+    # most 1 m/s, and its cell is about 2 m across.
+    "avoidance.v_max": (0.0, 3.0),
+    "avoidance.rho": (0.0, 5.0),
+    "avoidance.alpha": (0.0, 1000.0),
     "task.path_height": _POSITIVE,
     "task.lag_start": _POSITIVE,
     "task.zone_height": _POSITIVE,
     "monitor.period": (5e-4, 10.0),
 }
+# The largest magnitude of a number without a range of its own: nothing in
+# a cell measured in metres, seconds and radians comes near it (1e308 is a
+# mistake, not a cell).
+_LARGEST = 1e6
 # Upper bounds of counts and rates whose work or memory grows with them (a
 # latency of a billion frames would fill the memory before a step).
 _AT_MOST = {
@@ -196,6 +205,9 @@ def _check_physical_sense(scenario, fail):
         if not math.isfinite(value):
             fail(field, f"must be a finite number, not {value}")
         pattern = _pattern(field)
+        if pattern not in _RANGES and isinstance(value, float) and \
+                abs(value) > _LARGEST:
+            fail(field, f"must be within +/-{_LARGEST:g}, not {value:g}")
         low, high = _RANGES.get(pattern, (None, None))
         if high is not None and not low < value < high:
             fail(field, f"must be between {low:g} and {high:g}, not "
@@ -224,6 +236,9 @@ def validate(scenario, path="<scenario>"):
 
     _check_physical_sense(scenario, fail)
 
+    if not scenario.model_directives.strip():
+        fail("model_directives", "names no file (the cell's Drake model "
+             f"directives; the default is {DEFAULT_DIRECTIVES})")
     if scenario.collaboration not in COLLABORATION_MODES:
         fail("collaboration", f"must be one of {COLLABORATION_MODES}, "
              f"not {scenario.collaboration!r}")
@@ -323,12 +338,12 @@ def validate(scenario, path="<scenario>"):
                     fail, JOINT_NAMES)
 
 
-def explain_load_error(path, error, schema=None):
+def explain_load_error(path, error, schema=None, text=None):
     """Drake's loader does not always say which field is wrong; find it by
-    walking the raw YAML against the schema (default: Scenario). One
-    line."""
+    walking the raw YAML (the file at `path`, or `text`) against the schema
+    (default: Scenario). One line."""
     try:
-        data = safe_load(Path(path).read_text())
+        data = safe_load(Path(path).read_text() if text is None else text)
     except Exception as e:
         return " ".join(f"not valid YAML: {e}".split())
     problem = _first_problem(schema or Scenario, data, "")
@@ -401,8 +416,15 @@ def recorded_scenario(recording, path, overrides=()):
     if not recording.scenario_yaml:
         raise CellInputError(path, "the log holds no scenario; give one with "
                              "--scenario")
-    scenario = yaml_load_typed(schema=Scenario, data=recording.scenario_yaml,
-                               defaults=Scenario())
+    try:
+        scenario = yaml_load_typed(schema=Scenario,
+                                   data=recording.scenario_yaml,
+                                   defaults=Scenario())
+    except Exception as e:  # yaml_load_typed raises several types.
+        raise CellInputError(path, "cannot load the log's scenario: " +
+                             explain_load_error(
+                                 path, e, text=recording.scenario_yaml)
+                             ) from None
     for override in overrides:
         scenario = apply_override(scenario, override, path)
     validate(scenario, path)

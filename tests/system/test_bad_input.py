@@ -20,12 +20,17 @@ from hypothesis import strategies as st
 import numpy as np
 
 from cell.assembly.diagram import build_cell
-from cell.assembly.scenario import load_scenario, sensor_extrinsics, validate
+from cell.assembly.scenario import (
+    dump_scenario,
+    load_scenario,
+    sensor_extrinsics,
+    validate,
+)
 from cell.assembly.simulation import simulate
 from cell.core.errors import CellInputError
 from cell.core.skeleton import BodyFrame
 from cell.experiments.study import load_study
-from cell.logs.mcap_file import McapLog
+from cell.logs.mcap_file import McapLog, read_log
 from cell.logs.replay import load_recording
 from tests.system.shared_runs import LONG
 
@@ -116,7 +121,13 @@ class TestCommandLineValues(unittest.TestCase):
                 (["--set", "operator.stature=0"], "operator.stature: must "
                  "be between 1 and 2.5"),
                 (["--set", "task.path_height=0.9"], "out of reach"),
-                (["--set", "kinects=[]"], "kinects")):
+                (["--set", "kinects=[]"], "kinects"),
+                (["--set", "avoidance.rho=1e308"], "avoidance.rho: must be "
+                 "between 0 and 5, not 1e+308"),
+                (["--set", "operator.floor_z=1e300"], "operator.floor_z: "
+                 "must be within +/-1e+06"),
+                (["--set", 'model_directives=""'], "model_directives: names "
+                 "no file")):
             with self.subTest(args=args):
                 result = self.run_cli("simulate", str(RESPONSIVE), "-q",
                                       *args)
@@ -126,6 +137,36 @@ class TestCommandLineValues(unittest.TestCase):
                 # an option's value).
                 self.assertIn(expected,
                               result.stderr.strip().splitlines()[-1])
+
+
+    def test_a_logs_scenario_is_checked_like_a_file(self):
+        # A log whose embedded scenario has a wrong type or an absurd
+        # magnitude: exit 2, one line naming the log and the field.
+        scenario = load_scenario(RESPONSIVE)
+        text = dump_scenario(scenario)
+        with tempfile.TemporaryDirectory() as out:
+            good = Path(out) / "good.mcap"
+            simulate(scenario, duration=0.5, log_path=good)
+            messages, _ = read_log(good)
+            for value, expected in (
+                    ("[1, 2]", "avoidance.rho: expected a number"),
+                    ("1.0e+308", "avoidance.rho: must be between 0 and 5"),
+                    (".nan", "avoidance.rho: must be a finite number")):
+                with self.subTest(value=value):
+                    # The good log's messages under the broken scenario.
+                    log = Path(out) / "bad.mcap"
+                    bad = McapLog(log, re.sub(r"(\n\s+rho: )[^\n]*",
+                                              rf"\g<1>{value}", text,
+                                              count=1))
+                    for topic, samples in messages.items():
+                        for t, message in samples:
+                            bad.write(topic, t, message)
+                    bad.close()
+                    result = self.run_cli("replay", str(log), "-q")
+                    self.assertEqual(result.returncode, 2, result.stderr)
+                    last = result.stderr.strip().splitlines()[-1]
+                    self.assertIn(str(log), last)
+                    self.assertIn(expected, last)
 
 
 class TestReachability(unittest.TestCase):

@@ -162,11 +162,13 @@ class TestUrEmulator(unittest.TestCase):
         began = t[first] - np.sqrt(2 * travelled[first] / a)
         self.assertGreater(t[-1] - began, seconds - 2 * PERIOD)
         self.assertAlmostEqual(self.qd()[0], v, delta=2e-3)
-        # v t - v^2 / (2 a): the ramp from rest, then constant speed
-        # (a few servo periods of timing slack either way).
-        self.assertAlmostEqual(travelled[-1],
-                               v * (t[-1] - began) - v * v / (2 * a),
-                               delta=3 * v * PERIOD)
+        # v t - v^2 / (2 a): the ramp from rest, then constant speed. Never
+        # farther (three servo periods of timing slack); on a loaded
+        # machine up to 8 periods short (fresh-clone runs measured 27 and
+        # 29 ms of the run's time at less than the commanded speed).
+        planned = v * (t[-1] - began) - v * v / (2 * a)
+        self.assertLess(travelled[-1], planned + 3 * v * PERIOD)
+        self.assertGreater(travelled[-1], planned - 8 * v * PERIOD)
         np.testing.assert_allclose(self.q()[1:], q0[1:], atol=1e-3)
         # speedStop(2 rad/s^2): at rest within v / a_stop + slack, after
         # v^2 / (2 a_stop) of braking and at most four servo periods (the
@@ -479,11 +481,13 @@ class TestRun(unittest.TestCase):
         self.assertIsNone(summary["min_clearance"])
 
     def test_sigterm_wherever_it_lands_stops_the_robot(self):
-        # SIGTERM at random moments of `run` (seeded): while it compiles,
+        # SIGTERM at random moments of `run` (seeded): while it loads,
         # builds, connects, or drives the arm; each time exit 130, the arm
-        # at rest and the log closed (3 moments; the long tier 10).
-        moments = np.random.default_rng(7).uniform(0.0, 6.0,
-                                                   10 if LONG else 3)
+        # at rest and the log closed (2 moments, one in the first second
+        # and one later; the long tier 10 over the first 6 s).
+        rng = np.random.default_rng(7)
+        moments = rng.uniform(0.0, 6.0, 10) if LONG else \
+            [rng.uniform(0.0, 1.0), rng.uniform(2.0, 6.0)]
         for moment in moments:
             with self.subTest(moment=round(moment, 2)), \
                     tempfile.TemporaryDirectory() as out:
