@@ -4,7 +4,7 @@ robot's stops, the Kinects' calibration and the benchmarks."""
 from pathlib import Path
 
 from cell.cli import options
-from cell.cli.results import requested_span
+from cell.cli.results import requested
 from cell.core.errors import CellInputError, did_you_mean
 
 
@@ -25,7 +25,7 @@ def command_study(args):
                 scenario = options.load(loaded.scenario_source, args)
             options.write_result(
                 args.json, "study", scenario,
-                requested_span(loaded.study.cycles,
+                requested(loaded.study.cycles,
                                loaded.study.duration or None),
                 trial={"index": row["trial"], "seed": row["seed"],
                        "values": values, "error": row["error"],
@@ -100,7 +100,7 @@ def command_faults(args):
         options.write_result(
             args.json, "faults", scenario,
             # Without a window each fault's run lasts until its cycle.
-            requested_span(cycles=None if args.window else 1),
+            requested(cycles=None if args.window else 1),
             faults=[r.to_dict() for r in results])
         print(f"campaign written to {args.json}")
     return 0 if all(r.safe for r in results) else 1
@@ -117,7 +117,7 @@ def command_stopping(args):
     print(format_stopping_table(rows))
     if args.json:
         options.write_result(args.json, "stopping", scenario,
-                             requested_span(), rows=rows)
+                             requested(), rows=rows)
     return 0
 
 
@@ -173,7 +173,7 @@ def command_bench(args):
     print(f"machine: {machine()}")
     print(format_table(rows))
     result = {"machine": machine(), "rows": rows}
-    span = requested_span(duration=args.duration)
+    span = requested(duration=args.duration)
     if args.profile:
         profile = profile_cell(scenario, args.profile_seconds)
         print(f"\nfull cell, {args.profile_seconds:g} s simulated: where "

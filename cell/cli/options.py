@@ -176,11 +176,11 @@ def write_json(path, data):
     Path(path).write_text(dumps_strict(data) + "\n")
 
 
-def write_result(path, command, scenario, requested, **results):
+def write_result(path, command, scenario, span, **results):
     """Writes the result document of `command` (cell/cli/results.py)."""
     from cell.cli.results import result_document, scenario_reference
     write_json(path, result_document(command, scenario_reference(scenario),
-                                     requested, **results))
+                                     span, **results))
 
 
 def print_summary(summary):

@@ -86,11 +86,10 @@ class StudyProgress(Bar):
     def __init__(self, total, quiet=False, stream=None):
         super().__init__("study", total, ITEMS, "trials", quiet, stream)
         self._done = self._failed = 0
-        self._begin = time.perf_counter()
 
     def __call__(self, row):
         self._done += 1
         self._failed += row["error"] is not None
-        rate = self._done / max(time.perf_counter() - self._begin, 1e-9)
+        rate = self._done / max(time.perf_counter() - self._start, 1e-9)
         self.show(self._done, f"{self._failed} failed, "
                   f"{rate * 3600:.0f} trials/h")

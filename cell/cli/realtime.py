@@ -5,7 +5,7 @@ import sys
 import time
 
 from cell.cli import options
-from cell.cli.results import requested_span
+from cell.cli.results import requested
 from cell.core.errors import CellInputError
 
 # [s] of a real-time run between two checks for Ctrl-C or SIGTERM (the arm
@@ -84,7 +84,7 @@ def command_run(args):
         extra = {"streams": streams} if receivers else {}
         options.write_result(
             args.json, "run", scenario,
-            requested_span(args.cycles or scenario.cycles,
+            requested(args.cycles or scenario.cycles,
                            wall_time=args.wall_time),
             summary=run.summary.to_dict(), control_loop=loop, **extra)
         print(f"\nsummary written to {args.json}")

@@ -22,18 +22,19 @@ def scenario_reference(scenario):
     return {"path": scenario.source or None, "name": scenario.name}
 
 
-def requested_span(cycles=None, duration=None, wall_time=None):
+def requested(cycles=None, duration=None, wall_time=None):
     """What the run was asked for: cycles, simulated seconds, or (real
     time) wall-clock seconds; None where not asked."""
     return {"cycles": cycles, "duration": duration, "wall_time": wall_time}
 
 
-def result_document(command, scenario, requested, **results):
-    """The document of `command` (its scenario reference, its requested
-    span) holding `results` (summary=..., runs=..., faults=...)."""
+def result_document(command, scenario, span, **results):
+    """The document of `command` (its scenario reference, the span it was
+    asked for: requested()) holding `results` (summary=..., runs=...,
+    faults=...)."""
     return {"schema": {"name": SCHEMA_NAME, "version": SCHEMA_VERSION},
-            "command": command, "scenario": scenario,
-            "requested": requested, "units": UNITS, **results}
+            "command": command, "scenario": scenario, "requested": span,
+            "units": UNITS, **results}
 
 
 def load_schema():

@@ -5,7 +5,7 @@ import csv
 import sys
 
 from cell.cli import options
-from cell.cli.results import requested_span, scenario_reference
+from cell.cli.results import requested, scenario_reference
 
 
 def command_simulate(args):
@@ -29,7 +29,7 @@ def command_simulate(args):
     if args.meshcat and sys.stdin.isatty():
         input("Meshcat stays open until you press Enter... ")
     if args.json:
-        options.write_result(args.json, "simulate", scenario, requested_span(
+        options.write_result(args.json, "simulate", scenario, requested(
             args.cycles or scenario.cycles, args.duration),
             summary=run.summary.to_dict())
         print(f"\nsummary written to {args.json}")
@@ -56,7 +56,7 @@ def command_compare(args):
     spans = {}
 
     def run(scenario, duration=None):
-        spans[id(scenario)] = requested_span(
+        spans[id(scenario)] = requested(
             scenario.cycles, options.shorter(duration, args.duration))
         return options.run_cell(scenario, args.quiet,
                                 duration=spans[id(scenario)]["duration"]
@@ -68,7 +68,7 @@ def command_compare(args):
     if args.json:
         options.write_result(
             args.json, "compare", responsive,
-            requested_span(responsive.cycles, args.duration),
+            requested(responsive.cycles, args.duration),
             runs=[{"label": run_label(s), "scenario": scenario_reference(s),
                    "requested": spans[id(s)], "summary": r.to_dict()}
                   for s, r in runs],
@@ -113,7 +113,7 @@ def command_replay(args):
     if args.json:
         options.write_result(
             args.json, "replay", scenario,
-            requested_span(scenario.cycles, duration),
+            requested(scenario.cycles, duration),
             summary=run.summary.to_dict(), tcp_vs_recording=comparison)
         print(f"summary written to {args.json}")
     if args.log:
