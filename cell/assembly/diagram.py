@@ -175,7 +175,7 @@ def add_monitor(*, builder, scenario, sequencer, station, operator,
     """The true human-robot clearance and the cycle monitor that samples
     everything at the control instants; returns (monitor, clearance)."""
     monitor = builder.AddNamedSystem(
-        "monitor", CycleMonitor(sequencer.plan, scenario.monitor.period))
+        "monitor", CycleMonitor(sequencer.plan))
     clearance = builder.AddNamedSystem("clearance", HumanRobotClearance())
     builder.Connect(operator.GetOutputPort("body"),
                     clearance.GetInputPort("body"))

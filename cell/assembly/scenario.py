@@ -16,7 +16,7 @@ from cell.control.controller import AvoidanceConfig
 from cell.control.safety import SafetyConfig, validate_safety
 from cell.core.errors import CellInputError, did_you_mean
 from cell.core.faults import Fault, validate_faults
-from cell.core.rates import CONTROL_PERIOD, KINECT_PERIOD
+from cell.core.rates import KINECT_PERIOD
 from cell.human.operator import (
     COLLABORATION_MODES,
     INTRUSION_KINDS,
@@ -26,7 +26,7 @@ from cell.perception.calibration import load_extrinsics
 from cell.perception.fusion import FusionConfig
 from cell.perception.kinect import SYNC_MODES, KinectConfig
 from cell.perception.kinect_errors import GUESSES
-from cell.robot.kinematics import JOINT_NAMES
+from cell.robot.kinematics import JOINT_NAMES, STANDSTILL_SPEED
 from cell.robot.models import DEFAULT_DIRECTIVES
 from cell.robot.ur3_station import RobotConfig
 from cell.task.sequencer import TaskConfig
@@ -34,14 +34,6 @@ from cell.task.sequencer import TaskConfig
 
 def _default_kinects():
     return [KinectConfig(name="master"), KinectConfig(name="slave")]
-
-
-@dataclasses.dataclass
-class MonitorConfig:
-    """The cycle monitor (the `monitor:` block)."""
-
-    # Sampling period of the monitor's records [s] (the control rate).
-    period: float = CONTROL_PERIOD
 
 
 @dataclasses.dataclass
@@ -73,7 +65,6 @@ class Scenario:
         default_factory=AvoidanceConfig)
     task: TaskConfig = dataclasses.field(default_factory=TaskConfig)
     safety: SafetyConfig = dataclasses.field(default_factory=SafetyConfig)
-    monitor: MonitorConfig = dataclasses.field(default_factory=MonitorConfig)
     # Sensor faults injected at given times (cell/core/faults.py).
     faults: list[Fault] = dataclasses.field(default_factory=list)
     # Where the file came from (set by load_scenario, not read from YAML).
@@ -132,7 +123,6 @@ _RANGES = {
     "task.path_height": _POSITIVE,
     "task.lag_start": _POSITIVE,
     "task.zone_height": _POSITIVE,
-    "monitor.period": (5e-4, 10.0),
 }
 # The largest magnitude of a number without a range of its own: nothing in
 # a cell measured in metres, seconds and radians comes near it (1e308 is a
@@ -350,6 +340,17 @@ def explain_load_error(path, error, schema=None, text=None):
     return " ".join((problem or str(error)).split())
 
 
+# What a run is measured with is not the scenario's to change (a scenario
+# could otherwise make its own contacts vanish): the fields it once had.
+_NOT_SETTINGS = {
+    "monitor": "the monitor records every control period (16 ms), so that "
+               "no contact falls between its samples",
+    "safety.standstill_speed": "the arm counts as moving above "
+                               f"{STANDSTILL_SPEED} rad/s on any joint, "
+                               "fixed in cell/robot/kinematics.py",
+}
+
+
 def _suggestion(key, fields):
     """"; did you mean 'rho'?" for a near miss, then the block's fields."""
     return f"{did_you_mean(key, fields)} (its fields: {', '.join(fields)})"
@@ -363,6 +364,8 @@ def _first_problem(schema, data, where):
         fields = {f.name: f.type for f in dataclasses.fields(schema)}
         for key, value in data.items():
             name = f"{where}.{key}" if where else str(key)
+            if name in _NOT_SETTINGS:
+                return f"{name}: not a setting: {_NOT_SETTINGS[name]}"
             if key not in fields:
                 return f"unknown field {name!r}{_suggestion(key, fields)}"
             problem = _first_problem(fields[key], value, name)

@@ -113,7 +113,6 @@ def run_summary(scenario, cell, context, wall, cycles=None):
     default all), `wall` [s] its wall time."""
     summary = summarize(cell.monitor.log(context), scenario.name,
                         scenario.collaboration, scenario.seed,
-                        scenario.safety.standstill_speed,
                         cell.controller.kinematics.effective_mass,
                         scenario.safety.mode)
     summary.cycles = summary.cycles[:cycles]

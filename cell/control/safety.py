@@ -81,9 +81,6 @@ class SafetyConfig:
     # to three control updates see the same data while S_p grows, and the
     # arm's measured deceleration lags the speedj ramp by a few ms.
     lookahead_periods: float = 2.0
-    # The arm "moves" while a joint turns faster than this [rad/s]
-    # (measured joint velocity, for the metrics).
-    standstill_speed: float = 0.01
     # White acceleration noise of the human-motion Kalman filter [m/s^2].
     kalman_acceleration_noise: float = 10.0
 
@@ -380,7 +377,7 @@ def validate_safety(config, fail):
         fail("safety.speed_policy", f"must be one of {SPEED_POLICIES}, not "
              f"{config.speed_policy!r}")
     for field in ("hand_speed", "body_speed", "stop_delay",
-                  "standstill_speed", "kalman_acceleration_noise"):
+                  "kalman_acceleration_noise"):
         if not getattr(config, field) > 0:
             fail(f"safety.{field}", "must be positive")
     for field in ("max_acceleration", "velocity_sigmas",

@@ -18,7 +18,7 @@ from cell.assembly.simulation import run_summary
 from cell.control.controller import StopReason
 from cell.core.faults import Fault
 from cell.core.rates import CONTROL_PERIOD
-from cell.robot.kinematics import JOINT_NAMES
+from cell.robot.kinematics import JOINT_NAMES, STANDSTILL_SPEED
 from cell.task.monitor import COLUMNS
 from cell.task.summary import completed_cycles, safety_figures
 
@@ -227,7 +227,7 @@ def run_fault(scenario, fault, window=None, baseline=None):
     end = fault.time + fault.duration
     if baseline is None:
         baseline = baseline_trace(scenario, fault.time, end + 0.5)
-    standstill = scenario.safety.standstill_speed
+    standstill = STANDSTILL_SPEED
     start = time.perf_counter()
     cell, simulator, context = _start(scenario, [fault])
     simulator.AdvanceTo(fault.time)
@@ -271,7 +271,7 @@ def run_fault(scenario, fault, window=None, baseline=None):
             break
     data = log.array()
     after = data[data[:, _C["time"]] >= fault.time]
-    figures = safety_figures(after, standstill)
+    figures = safety_figures(after)
     contacts = figures["contacts_while_moving"]
     detected = bool(detected_by)
     summary = run_summary(scenario, cell, context,

@@ -24,6 +24,12 @@ UR3_DH = (
 JOINT_NAMES = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
                "wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
 NUM_JOINTS = 6
+# The arm is at rest while every joint turns slower than this [rad/s]: the
+# measurement's threshold (the monitor's "moving", the stopping table), so
+# fixed here and not a scenario setting. At the UR3's 0.5 m reach it is
+# 5 mm/s of the TCP; the resting simulated servo drifts by far less
+# (tests/unit/test_ur3_station.py).
+STANDSTILL_SPEED = 0.01
 # 180 deg/s for joints 1-3, 360 deg/s for joints 4-6 (UR3 CB3 manual).
 VELOCITY_LIMITS = np.array([math.pi] * 3 + [2 * math.pi] * 3)
 TCP_FRAME = "tcp"

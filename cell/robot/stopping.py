@@ -5,7 +5,7 @@ model of it that the SSM layer uses for T_s and S_s."""
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from cell.robot.kinematics import ArmKinematics
+from cell.robot.kinematics import STANDSTILL_SPEED, ArmKinematics
 from cell.robot.ur3_station import (
     Ur3Station,
     make_control_plant,
@@ -74,8 +74,7 @@ def stopping_table(scenario, q0, lead_speeds=(0.1, 0.2, 0.4, 0.8)):
         for lead in lead_speeds:
             qdot = lead * np.array(direction)
             speed, time, distance = measure_stop(
-                station, kinematics, q0, qdot,
-                scenario.safety.standstill_speed)
+                station, kinematics, q0, qdot, STANDSTILL_SPEED)
             model_time, model_distance = model_stop(
                 scenario.safety, acceleration, qdot, speed)
             rows.append(dict(direction=name, lead_speed=lead,

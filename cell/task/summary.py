@@ -11,6 +11,7 @@ import numpy as np
 from cell.control.controller import StopReason
 from cell.control.safety import BODY_REGIONS, permissible_contact_speed
 from cell.human.operator import HUMAN_PHASES, TAKE_STATIONS
+from cell.robot.kinematics import STANDSTILL_SPEED
 from cell.task.monitor import COLUMNS
 from cell.task.sequencer import ROBOT_OPERATIONS
 
@@ -107,17 +108,17 @@ def _run_starts(flag):
     return np.flatnonzero(flag & ~np.concatenate([[False], flag[:-1]]))
 
 
-def safety_figures(data, standstill_speed, effective_mass=None):
+def safety_figures(data, effective_mass=None):
     """The SSM and contact figures of RunSummary from record rows.
 
-    "Moving" is the measured joint velocity above standstill_speed. Each
+    "Moving" is the measured joint velocity above STANDSTILL_SPEED. Each
     contact while moving is reported with its body region, the relative
     approach speed (the rate at which the true clearance fell into it),
     and, given effective_mass(q, robot_capsule, blend, direction) [kg],
     ISO/TS 15066 Annex A's permissible transient-contact speed.
     """
     t = data[:, _C["time"]]
-    moving = data[:, _C["max_joint_speed"]] > standstill_speed
+    moving = data[:, _C["max_joint_speed"]] > STANDSTILL_SPEED
     separation = data[:, _C["separation"]]
     finite = np.isfinite(separation)
     violation = (data[:, _C["ssm_violation"]] > 0.5) & moving
@@ -208,13 +209,13 @@ def _finished_cycles(data):
 
 
 def summarize(log, scenario_name="", collaboration="", seed=0,
-              standstill_speed=0.01, effective_mass=None, safety_mode=""):
+              effective_mass=None, safety_mode=""):
     """Cycle times, waits and safety figures from a CycleLog's records.
 
     A cycle starts when the operator begins "take A" and ends when both
     agents have finished it: the operator "check and deliver", the robot
-    "home". Only cycles that both finished are reported. standstill_speed
-    and effective_mass: see safety_figures.
+    "home". Only cycles that both finished are reported. effective_mass:
+    see safety_figures.
     """
     data = log.array()
     cycles = _finished_cycles(data)
@@ -248,7 +249,7 @@ def summarize(log, scenario_name="", collaboration="", seed=0,
         if worst_op >= 0 else "idle",
         ssm_stops=_count_and_seconds(t, reason == StopReason.SEPARATION),
         safety_mode=safety_mode,
-        **safety_figures(data, standstill_speed, effective_mass),
+        **safety_figures(data, effective_mass),
     )
 
 

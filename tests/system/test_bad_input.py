@@ -127,7 +127,11 @@ class TestCommandLineValues(unittest.TestCase):
                 (["--set", "operator.floor_z=1e300"], "operator.floor_z: "
                  "must be within +/-1e+06"),
                 (["--set", 'model_directives=""'], "model_directives: names "
-                 "no file")):
+                 "no file"),
+                # What the run is measured with is not a setting.
+                (["--set", "safety.standstill_speed=5"],
+                 "safety.standstill_speed: not a setting"),
+                (["--set", "monitor.period=0.5"], "monitor: not a setting")):
             with self.subTest(args=args):
                 result = self.run_cli("simulate", str(RESPONSIVE), "-q",
                                       *args)

@@ -25,6 +25,7 @@ from cell.core.skeleton import (
     JointType,
 )
 from cell.perception.human_motion import FilterState, HumanState, kalman_step
+from cell.robot.kinematics import STANDSTILL_SPEED
 from cell.robot.stopping import measure_stop, model_stop
 
 J = JointType
@@ -257,8 +258,7 @@ class TestStoppingModel(unittest.TestCase):
         kinematics = ArmKinematics(make_control_plant(DEFAULT_DIRECTIVES))
         for qdot in ([0.3, 0, 0, 0, 0, 0], [0, -0.6, 0.5, 0.2, 0, 0]):
             speed, time, distance = measure_stop(
-                station, kinematics, q0, qdot,
-                scenario.safety.standstill_speed)
+                station, kinematics, q0, qdot, STANDSTILL_SPEED)
             model_time, model_distance = model_stop(
                 scenario.safety, scenario.robot.speedj_acceleration, qdot,
                 speed)
