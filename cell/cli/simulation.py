@@ -53,6 +53,8 @@ def command_compare(args):
         format_comparison,
         run_label,
     )
+    # What each run was asked for (compare_modes gives the other safety
+    # mode's run its own span), by scenario.
     spans = {}
 
     def run(scenario, duration=None):
