@@ -8,21 +8,12 @@ from unittest import mock
 
 from cell.cli import progress
 from cell.cli.progress import ITEMS, Bar, RunProgress, StudyProgress
-
-
-class Clock:
-    """A perf_counter that moves only when told to."""
-
-    def __init__(self):
-        self.now = 1000.0
-
-    def __call__(self):
-        return self.now
+from tests.unit.test_profiling import FakeClock
 
 
 class TestProgressInALog(unittest.TestCase):
     def setUp(self):
-        self.clock = Clock()
+        self.clock = FakeClock()
         patcher = mock.patch.object(progress.time, "perf_counter",
                                     self.clock)
         patcher.start()
