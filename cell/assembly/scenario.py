@@ -128,8 +128,9 @@ _RANGES = {
 # a cell measured in metres, seconds and radians comes near it (1e308 is a
 # mistake, not a cell).
 _LARGEST = 1e6
-# Upper bounds of counts and rates whose work or memory grows with them (a
-# latency of a billion frames would fill the memory before a step).
+# Upper bounds: of counts and rates whose work or memory grows with them (a
+# latency of a billion frames would fill the memory before a step), and of
+# masses beyond the robot's.
 _AT_MOST = {
     "kinects[*].latency_frames": 30,            # 1 s of frames
     "kinects[*].min_tracked_joints": 21,        # the upper body's joints
@@ -138,6 +139,10 @@ _AT_MOST = {
     "kinects[*].jitter_correlation_time": 10.0,
     "operator.random_intrusions.rate_per_minute": 120.0,
     "task.stock": 10000,
+    # The UR3's 3 kg payload; a rotor reflected through a 100:1 gear is
+    # well under 10 kg m^2.
+    "safety.part_mass": 3.0,
+    "safety.joint_armature[*]": 10.0,
 }
 # Values that may be zero but never negative.
 _NON_NEGATIVE = (
@@ -159,7 +164,7 @@ _NON_NEGATIVE = (
     "operator.random_intrusions.rate_per_minute",
     "avoidance.resume_hysteresis", "avoidance.damping", "task.grasp_dwell",
     "task.release_dwell", "task.zone_margin", "task.hand_margin",
-    "task.stock",
+    "task.stock", "safety.part_mass", "safety.joint_armature[*]",
 )
 # Relative jitters and weights that are fractions.
 _BELOW_ONE = ("operator.stature_jitter", "operator.duration_jitter",

@@ -11,6 +11,7 @@ from cell.assembly.diagram import build_cell
 from cell.assembly.scenario import dump_scenario
 from cell.logs.mcap_file import McapLog, TeeLog
 from cell.logs.visualization import REPLAY_FRAMES_PER_SECOND, html_replay
+from cell.task.contacts import ContactModel
 from cell.task.summary import completed_cycles, summarize
 
 
@@ -111,9 +112,9 @@ def simulate(scenario, cycles=None, progress=None, chunk=1.0, log_path=None,
 def run_summary(scenario, cell, context, wall, cycles=None):
     """The RunSummary of a cell's run so far (its first `cycles` cycles,
     default all), `wall` [s] its wall time."""
-    summary = summarize(cell.monitor.log(context), scenario.name,
-                        scenario.collaboration, scenario.seed,
-                        cell.controller.kinematics.effective_mass,
+    summary = summarize(cell.monitor.log(context),
+                        ContactModel.of_cell(cell, scenario.safety),
+                        scenario.name, scenario.collaboration, scenario.seed,
                         scenario.safety.mode)
     summary.cycles = summary.cycles[:cycles]
     summary.mean_cycle_time = (

@@ -8,11 +8,12 @@ import json
 from pathlib import Path
 
 SCHEMA_NAME = "hrc-cell-result"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 SCHEMA_FILE = Path(__file__).with_name("result.schema.json")
 UNITS = {
     "time": "s", "distance": "m", "speed": "m/s",
     "joint_speed": "rad/s", "mass": "kg", "angle": "deg",
+    "force": "N", "pressure": "N/cm^2", "energy": "J",
 }
 
 

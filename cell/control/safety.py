@@ -14,6 +14,7 @@ import math
 import numba
 import numpy as np
 
+from cell.control.contact_limits import ROBOT_MASS_MODELS
 from cell.core.geometry import closest_pair
 from cell.core.skeleton import BODY_CAPSULES, UPPER_BODY, ImmutableValue
 
@@ -83,6 +84,21 @@ class SafetyConfig:
     lookahead_periods: float = 2.0
     # White acceleration noise of the human-motion Kalman filter [m/s^2].
     kalman_acceleration_noise: float = 10.0
+    # The robot's effective mass m_R in the judging of contacts (ISO/TS
+    # 15066 Annex A). "ts": A.3.2's M/2 + m_L, M the moving links' mass
+    # and m_L the gripper's plus a carried part's (from the models).
+    # "reflected": the mass matrix along the contact direction, with
+    # joint_armature added to its diagonal, plus the carried part.
+    robot_mass_model: str = "ts"
+    # The mass of a part the gripper carries [kg] (a 5 cm cube of wood or
+    # plastic: 0.06-0.1 kg; the paper gives none).
+    part_mass: float = 0.1
+    # "reflected" only: each joint's motor rotor inertia reflected through
+    # its gear, ratio^2 x I_rotor [kg m^2]. Universal Robots publish no
+    # figure; 0.1 is what MuJoCo Menagerie's UR5e model gives every joint
+    # (its `armature`), an upper estimate for the UR3's smaller drives.
+    joint_armature: list[float] = dataclasses.field(
+        default_factory=lambda: [0.1] * 6)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -97,7 +113,9 @@ class SsmResult(ImmutableValue):
     v_h and robot_speed v_r [m/s] of that pair; violation: S < S_p for
     some pair at the measured robot velocity; speed_scale: the largest
     scale of the commanded velocity that keeps S >= S_p one control
-    period ahead (0: stop).
+    period ahead (0: stop); pair_protective (body capsules, robot
+    capsules): every pair's S_p less the human's travel in the data's age
+    (empty when unknown), which the true body at this instant must keep.
     """
 
     separation: float
@@ -111,6 +129,8 @@ class SsmResult(ImmutableValue):
     robot_speed: float
     violation: bool
     speed_scale: float
+    pair_protective: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.zeros((0, 0)))
 
     @staticmethod
     def unknown():
@@ -165,14 +185,17 @@ def largest_scale(a, b, c):
 def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
                       measured, growth, cap, joint_z, starts, ends,
                       robot_radii, end_velocity, constant, T_r, delay, lead,
-                      lead_command, horizon, ahead_time, margin):
+                      lead_command, horizon, ahead_time, margin, age):
     """SeparationMonitor.evaluate's work for every pair (body capsule h,
     robot capsule m), in one compiled loop. end_velocity (m, 2, 2, 3):
     the velocities of each robot capsule's two ends at the measured
     (index 0 of the third axis) and the commanded joint velocities.
     Returns (S, h and m of the critical pair, [S_p, S_h, S_r, S_s, v_r]
-    of that pair, violation, speed scale)."""
+    of that pair, violation, speed scale, and every pair's S_p less what
+    the human could have moved in the data's `age`: the S_p that holds
+    for the body where it truly is at the control instant)."""
     best, critical_h, critical_m = np.inf, 0, 0
+    pairs = np.empty((a.shape[0], starts.shape[0]))
     least_margin, critical = np.inf, np.zeros(5)
     violation, stoppable, scale = False, True, 1.0
     for h in range(a.shape[0]):
@@ -197,6 +220,8 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
             S_r = v_measured * T_r
             S_s = v_measured * (delay + lead / 2)
             protective = S_h + S_r + S_s + joint_z[h] + constant
+            pairs[h, m] = protective - human_travel(start, growth, cap[h],
+                                                    max(age, 0.0))
             best = min(best, separation)
             violation |= separation < protective
             if separation - protective < least_margin:
@@ -213,7 +238,7 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
                 v_command * lead_command / 2,
                 v_h * lead_command + v_command * (T_r + delay), room - fixed))
     return best, critical_h, critical_m, critical, violation, \
-        scale if stoppable else 0.0
+        scale if stoppable else 0.0, pairs
 
 
 @numba.njit(cache=True)
@@ -222,7 +247,7 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma, unseen,
              capsule_jacobians, robot_radii, qdot, command, measured,
              velocity_sigmas, max_acceleration, uncertainty_sigmas,
              hand_speed, constant, T_r, delay, acceleration, ahead_time,
-             margin):
+             margin, age):
     """SeparationMonitor.evaluate from the human state's arrays and the
     robot's capsule ends and Jacobians: the per-capsule inputs of
     _separation_pairs, then its result with Z_d of the critical pair and
@@ -257,13 +282,13 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma, unseen,
     lead = np.max(np.abs(qdot)) / acceleration
     lead_command = np.max(np.abs(command)) / acceleration
     horizon = T_r + delay + max(lead, lead_command) + ahead_time
-    separation, i, j, critical, violation, scale = _separation_pairs(
+    separation, i, j, critical, violation, scale, pairs = _separation_pairs(
         a, b, body_radii, velocity_a, velocity_b, start_extra, measured,
         max_acceleration if measured else 0.0, iso_speed, z_d,
         capsule_ends[:, 0], capsule_ends[:, 1], robot_radii, end_velocity,
         constant, T_r, delay, lead, lead_command, horizon, ahead_time,
-        margin)
-    return separation, i, j, critical, violation, scale, z_d[i], lead
+        margin, age)
+    return separation, i, j, critical, violation, scale, z_d[i], lead, pairs
 
 
 class SeparationMonitor:
@@ -314,18 +339,20 @@ class SeparationMonitor:
         config = self._config
         if not human.valid:
             return SsmResult.unknown()
-        T_r = self.reaction_time(human.age(time))
+        age = human.age(time)
+        T_r = self.reaction_time(age)
         delay = config.stop_delay
-        separation, i, j, critical, violation, scale, z_d, lead = _monitor(
-            human.positions, human.velocities, human.position_sigma,
-            human.velocity_sigma, human.unseen, _CAPSULE_A, _CAPSULE_B,
-            _CAPSULE_RADII, self._iso_speed, capsule_ends,
-            capsule_jacobians, self._robot_radii, qdot, command,
-            config.speed_policy == "measured", config.velocity_sigmas,
-            config.max_acceleration, config.uncertainty_sigmas,
-            config.hand_speed, self._constant, T_r, delay,
-            self._acceleration, self._period * config.lookahead_periods,
-            margin)
+        separation, i, j, critical, violation, scale, z_d, lead, pairs = \
+            _monitor(
+                human.positions, human.velocities, human.position_sigma,
+                human.velocity_sigma, human.unseen, _CAPSULE_A, _CAPSULE_B,
+                _CAPSULE_RADII, self._iso_speed, capsule_ends,
+                capsule_jacobians, self._robot_radii, qdot, command,
+                config.speed_policy == "measured", config.velocity_sigmas,
+                config.max_acceleration, config.uncertainty_sigmas,
+                config.hand_speed, self._constant, T_r, delay,
+                self._acceleration, self._period * config.lookahead_periods,
+                margin, age)
         protective, S_h, S_r, S_s, v_r = critical
         T_s = delay + lead
         return SsmResult(
@@ -335,37 +362,8 @@ class SeparationMonitor:
                    "Z_r": config.robot_uncertainty},
             body_part=i, robot_part=j, reaction_time=float(T_r),
             stopping_time=T_s, human_speed=S_h / (T_r + T_s),
-            robot_speed=v_r, violation=violation, speed_scale=scale)
-
-
-# Power and force limiting (ISO/TS 15066:2016, Annex A): for each of our
-# body capsules the body region it stands for, with that region's
-# quasi-static force limit F [N] and effective spring constant k [N/mm]
-# (Table A.2) and the effective mass of the body region m_H [kg] (Table
-# A.3), as reproduced in public summaries of the standard; check them
-# against your copy of the standard before relying on them. Transient
-# contact allows twice the quasi-static force (Annex A.3.2).
-PFL_REGIONS = {
-    "torso": ("chest", 140.0, 25.0, 40.0),
-    "head": ("skull and forehead", 130.0, 150.0, 4.4),
-    "upper_arm_left": ("upper arm", 150.0, 30.0, 3.0),
-    "forearm_left": ("lower arm", 160.0, 40.0, 2.0),
-    "hand_left": ("hand and fingers", 140.0, 75.0, 0.6),
-    "upper_arm_right": ("upper arm", 150.0, 30.0, 3.0),
-    "forearm_right": ("lower arm", 160.0, 40.0, 2.0),
-    "hand_right": ("hand and fingers", 140.0, 75.0, 0.6),
-}
-TRANSIENT_FACTOR = 2.0
-
-
-def permissible_contact_speed(capsule_name, robot_mass):
-    """The largest relative speed [m/s] of a transient contact with the
-    body region of a capsule (BODY_REGIONS name) for a robot of effective
-    mass robot_mass [kg] (ISO/TS 15066 A.3: v = F / sqrt(mu k), mu the
-    reduced mass of the region and the robot). Returns (region, speed)."""
-    region, force, k, human_mass = PFL_REGIONS[capsule_name]
-    mu = 1.0 / (1.0 / human_mass + 1.0 / robot_mass)
-    return region, TRANSIENT_FACTOR * force / np.sqrt(mu * k * 1000.0)
+            robot_speed=v_r, violation=violation, speed_scale=scale,
+            pair_protective=pairs)
 
 
 def validate_safety(config, fail):
@@ -373,6 +371,12 @@ def validate_safety(config, fail):
     if config.mode not in SAFETY_MODES:
         fail("safety.mode", f"must be one of {SAFETY_MODES}, not "
              f"{config.mode!r}")
+    if config.robot_mass_model not in ROBOT_MASS_MODELS:
+        fail("safety.robot_mass_model", f"must be one of "
+             f"{ROBOT_MASS_MODELS}, not {config.robot_mass_model!r}")
+    if len(config.joint_armature) != 6:
+        fail("safety.joint_armature", "must list the 6 joints, not "
+             f"{len(config.joint_armature)}")
     if config.speed_policy not in SPEED_POLICIES:
         fail("safety.speed_policy", f"must be one of {SPEED_POLICIES}, not "
              f"{config.speed_policy!r}")

@@ -128,6 +128,14 @@ def capsule_witness(capsules_a, capsules_b):
     return clearance, (i, j), t, normal
 
 
+def capsule_separations(capsules_a, capsules_b):
+    """The surface distance of every pair (i, j) of two sets of capsules,
+    (len a, len b), negative where they overlap."""
+    distance = segment_grid(capsules_a.starts, capsules_a.ends,
+                            capsules_b.starts, capsules_b.ends)[0]
+    return distance - capsules_a.radii[:, None] - capsules_b.radii[None, :]
+
+
 @numba.njit(cache=True)
 def sight_hits(eye, target, starts, ends, radii, skip):
     """Whether the segment from `eye` to `target` passes through one of the

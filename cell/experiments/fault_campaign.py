@@ -19,6 +19,7 @@ from cell.control.controller import StopReason
 from cell.core.faults import Fault
 from cell.core.rates import CONTROL_PERIOD
 from cell.robot.kinematics import JOINT_NAMES, STANDSTILL_SPEED
+from cell.task.contacts import ContactModel
 from cell.task.monitor import COLUMNS
 from cell.task.summary import completed_cycles, safety_figures
 
@@ -271,7 +272,8 @@ def run_fault(scenario, fault, window=None, baseline=None):
             break
     data = log.array()
     after = data[data[:, _C["time"]] >= fault.time]
-    figures = safety_figures(after)
+    figures = safety_figures(after, ContactModel.of_cell(cell,
+                                                         scenario.safety))
     contacts = figures["contacts_while_moving"]
     detected = bool(detected_by)
     summary = run_summary(scenario, cell, context,

@@ -34,6 +34,9 @@ METRICS = {
     "contacts_while_moving": "int64", "ssm_violations": "int64",
     "protective_stops": "int64", "protective_stop_time": "float64",
     "fail_closed_time": "float64", "max_path_deviation": "float64",
+    "moving_share": "float64", "task_progress": "int64",
+    "true_ssm_violations": "int64", "unknown_while_moving": "int64",
+    "contacts_above_limits": "int64", "head_contacts": "int64",
     "wall_time": "float64", "error": "string",
 }
 
@@ -271,4 +274,11 @@ def _metrics(summary):
         "protective_stop_time": summary.protective_stops["seconds"],
         "fail_closed_time": summary.fail_closed_stops["seconds"],
         "max_path_deviation": float(summary.max_path_deviation),
+        "moving_share": float(summary.moving_share),
+        "task_progress": int(summary.task_progress),
+        "true_ssm_violations": int(summary.true_ssm_violations["count"]),
+        "unknown_while_moving": int(summary.unknown_while_moving["count"]),
+        "contacts_above_limits": int(
+            summary.contacts_above_limits["count"]),
+        "head_contacts": int(summary.head_contacts["count"]),
     }

@@ -1,6 +1,9 @@
 """A study's report: a table per grid cell (cycle time, contacts while
 moving and S_p violations, each with the share of trials that had one and
-a 95 % upper bound on that rate, stops) and
+a 95 % upper bound on that rate, stops), the safety evidence per cell
+(contacts beyond Annex A's limits and with the head, S_p violations
+against the true body, motion without an estimate, how much the arm
+moved and how far the task got) and
 figures beside the results (cycle-time distributions, clearance and
 separation histograms, the Pareto front of cycle time against safety
 margin across the grid)."""
@@ -94,7 +97,53 @@ def format_report(table, loaded):
             f"{f['trials_with_violation']:5d} "
             f"{f['violation_rate_upper95']:6.3f} "
             f"{f['stops']:6d} {f['clearance_p5']:9.3f}")
-    return "\n".join(lines)
+    return "\n".join(lines + [""] + _format_evidence(groups, width))
+
+
+# The evidence columns of a trial (study.METRICS), absent from the rows of
+# a study run before they were recorded.
+EVIDENCE = ("contacts_above_limits", "head_contacts", "true_ssm_violations",
+            "unknown_while_moving", "moving_share", "task_progress")
+
+
+def evidence_figures(rows):
+    """A group's safety evidence: contacts the robot drove beyond Annex
+    A's limits and into the head, S_p violations against the true body,
+    moving samples without an estimate (events, trials with one, the 95 %
+    upper bound on that share of trials), the mean share of the run the
+    arm moved and the mean robot operations finished."""
+    ok = np.array([e is None for e in rows["error"]], dtype=bool)
+    n = int(ok.sum())
+    figures = {}
+    for name in EVIDENCE[:4]:
+        events = np.array(rows[name][ok], dtype=int)
+        with_one = int(np.count_nonzero(events))
+        figures[name] = (int(events.sum()), with_one,
+                         clopper_pearson_upper(with_one, n))
+    for name in EVIDENCE[4:]:
+        values = np.array(rows[name][ok], dtype=float)
+        figures[name] = float(values.mean()) if n else np.nan
+    return figures
+
+
+def _format_evidence(groups, width):
+    """The evidence block of the report: per cell, each count as events /
+    trials with one / the 95 % upper bound of that share."""
+    if not all(name in rows for _, rows in groups for name in EVIDENCE):
+        return ["evidence: not recorded (rows of a study run before the "
+                "true-body and Annex A columns)"]
+    lines = [f"{'evidence':{width}s} {'beyond Annex A':>18s} "
+             f"{'head':>18s} {'true S_p viol.':>18s} "
+             f"{'moving, unknown':>18s} {'moving':>7s} {'ops done':>8s}",
+             f"{'':{width}s}" + f" {'events/in/rate<=':>18s}" * 4]
+    for label, rows in groups:
+        f = evidence_figures(rows)
+        cells = "".join(f" {f'{e}/{w}/{r:.3f}':>18s}"
+                        for e, w, r in (f[n] for n in EVIDENCE[:4]))
+        lines.append(f"{label:{width}s}{cells}"
+                     f" {100 * f['moving_share']:6.0f}% "
+                     f"{f['task_progress']:8.1f}")
+    return lines
 
 
 def pareto_front(points):

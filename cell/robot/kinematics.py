@@ -8,7 +8,7 @@ import math
 import numba
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
 
 # (a [m], d [m], alpha [rad]) of the CB3 UR3, standard DH, theta_i = q_i.
 # Universal Robots, "DH parameters for calculations of kinematics and
@@ -233,6 +233,7 @@ class ArmKinematics:
         self._world = plant.world_frame()
         if robot_instance is None:
             robot_instance = plant.GetModelInstanceByName("ur3")
+        self._robot_instance = robot_instance
         self._positions = plant.num_positions()
         if self._positions != NUM_JOINTS:
             raise ValueError(
@@ -400,11 +401,31 @@ class ArmKinematics:
             capsule_jacobians=jacobians[n:].reshape(m, 2, 3, NUM_JOINTS),
         )
 
-    def effective_mass(self, q, capsule, parameter, direction):
-        """The robot's effective mass [kg] at a point of one of its capsules
+    def moving_masses(self):
+        """(arm, tool) [kg]: the masses of the bodies that move with the
+        joints, the UR3's links and what is mounted on its flange."""
+        plant = self._plant
+        fixed = {body.index() for body in
+                 plant.GetBodiesWeldedTo(plant.world_body())}
+        arm = tool = 0.0
+        for index in range(plant.num_bodies()):
+            body = plant.get_body(BodyIndex(index))
+            if body.index() in fixed:
+                continue
+            mass = body.default_mass()
+            if body.model_instance() == self._robot_instance:
+                arm += mass
+            else:
+                tool += mass
+        return arm, tool
+
+    def effective_mass(self, q, capsule, parameter, direction,
+                       armature=None):
+        """The robot's reflected mass [kg] at a point of one of its capsules
         (the blend `parameter` in [0, 1] of its ends) along a unit direction
         in W: 1 / (u^T J M^-1 J^T u), the mass the point presents to a
-        contact along u (ISO/TS 15066 Annex A, m_R)."""
+        contact along u, with `armature` (6,) [kg m^2], the motors' rotor
+        inertia reflected through the gears, added to M's diagonal."""
         self._set_positions(q)
         plant, context = self._plant, self._context
         spec = self.capsules[capsule]
@@ -416,6 +437,8 @@ class ArmKinematics:
             context, JacobianWrtVariable.kV, frame, offset, self._world,
             self._world)
         M = plant.CalcMassMatrix(context)
+        if armature is not None:
+            M = M + np.diag(armature)
         u = np.asarray(direction, dtype=float)
         Ju = J.T @ u
         return float(1.0 / (Ju @ np.linalg.solve(M, Ju)))

@@ -32,6 +32,7 @@ from cell.robot.models import add_cell_models
 from cell.robot.rtde_protocol import RUNTIME_PLAYING
 from cell.robot.ur3_station import (
     RobotPose,
+    fixed_boxes,
     make_control_plant,
     robot_capsules,
 )
@@ -53,14 +54,14 @@ _SIZE = 23
 _OPEN = weakref.WeakSet()
 
 
-def arm_capsules(directives):
-    """The robot's collision capsules (as the simulated station's), read
-    from the models with a scene graph."""
+def cell_geometry(directives):
+    """The robot's collision capsules and the cell's fixed boxes (as the
+    simulated station's), read from the models with a scene graph."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
     add_cell_models(plant, directives)
     plant.Finalize()
-    return robot_capsules(plant, scene_graph)
+    return robot_capsules(plant, scene_graph), fixed_boxes(plant, scene_graph)
 
 
 class RobotProgramStopped(RuntimeError):
@@ -294,8 +295,9 @@ class RtdeStation(Diagram):
             receive, control, config.speedj_acceleration,
             config.command_timeout, config.rtde_watchdog_frequency))
         control_plant = make_control_plant(directives)
+        capsules, self.fixed_boxes = cell_geometry(directives)
         pose = builder.AddNamedSystem(
-            "robot_pose", RobotPose(control_plant, arm_capsules(directives)))
+            "robot_pose", RobotPose(control_plant, capsules))
         builder.Connect(arm.GetOutputPort("state"), pose.get_input_port())
         split = builder.AddNamedSystem("state_split",
                                        Demultiplexer([NUM_JOINTS, NUM_JOINTS]))

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Capsule
+from pydrake.geometry import Box, Capsule
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
@@ -319,6 +319,41 @@ def robot_capsules(plant, scene_graph):
     return tuple(capsules)
 
 
+@dataclasses.dataclass(frozen=True)
+class FixedBox:
+    """A box of the cell that does not move (the table, a station's
+    plate): a surface a body part could be pinned against. R_WB (3, 3),
+    p_WB (3,) its centre, half_size (3,) [m]."""
+
+    name: str
+    R_WB: np.ndarray
+    p_WB: np.ndarray
+    half_size: np.ndarray
+
+    def closest_point(self, p_W):
+        """The point of the box nearest p_W (p_W itself inside it)."""
+        local = self.R_WB.T @ (np.asarray(p_W) - self.p_WB)
+        return self.p_WB + self.R_WB @ np.clip(local, -self.half_size,
+                                               self.half_size)
+
+
+def fixed_boxes(plant, scene_graph):
+    """The collision boxes of the bodies welded to the world, in W."""
+    inspector = scene_graph.model_inspector()
+    context = plant.CreateDefaultContext()
+    boxes = []
+    for body in plant.GetBodiesWeldedTo(plant.world_body()):
+        X_WB = plant.EvalBodyPoseInWorld(context, body)
+        for geometry in plant.GetCollisionGeometriesForBody(body):
+            shape = inspector.GetShape(geometry)
+            if isinstance(shape, Box):
+                X_WG = X_WB @ inspector.GetPoseInFrame(geometry)
+                boxes.append(FixedBox(
+                    inspector.GetName(geometry), X_WG.rotation().matrix(),
+                    X_WG.translation(), np.array(shape.size()) / 2))
+    return tuple(boxes)
+
+
 class RobotPose(LeafSystem):
     """Where the robot is, from the measured joint positions, in one
     kinematics pass per plant step that both outputs share: tcp_pose
@@ -453,6 +488,7 @@ class Ur3Station(Diagram):
         self.plant = plant
         self.servo = servo
         self.capsules = pose.capsules
+        self.fixed_boxes = fixed_boxes(plant, scene_graph)
 
     def control_loop(self):
         """The control loop's timing statistics (a real robot's only): the

@@ -15,7 +15,11 @@ from cell.control.controller import (
     StopReason,
 )
 from cell.control.safety import BODY_REGIONS
-from cell.core.geometry import capsule_witness, segment_distances
+from cell.core.geometry import (
+    capsule_separations,
+    capsule_witness,
+    segment_distances,
+)
 from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import Capsules
 from cell.human.operator import HUMAN_PHASES, HumanPhase
@@ -36,7 +40,18 @@ COLUMNS = ("time", "human_cycle", "human_phase", "human_waiting",
            # Where the true clearance occurs: body capsule, robot capsule,
            # the blend along the robot capsule, direction body -> robot.
            "clearance_body", "clearance_robot", "clearance_param",
-           "clearance_nx", "clearance_ny", "clearance_nz")
+           "clearance_nx", "clearance_ny", "clearance_nz",
+           # The measured joint velocities [rad/s].
+           "qd0", "qd1", "qd2", "qd3", "qd4", "qd5",
+           # The truth beside the perception: 1 where the controller had no
+           # valid estimate (no skeleton, or no update this period); the
+           # least true S - S_p over the (body, robot capsule) pairs: the
+           # controller's S_p of each pair, less the human's travel in its
+           # data's age, against the true body's S at the instant of its
+           # update (nan when unknown), and the pair where it occurs; the
+           # terms of the controller's critical S_p.
+           "ssm_unknown", "true_ssm_margin", "true_ssm_body",
+           "true_ssm_robot", "S_h", "S_r", "S_s", "Z_d")
 _C = {name: i for i, name in enumerate(COLUMNS)}
 
 
@@ -50,6 +65,9 @@ class CycleLog:
     def __init__(self):
         self._data = np.zeros((1024, len(COLUMNS)))
         self._size = 0
+        # The true pair separations of the last record (the monitor holds
+        # the next record's diagnostics against them).
+        self.previous_pairs = np.zeros((0, 0))
 
     def append(self, row):
         if self._size == len(self._data):
@@ -81,7 +99,8 @@ class HumanRobotClearance(LeafSystem):
     robot's capsules (negative where they overlap), computed once per
     instant for every system that reads it.
 
-    Output clearance (7, a Clearance).
+    Outputs: clearance (7, a Clearance); pair_separations (ndarray
+    (body capsules, robot capsules), each pair's surface distance).
     """
 
     def __init__(self):
@@ -91,11 +110,18 @@ class HumanRobotClearance(LeafSystem):
         self._robot = self.DeclareAbstractInputPort(
             "robot_geometry", AbstractValue.Make(Capsules.none()))
         self.DeclareVectorOutputPort("clearance", CLEARANCE_SIZE, self._Calc)
+        self.DeclareAbstractOutputPort(
+            "pair_separations", lambda: AbstractValue.Make(np.zeros((0, 0))),
+            self._CalcPairs)
 
     def _Calc(self, context, output):
         clearance, (i, j), t, normal = capsule_witness(
             self._body.Eval(context), self._robot.Eval(context))
         output.SetFromVector([clearance, i, j, t, *normal])
+
+    def _CalcPairs(self, context, output):
+        output.set_value(capsule_separations(self._body.Eval(context),
+                                             self._robot.Eval(context)))
 
 
 class CycleMonitor(LeafSystem):
@@ -104,13 +130,15 @@ class CycleMonitor(LeafSystem):
     Inputs: human_phase (4, a HumanPhase), robot_status (7, a
     RobotStatus), controller_status (3, a ControllerStatus),
     diagnostics (ControllerDiagnostics), tcp_pose (RigidTransform),
-    reference (13), clearance (7, from HumanRobotClearance), q and qdot
-    (6 each, the measured arm).
+    reference (13), clearance (7, from HumanRobotClearance),
+    pair_separations (its per-pair distances), q and qdot (6 each, the
+    measured arm).
     """
 
     def __init__(self, plan, period=CONTROL_PERIOD):
         super().__init__()
         self._plan = plan
+        self._period = period
         self._human = self.DeclareVectorInputPort("human_phase", 4)
         self._robot = self.DeclareVectorInputPort("robot_status", 7)
         self._controller = self.DeclareVectorInputPort("controller_status", 3)
@@ -121,6 +149,8 @@ class CycleMonitor(LeafSystem):
         self._reference = self.DeclareVectorInputPort("reference", 13)
         self._clearance = self.DeclareVectorInputPort("clearance",
                                                       CLEARANCE_SIZE)
+        self._pairs = self.DeclareAbstractInputPort(
+            "pair_separations", AbstractValue.Make(np.zeros((0, 0))))
         self._q = self.DeclareVectorInputPort("q", 6)
         self._qdot = self.DeclareVectorInputPort("qdot", 6)
         self._log = self.DeclareAbstractState(AbstractValue.Make(CycleLog()))
@@ -148,16 +178,42 @@ class CycleMonitor(LeafSystem):
         repulsive = diagnostics.repulsive[4]
         ssm = diagnostics.ssm
         deviation = self._path_deviation(robot, tcp)
-        row = [context.get_time(), human.cycle, human.phase, human.waiting,
+        qdot = self._qdot.Eval(context)
+        now = context.get_time()
+        # A publish at t comes before the updates at t (the Simulator
+        # handles those at the start of its next step): the newest
+        # diagnostics are one period old, two when an update was missed.
+        unknown = not np.isfinite(ssm.protective_distance) or \
+            diagnostics.time < now - 1.5 * self._period
+        log = context.get_abstract_state(self._log).get_value()
+        # The diagnostics were computed at the previous sample's instant:
+        # hold them against the true body of that instant.
+        margin, body, robot_part = self._true_margin(
+            None if unknown else ssm, log.previous_pairs)
+        log.previous_pairs = self._pairs.Eval(context)
+        terms = [ssm.terms[k] for k in ("S_h", "S_r", "S_s", "Z_d")]
+        row = [now, human.cycle, human.phase, human.waiting,
                human.start, robot.cycle, robot.operation, robot.segment,
                robot.waiting, robot.in_zone, controller.stopped,
                controller.reason, controller.min_distance,
                clearance.clearance, deviation, *tcp, *reference, *repulsive,
                ssm.separation, ssm.protective_distance, ssm.speed_scale,
-               ssm.violation, np.max(np.abs(self._qdot.Eval(context))),
+               ssm.violation, np.max(np.abs(qdot)),
                *self._q.Eval(context), clearance.body, clearance.robot,
-               clearance.blend, clearance.nx, clearance.ny, clearance.nz]
-        context.get_abstract_state(self._log).get_value().append(row)
+               clearance.blend, clearance.nx, clearance.ny, clearance.nz,
+               *qdot, unknown, margin, body, robot_part, *terms]
+        log.append(row)
+
+    @staticmethod
+    def _true_margin(ssm, separations):
+        """The least true S - S_p over the pairs, with the pair (nan, -1,
+        -1 without an estimate or a body)."""
+        if ssm is None or separations.size == 0 or \
+                ssm.pair_protective.shape != separations.shape:
+            return np.nan, -1, -1
+        margins = separations - ssm.pair_protective
+        i, j = np.unravel_index(np.argmin(margins), margins.shape)
+        return margins[i, j], i, j
 
     def _path_deviation(self, robot, tcp):
         """Distance from the TCP to the planned segment it is on."""

@@ -9,9 +9,9 @@ import math
 import numpy as np
 
 from cell.control.controller import StopReason
-from cell.control.safety import BODY_REGIONS, permissible_contact_speed
 from cell.human.operator import HUMAN_PHASES, TAKE_STATIONS
 from cell.robot.kinematics import STANDSTILL_SPEED
+from cell.task.contacts import contact_counts, judge_contacts
 from cell.task.monitor import COLUMNS
 from cell.task.sequencer import ROBOT_OPERATIONS
 
@@ -32,6 +32,10 @@ class CycleSummary:
     robot_waits: dict          # operation that waited at the gate -> s
 
 
+def _no_episodes():
+    return {"count": 0, "seconds": 0.0}
+
+
 @dataclasses.dataclass
 class RunSummary:
     """What a run measured (the summary table and the --json output)."""
@@ -50,23 +54,40 @@ class RunSummary:
     max_path_deviation: float
     max_path_deviation_operation: str
     # Speed and separation monitoring: S as the controller saw it, the
-    # control samples with S < S_p while the arm moved, and the true
-    # contacts (clearance <= 0) while it moved, each contact assessed
-    # against ISO/TS 15066 Annex A.
+    # control samples with S < S_p while the arm moved, by the perceived
+    # and by the true body, and those in which the controller had no
+    # valid estimate; the true contacts (clearance <= 0) while it moved.
     min_separation: float = float("inf")
-    ssm_violations: dict = dataclasses.field(
-        default_factory=lambda: {"count": 0, "seconds": 0.0})
+    ssm_violations: dict = dataclasses.field(default_factory=_no_episodes)
+    true_ssm_violations: dict = dataclasses.field(
+        default_factory=_no_episodes)
+    unknown_while_moving: dict = dataclasses.field(
+        default_factory=_no_episodes)
+    # The least true S - S_p while the arm moved [m] (how near the true
+    # body came to a violation; inf: never known while moving).
+    min_true_ssm_margin: float = float("inf")
     contacts_while_moving: dict = dataclasses.field(
-        default_factory=lambda: {"count": 0, "seconds": 0.0})
+        default_factory=_no_episodes)
+    # Every contact judged against ISO/TS 15066 Annex A (contacts.py), the
+    # fastest, and the counts of those the robot drove beyond the limits
+    # and into the head.
     max_contact_speed: float = 0.0
     contacts: list = dataclasses.field(default_factory=list)
+    contacts_above_limits: dict = dataclasses.field(
+        default_factory=lambda: {"count": 0})
+    head_contacts: dict = dataclasses.field(
+        default_factory=lambda: {"count": 0})
     # How long the arm moved (its measured joint speeds above standstill)
-    # [s], and the safety mode it ran under (paper or ssm).
+    # [s], the share of the control samples it moved in, and the safety
+    # mode it ran under (paper or ssm).
     moving_time: float = 0.0
+    moving_share: float = 0.0
     safety_mode: str = ""
+    # The robot operations (pick, place, home) it finished: progress
+    # where no cycle finished.
+    task_progress: int = 0
     # ssm mode: stops because S < S_p even at the lowest speed.
-    ssm_stops: dict = dataclasses.field(
-        default_factory=lambda: {"count": 0, "seconds": 0.0})
+    ssm_stops: dict = dataclasses.field(default_factory=_no_episodes)
     simulated_time: float = 0.0
     wall_time: float = 0.0
     real_time_factor: float = 0.0
@@ -102,59 +123,43 @@ def _count_and_seconds(times, flag):
     return {"count": int(count), "seconds": float(seconds)}
 
 
-def _run_starts(flag):
-    """Indices where runs of a boolean series begin."""
-    flag = np.asarray(flag, dtype=bool)
-    return np.flatnonzero(flag & ~np.concatenate([[False], flag[:-1]]))
-
-
-def safety_figures(data, effective_mass=None):
+def safety_figures(data, contact_model):
     """The SSM and contact figures of RunSummary from record rows.
 
-    "Moving" is the measured joint velocity above STANDSTILL_SPEED. Each
-    contact while moving is reported with its body region, the relative
-    approach speed (the rate at which the true clearance fell into it),
-    and, given effective_mass(q, robot_capsule, blend, direction) [kg],
-    ISO/TS 15066 Annex A's permissible transient-contact speed.
+    "Moving" is the measured joint velocity above STANDSTILL_SPEED. The
+    S_p violations as the controller saw them (its perceived body) and
+    against the true body (each pair's true S below the controller's S_p
+    of that pair); the moving samples in which the controller had no valid
+    estimate; every contact judged against ISO/TS 15066 Annex A
+    (contacts.judge_contacts, with contact_model a ContactModel).
     """
     t = data[:, _C["time"]]
     moving = data[:, _C["max_joint_speed"]] > STANDSTILL_SPEED
     separation = data[:, _C["separation"]]
     finite = np.isfinite(separation)
     violation = (data[:, _C["ssm_violation"]] > 0.5) & moving
-    clearance = data[:, _C["clearance"]]
-    contact = (clearance <= 0.0) & moving
-    figures = {
+    true_margin = data[:, _C["true_ssm_margin"]]
+    known = moving & np.isfinite(true_margin)
+    true_violation = known & (true_margin < 0)
+    unknown = moving & (data[:, _C["ssm_unknown"]] > 0.5)
+    contact = (data[:, _C["clearance"]] <= 0.0) & moving
+    contacts = judge_contacts(data, contact_model)
+    return {
         "min_separation": float(np.min(separation[finite]))
         if np.any(finite) else float("inf"),
         "ssm_violations": _count_and_seconds(t, violation),
+        "true_ssm_violations": _count_and_seconds(t, true_violation),
+        "unknown_while_moving": _count_and_seconds(t, unknown),
+        "min_true_ssm_margin": float(np.min(true_margin[known]))
+        if np.any(known) else float("inf"),
         "contacts_while_moving": _count_and_seconds(t, contact),
         "moving_time": float(_flag_runs(t, moving)[1]),
+        "moving_share": float(np.mean(moving)) if len(t) else 0.0,
+        "contacts": contacts,
+        "max_contact_speed": max(
+            [c["peak_relative_speed"] for c in contacts], default=0.0),
+        **contact_counts(contacts),
     }
-    contacts = []
-    for k in _run_starts(contact):
-        before = max(k - 1, 0)
-        dt = t[k] - t[before]
-        speed = max(0.0, (clearance[before] - clearance[k]) / dt) \
-            if dt > 0 else 0.0
-        region = BODY_REGIONS[int(data[k, _C["clearance_body"]])]
-        entry = {"time": float(t[k]), "body_capsule": region,
-                 "relative_speed": float(speed)}
-        if effective_mass is not None:
-            mass = effective_mass(
-                data[k, _C["q0"]:_C["q5"] + 1],
-                int(data[k, _C["clearance_robot"]]),
-                float(data[k, _C["clearance_param"]]),
-                data[k, _C["clearance_nx"]:_C["clearance_nz"] + 1])
-            name, limit = permissible_contact_speed(region, mass)
-            entry.update(region=name, robot_effective_mass=mass,
-                         permissible_speed=float(limit),
-                         within_pfl=bool(speed <= limit))
-        contacts.append(entry)
-    figures["contacts"] = contacts
-    figures["max_contact_speed"] = max(
-        [c["relative_speed"] for c in contacts], default=0.0)
-    return figures
 
 
 def _finished_cycles(data):
@@ -208,13 +213,13 @@ def _finished_cycles(data):
     return cycles
 
 
-def summarize(log, scenario_name="", collaboration="", seed=0,
-              effective_mass=None, safety_mode=""):
+def summarize(log, contact_model, scenario_name="", collaboration="",
+              seed=0, safety_mode=""):
     """Cycle times, waits and safety figures from a CycleLog's records.
 
     A cycle starts when the operator begins "take A" and ends when both
     agents have finished it: the operator "check and deliver", the robot
-    "home". Only cycles that both finished are reported. effective_mass:
+    "home". Only cycles that both finished are reported. contact_model:
     see safety_figures.
     """
     data = log.array()
@@ -248,9 +253,18 @@ def summarize(log, scenario_name="", collaboration="", seed=0,
         max_path_deviation_operation=ROBOT_OPERATIONS[worst_op]
         if worst_op >= 0 else "idle",
         ssm_stops=_count_and_seconds(t, reason == StopReason.SEPARATION),
+        task_progress=_operations_done(data),
         safety_mode=safety_mode,
-        **safety_figures(data, effective_mass),
+        **safety_figures(data, contact_model),
     )
+
+
+def _operations_done(data):
+    """How many robot operations (pick, place, home) the records saw end:
+    each (cycle, operation) left for another."""
+    robot = data[:, [_C["robot_cycle"], _C["robot_operation"]]]
+    left = np.any(np.diff(robot, axis=0) != 0, axis=1)
+    return int(np.count_nonzero(left & (robot[:-1, 1] >= 0)))
 
 
 def completed_cycles(log):
@@ -268,25 +282,32 @@ _VIOLATION_MEANING = {
 
 def format_verdict(summary):
     """The lines a safety engineer reads first: the mode, the worst true
-    clearance, the contacts while the arm moved (and above Annex A's
-    speeds), the S_p violations and what they mean, how much the arm
-    moved."""
-    contacts = summary.contacts_while_moving["count"]
-    above = sum(1 for c in summary.contacts if not c.get("within_pfl", True))
+    clearance, the contacts (those beyond Annex A's limits, those with the
+    head), the S_p violations by the perceived and by the true body and
+    what they mean, the moving samples without an estimate, how much the
+    arm moved."""
     violations = summary.ssm_violations
-    moved = summary.moving_time / summary.simulated_time \
-        if summary.simulated_time > 0 else 0.0
+    true = summary.true_ssm_violations
+    unknown = summary.unknown_while_moving
     meaning = _VIOLATION_MEANING.get(summary.safety_mode, "")
+    driven = sum(1 for c in summary.contacts if c["robot_driven"])
     return [
         f"safety (mode {summary.safety_mode or '?'}):",
         f"  worst true clearance        {_metres(summary.min_clearance)}   "
         "(body to robot; <= 0: touching)",
-        f"  contacts while moving       {contacts:8d}     "
-        f"({above} above Annex A's speed)",
+        f"  contacts the robot drove    {driven:8d}     "
+        f"({summary.contacts_above_limits['count']} beyond Annex A's "
+        f"limits, {summary.head_contacts['count']} with the head; "
+        f"{len(summary.contacts) - driven} more it did not move into)",
         f"  S_p violations while moving {violations['count']:8d}     "
-        f"({violations['seconds']:.2f} s; {meaning})",
-        f"  arm moving                  {100 * moved:8.0f} %   "
-        f"of {summary.simulated_time:.1f} s",
+        f"({violations['seconds']:.2f} s, perceived body; {meaning})",
+        f"    against the true body     {true['count']:8d}     "
+        f"({true['seconds']:.2f} s; least true S - S_p "
+        f"{_metres(summary.min_true_ssm_margin).strip()})",
+        f"  moving without an estimate  {unknown['count']:8d}     "
+        f"({unknown['seconds']:.2f} s: blind, stale or overrun)",
+        f"  arm moving                  {100 * summary.moving_share:8.0f} %"
+        f"   of {summary.simulated_time:.1f} s",
     ]
 
 
@@ -342,13 +363,20 @@ def format_summary(summary):
         "real time",
     ]
     for c in summary.contacts:
-        pfl = ""
-        if "permissible_speed" in c:
-            verdict = "within" if c["within_pfl"] else "ABOVE"
-            pfl = (f", {verdict} the {c['permissible_speed']:.2f} m/s of "
-                   f"ISO/TS 15066 Annex A for the {c['region']} (robot "
-                   f"effective mass {c['robot_effective_mass']:.2f} kg)")
-        lines.append(f"  contact at t = {c['time']:.2f} s, "
-                     f"{c['body_capsule']}, {c['relative_speed']:.2f} m/s"
-                     f"{pfl}")
+        lines.append(_contact_line(c))
     return "\n".join(lines)
+
+
+def _contact_line(c):
+    """One contact of the summary: when, what touched what, how it was
+    judged."""
+    where = (f"  contact at t = {c['time']:.2f} s, {c['body_capsule']} "
+             f"({c['region']}) and {c['robot_capsule']}, {c['class']}")
+    if not c["robot_driven"]:
+        return f"{where}: the robot did not move into it (not judged)"
+    verdict = "within" if c["within_limits"] else "BEYOND"
+    return (f"{where}: {c['peak_relative_speed']:.2f} m/s (limit "
+            f"{c['speed_limit']:.2f}), {c['force']:.0f} N (limit "
+            f"{c['force_limit']:.0f}), {c['pressure']:.0f} N/cm^2 (limit "
+            f"{c['pressure_limit']:.0f}), m_R {c['robot_mass']:.2f} kg: "
+            f"{verdict} Annex A's limits")

@@ -16,6 +16,8 @@ from pydrake.systems.analysis import Simulator
 
 from cell.assembly.diagram import build_cell
 from cell.assembly.scenario import load_scenario
+from cell.assembly.simulation import simulate
+from cell.core.faults import Fault
 from cell.task.monitor import COLUMNS
 from tests.system.shared_runs import SEEDS, run_window, window
 
@@ -26,17 +28,25 @@ SPACED = ("model_directives=package://hrc_cell/cell-spaced.dmd.yaml",
           "operator.position=[1.0, 0.0]",
           "operator.work_right=[0.8, 0.12, 0.1]",
           "operator.work_left=[0.8, -0.12, 0.1]")
+# An operator there who reaches into the robot's path, under SSM.
+INTRUDING = ("safety.mode=ssm", *SPACED,
+             "operator.random_intrusions.rate_per_minute=20",
+             "operator.random_intrusions.peak_hand_speed=[1.5, 2.0]")
 
 
 class TestSsmHolds(unittest.TestCase):
     def check(self, path, seconds, overrides):
-        closest, moving_share = [], []
+        closest, moving_share, margins = [], [], []
         for seed in SEEDS:
             summary, data = window(path, seconds, f"seed={seed}",
                                    *overrides)
             self.assertEqual(summary.ssm_violations["count"], 0, seed)
+            # Against the true body too, and the controller always knew.
+            self.assertEqual(summary.true_ssm_violations["count"], 0, seed)
+            self.assertEqual(summary.unknown_while_moving["count"], 0, seed)
             self.assertEqual(summary.contacts_while_moving["count"], 0,
                              seed)
+            margins.append(summary.min_true_ssm_margin)
             # Independently of the summary: wherever the true clearance is
             # gone, the measured joint speeds say the arm stands still.
             touching = data[:, C["clearance"]] <= 0
@@ -50,7 +60,8 @@ class TestSsmHolds(unittest.TestCase):
               f"{seconds} s, "
               f"0 violations, 0 contacts while moving; closest true "
               f"clearance {min(closest):.3f} m (median "
-              f"{np.median(closest):.3f}); arm moving "
+              f"{np.median(closest):.3f}); least true S - S_p "
+              f"{min(margins):.3f} m; arm moving "
               f"{100 * np.mean(moving_share):.0f} % of the time")
         return closest, moving_share
 
@@ -59,15 +70,43 @@ class TestSsmHolds(unittest.TestCase):
         self.assertGreater(np.mean(moving), 0.4)   # the robot did work
 
     def test_intruding_operator_at_2_m_per_s(self):
-        closest, moving = self.check(
-            "intrusions.yaml", 10.0,
-            ("safety.mode=ssm", *SPACED,
-             "operator.random_intrusions.rate_per_minute=20",
-             "operator.random_intrusions.peak_hand_speed=[1.5, 2.0]"))
+        closest, moving = self.check("intrusions.yaml", 10.0, INTRUDING)
         # The robot worked between the intrusions, and the operator did
         # reach it (touched it, standing still).
         self.assertGreater(np.mean(moving), 0.2)
         self.assertLess(min(closest), 0.02)
+
+
+class TestTruthBesidePerception(unittest.TestCase):
+    def test_bumped_kinects_hide_violations_the_true_body_shows(self):
+        # Both Kinects knocked 0.2 m back along their optical axes, their
+        # calibration not: they agree with each other, so nothing detects
+        # it, and the perceived body lies farther from the robot than the
+        # true one. SSM keeps S >= S_p for the body it sees; against the
+        # true body S_p is broken while the arm moves.
+        faults = [Fault("extrinsic_drift", sensor=sensor, time=1.0,
+                        duration=9.0, offset=[0.0, 0.0, -0.2], angle=0.0)
+                  for sensor in ("master", "slave")]
+        for seed in (1, 2):
+            scenario = load_scenario(
+                ROOT / "diagrams" / "intrusions.yaml",
+                [*INTRUDING, f"seed={seed}"])
+            scenario.faults = faults
+            run = simulate(scenario, duration=10.0)
+            summary = run.summary
+            print(f"\n  seed {seed}, both Kinects 0.2 m back: perceived "
+                  f"{summary.ssm_violations}, true "
+                  f"{summary.true_ssm_violations}, least true S - S_p "
+                  f"{summary.min_true_ssm_margin:.3f} m")
+            self.assertEqual(summary.ssm_violations["count"], 0)
+            self.assertGreater(summary.true_ssm_violations["count"], 0)
+            self.assertLess(summary.min_true_ssm_margin, 0.0)
+            # The arm did move while the true body broke S_p (measured
+            # joint speeds of the records, not the summary's flag).
+            data = run.cell.monitor.log(run.context).array()
+            broken = data[:, C["true_ssm_margin"]] < 0
+            self.assertGreater(data[broken, C["max_joint_speed"]].max(),
+                               0.05)
 
 
 class TestPaperModeCountsContacts(unittest.TestCase):
@@ -108,8 +147,9 @@ class TestPaperModeCountsContacts(unittest.TestCase):
                 distance = np.linalg.norm(pa[:, None] - pc[None], axis=2)
                 gap = min(gap, distance.min() - r - q)
         self.assertLessEqual(gap, 0.002)
-        self.assertGreater(contact["relative_speed"], 0.0)
-        self.assertIn("permissible_speed", contact)
+        self.assertGreater(contact["peak_relative_speed"], 0.0)
+        self.assertIn("speed_limit", contact)
+        self.assertTrue(contact["robot_driven"])
 
 
 class TestSsmDeterminism(unittest.TestCase):

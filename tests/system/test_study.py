@@ -151,7 +151,10 @@ class TestStudyFile(unittest.TestCase):
             "protective_stops": [0, 0, 0],
             "min_clearance": [0.1, -0.01, 0.05]})
         lines = format_report(table, loaded).splitlines()
-        self.assertEqual(len(lines), 3)
+        # The cycle block, then the evidence block: a study run before the
+        # evidence columns says they were not recorded.
+        self.assertEqual(len(lines), 5)
+        self.assertTrue(lines[4].startswith("evidence: not recorded"))
         self.assertTrue(lines[1].startswith(
             "avoidance.rho=0.5, avoidance.v_max=0.3 "))
         self.assertTrue(lines[2].startswith(
@@ -159,6 +162,26 @@ class TestStudyFile(unittest.TestCase):
         # Trials, failed, timed, then the cycle mean of each cell.
         self.assertEqual(lines[1].split()[2:6], ["1", "0", "1", "150.0"])
         self.assertEqual(lines[2].split()[2:6], ["2", "0", "2", "165.0"])
+        # With them: events / trials with one / the 95 % bound per cell,
+        # the mean moving share and operations done.
+        evidence = {"contacts_above_limits": [0, 1, 0],
+                    "head_contacts": [0, 0, 0],
+                    "true_ssm_violations": [2, 0, 0],
+                    "unknown_while_moving": [0, 3, 1],
+                    "moving_share": [0.5, 0.6, 0.7],
+                    "task_progress": [3, 6, 9]}
+        for name, values in evidence.items():
+            table = table.append_column(name, pa.array(values))
+        lines = format_report(table, loaded).splitlines()
+        self.assertEqual(len(lines), 8)
+        one = lines[6][len("avoidance.rho=0.5, avoidance.v_max=0.3"):]
+        two = lines[7][len("avoidance.rho=0.5, avoidance.v_max=0.6"):]
+        self.assertEqual(one.split()[:4], ["0/0/0.950", "0/0/0.950",
+                                           "2/1/1.000", "0/0/0.950"])
+        self.assertEqual(one.split()[4:], ["50%", "3.0"])
+        self.assertEqual(two.split()[:4], ["1/1/0.975", "0/0/0.776",
+                                           "0/0/0.776", "4/2/1.000"])
+        self.assertEqual(two.split()[4:], ["65%", "7.5"])
 
     def test_group_figures_count_trials_with_events(self):
         # Five trials, one failed: contacts in two of the four that ran,

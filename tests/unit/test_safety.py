@@ -4,7 +4,6 @@ sampling, the human-motion filter, the stopping model against the
 simulated arm, and Annex A's permissible contact speed."""
 
 import dataclasses
-import math
 import unittest
 
 import numpy as np
@@ -15,7 +14,6 @@ from cell.control.safety import (
     SeparationMonitor,
     human_travel,
     largest_scale,
-    permissible_contact_speed,
 )
 from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import (
@@ -163,13 +161,6 @@ class TestClosedForms(unittest.TestCase):
         self.assertAlmostEqual(float(human_travel(0.5, 10.0, 2.0, 0.3)),
                                0.5 * 0.15 + 5 * 0.15 ** 2 + 2.0 * 0.15)
         self.assertAlmostEqual(float(human_travel(2.0, 0.0, 2.0, 0.2)), 0.4)
-
-    def test_permissible_contact_speed_of_a_hand(self):
-        # F = 2 x 140 N, k = 75 N/mm, m_H = 0.6 kg, m_R = 2 kg.
-        region, speed = permissible_contact_speed("hand_right", 2.0)
-        mu = 1 / (1 / 0.6 + 1 / 2.0)
-        self.assertEqual(region, "hand and fingers")
-        self.assertAlmostEqual(speed, 280 / math.sqrt(mu * 75e3))
 
 
 class TestSeparationGeometry(unittest.TestCase):
