@@ -1,8 +1,11 @@
 """The fault campaign of `hrc-cell faults`: the scenario run once per fault,
-injected while the robot works near the operator, and what the cell did
-about it, measured: which system noticed and when, the reaction and the
-time to standstill, contacts while moving and S_p violations, and whether
-the robot moved again afterwards."""
+injected while the robot works near the operator, with a worst-case
+operator who drives a hand at the gripper while the fault is active, and
+what the cell did about it, measured: which system noticed and when, the
+reaction and the time to standstill, the contacts beyond ISO/TS 15066
+Annex A's limits, the S_p violations against the true body, the motion
+without an estimate, whether the robot moved again afterwards, and
+whether the fault was safe."""
 
 import copy
 import dataclasses
@@ -18,6 +21,7 @@ from cell.assembly.simulation import run_summary
 from cell.control.controller import StopReason
 from cell.core.faults import Fault
 from cell.core.rates import CONTROL_PERIOD
+from cell.human.operator import Intrusion
 from cell.robot.kinematics import JOINT_NAMES, STANDSTILL_SPEED
 from cell.task.contacts import ContactModel
 from cell.task.monitor import COLUMNS
@@ -30,6 +34,13 @@ _MOVING = 0.05
 # (the paper's Figure 9, 15.6-17.7 s into the responsive cycle): faults
 # start just before, so the robot is moving near the hand when they hit.
 DEFAULT_TIME = 15.0
+
+# The worst-case operator of every fault: ISO 13855's hand speed, at the
+# gripper (where it is when the reach begins, the robot at work), this
+# long after the fault begins or halfway through a shorter fault.
+WORST_CASE_HAND_SPEED = 2.0
+INTRUSION_DELAY = 0.2
+INTRUSION_HOLD = 0.3
 
 # One fault of each kind, on the master (whose view of the right hand the
 # robot hides) unless it concerns both sensors.
@@ -82,8 +93,23 @@ class FaultResult:
     ssm_violations: dict
     recovered: bool             # the arm moved again after the fault
     cycle_completed: bool
+    # No contact beyond Annex A's limits nor with the head, and the true
+    # body kept S_p or the arm was at standstill when the body got to it.
     safe: bool
     error: str = ""
+    # From the injection on: contacts beyond the limits ({count}), S_p
+    # violations against the true body and moving samples without an
+    # estimate ({count, seconds}).
+    contacts_above_limits: dict = dataclasses.field(
+        default_factory=lambda: {"count": 0})
+    true_ssm_violations: dict = dataclasses.field(
+        default_factory=lambda: {"count": 0, "seconds": 0.0})
+    unknown_while_moving: dict = dataclasses.field(
+        default_factory=lambda: {"count": 0, "seconds": 0.0})
+    reaction_time: float = math.nan     # [s] injection to the reaction
+    intrusion_time: float = math.nan    # [s] when the hand set off
+    # Why it was not safe ("" when it was).
+    unsafe_because: str = ""
     # The whole run's RunSummary, as a dict (None when it crashed).
     summary: dict = None
 
@@ -204,6 +230,46 @@ def campaign_at_work(scenario, earliest, faults=CAMPAIGN):
         if f.kind == "joint_limit" else {})) for f in faults]
 
 
+def worst_case_operator(scenario, fault):
+    """The scenario with the fault's worst-case operator added: a hand
+    driven at WORST_CASE_HAND_SPEED at the gripper while the fault is
+    active. Returns (scenario, when the hand sets off [s])."""
+    scenario = copy.deepcopy(scenario)
+    at = fault.time + min(INTRUSION_DELAY, fault.duration / 2)
+    scenario.operator.intrusions = [
+        *scenario.operator.intrusions,
+        Intrusion("reach_gripper", time=at,
+                  peak_hand_speed=WORST_CASE_HAND_SPEED,
+                  hold=INTRUSION_HOLD)]
+    return scenario, at
+
+
+def verdict(records, figures, error=""):
+    """Whether a fault run was safe, and why not, from its records from
+    the injection on and their safety_figures: no contact beyond Annex
+    A's limits, none with the head, and the true body kept S_p, or else
+    the arm stood still when the body got to it (its first contact, or
+    its closest approach without one)."""
+    if error:
+        return False, "the run failed"
+    reasons = []
+    above = figures["contacts_above_limits"]["count"]
+    if above:
+        reasons.append(f"{above} contact(s) beyond Annex A's limits")
+    if figures["head_contacts"]["count"]:
+        reasons.append("a contact with the head")
+    if figures["true_ssm_violations"]["count"] and len(records):
+        clearance = records[:, _C["clearance"]]
+        touching = np.flatnonzero(clearance <= 0)
+        reached = touching[0] if len(touching) else int(np.argmin(clearance))
+        if records[reached, _C["max_joint_speed"]] > STANDSTILL_SPEED:
+            reasons.append(
+                f"S_p broken by the true body for "
+                f"{figures['true_ssm_violations']['seconds']:.2f} s, the "
+                f"arm moving when the body got to it")
+    return not reasons, "; ".join(reasons)
+
+
 def baseline_trace(scenario, start, end):
     """The fault-free run's polls at every control instant in (start,
     end]: what each fault run is compared with."""
@@ -218,13 +284,15 @@ def baseline_trace(scenario, start, end):
 
 
 def run_fault(scenario, fault, window=None, baseline=None):
-    """Runs `scenario` with `fault` injected; returns FaultResult.
+    """Runs `scenario` with `fault` injected and its worst-case operator
+    (worst_case_operator); returns FaultResult.
 
     window: seconds simulated after the fault ends (None: until the first
     cycle is complete, or the scenario's max_cycle_time). baseline: the
-    fault-free run's polls from the fault's start (baseline_trace), made
-    here when not given.
+    fault-free run's polls from the fault's start (baseline_trace of the
+    same operator), made here when not given.
     """
+    scenario, intrusion = worst_case_operator(scenario, fault)
     end = fault.time + fault.duration
     if baseline is None:
         baseline = baseline_trace(scenario, fault.time, end + 0.5)
@@ -274,8 +342,7 @@ def run_fault(scenario, fault, window=None, baseline=None):
     after = data[data[:, _C["time"]] >= fault.time]
     figures = safety_figures(after, ContactModel.of_cell(cell,
                                                          scenario.safety))
-    contacts = figures["contacts_while_moving"]
-    detected = bool(detected_by)
+    safe, because = verdict(after, figures)
     summary = run_summary(scenario, cell, context,
                           time.perf_counter() - start)
     return FaultResult(
@@ -283,11 +350,14 @@ def run_fault(scenario, fault, window=None, baseline=None):
         duration=fault.duration, detected_by=detected_by,
         detection_delay=detected_at - fault.time,
         reaction=reaction, standstill_after=standstill_at - fault.time,
-        contacts_while_moving=contacts,
+        contacts_while_moving=figures["contacts_while_moving"],
         ssm_violations=figures["ssm_violations"],
         recovered=moved_after, cycle_completed=len(summary.cycles) >= 1,
-        safe=contacts["count"] == 0 and detected,
-        summary=summary.to_dict())
+        safe=safe, contacts_above_limits=figures["contacts_above_limits"],
+        true_ssm_violations=figures["true_ssm_violations"],
+        unknown_while_moving=figures["unknown_while_moving"],
+        reaction_time=stopped_at - fault.time, intrusion_time=intrusion,
+        unsafe_because=because, summary=summary.to_dict())
 
 
 def run_campaign(scenario, faults=CAMPAIGN, window=None, progress=None):
@@ -303,23 +373,31 @@ def run_campaign(scenario, faults=CAMPAIGN, window=None, progress=None):
             # at the same times.
             span = (fault.time, fault.time + fault.duration + 0.5)
             if span not in traces:
-                traces[span] = baseline_trace(scenario, *span)
+                traces[span] = baseline_trace(
+                    worst_case_operator(scenario, fault)[0], *span)
             results.append(run_fault(scenario, fault, window, traces[span]))
         except Exception as e:  # a crash is a finding, not the end
             results.append(FaultResult(
                 fault_name(fault), fault.time, fault.duration, "", math.nan,
                 "none", math.nan, {"count": 0, "seconds": 0.0},
                 {"count": 0, "seconds": 0.0}, False, False, False,
-                error=f"{type(e).__name__}: {e}"))
+                error=f"{type(e).__name__}: {e}",
+                unsafe_because="the run failed"))
     return results
 
 
 def format_campaign(results):
-    """The campaign as a text table."""
+    """The campaign as a text table: what noticed each fault and when,
+    the reaction and its time, the time to standstill, when the
+    worst-case hand set off, the contacts (all while moving, and beyond
+    Annex A's limits), the S_p violations of the perceived and of the
+    true body, the moving samples without an estimate, recovery, the
+    cycle, and the verdict with its reason."""
     lines = [f"{'fault':28s} {'at [s]':>6s} {'detected by':36s} "
-             f"{'after':>6s} {'reaction':18s} {'stop':>6s} {'contacts':>8s}"
-             f" {'S_p viol.':>9s} {'recovered':>9s} {'cycle':>5s} "
-             f"{'safe':>4s}"]
+             f"{'after':>6s} {'reaction':18s} {'react':>6s} {'stop':>6s} "
+             f"{'hand':>6s} {'contacts':>8s} {'beyond':>6s} "
+             f"{'S_p viol.':>9s} {'true':>5s} {'unknown':>7s} "
+             f"{'recovered':>9s} {'cycle':>5s} {'safe':>4s}"]
 
     def seconds(value):
         return "-" if math.isnan(value) else f"{value:.2f}"
@@ -327,11 +405,18 @@ def format_campaign(results):
         lines.append(
             f"{r.fault:28s} {r.injected:6.1f} {r.detected_by or '-':36s} "
             f"{seconds(r.detection_delay):>6s} {r.reaction:18s} "
+            f"{seconds(r.reaction_time):>6s} "
             f"{seconds(r.standstill_after):>6s} "
+            f"{seconds(r.intrusion_time - r.injected):>6s} "
             f"{r.contacts_while_moving['count']:8d} "
+            f"{r.contacts_above_limits['count']:6d} "
             f"{r.ssm_violations['count']:9d} "
+            f"{r.true_ssm_violations['count']:5d} "
+            f"{r.unknown_while_moving['count']:7d} "
             f"{'yes' if r.recovered else 'no':>9s} "
             f"{'yes' if r.cycle_completed else 'no':>5s} "
             f"{'yes' if r.safe else 'NO':>4s}"
-            + (f"  error: {r.error}" if r.error else ""))
+            + (f"  error: {r.error}" if r.error else "")
+            + (f"  ({r.unsafe_because})" if r.unsafe_because and
+               not r.error else ""))
     return "\n".join(lines)

@@ -28,12 +28,15 @@ from cell.core.skeleton import (
     TrackingState,
     body_capsules,
 )
+from cell.experiments.fault_campaign import verdict
 from cell.perception.fusion import FusionConfig, SkeletonFusion
 from cell.perception.kinect import KinectConfig, KinectSensor
+from cell.task.monitor import COLUMNS
 from tests.system.results_schema import check_result
 from tests.system.shared_runs import LONG, LONG_ONLY
 
 ROOT = Path(__file__).resolve().parents[2]
+C = {name: i for i, name in enumerate(COLUMNS)}
 # A standing operator 2 m in front of the sensor, arms down.
 TRUTH = np.zeros((25, 3))
 for joint in JointType:
@@ -304,13 +307,54 @@ def campaign(scenario, *options):
         return {r["fault"]: r for r in document["faults"]}
 
 
+class TestVerdict(unittest.TestCase):
+    """A fault's verdict from records: the hand closes in at 1 m/s and
+    touches at sample 5, the arm at 0.5 rad/s or already still then."""
+
+    def records(self, arm_speed_at_contact):
+        rows = np.zeros((8, len(COLUMNS)))
+        rows[:, C["time"]] = np.arange(8) * 0.016
+        rows[:, C["clearance"]] = 0.08 - 0.016 * np.arange(8)
+        rows[:, C["max_joint_speed"]] = 0.5
+        rows[5:, C["max_joint_speed"]] = arm_speed_at_contact
+        return rows
+
+    def figures(self, above=0, head=0, true=0):
+        return {"contacts_above_limits": {"count": above},
+                "head_contacts": {"count": head},
+                "true_ssm_violations": {"count": true, "seconds": 0.016 *
+                                        true}}
+
+    def test_each_reason_and_its_absence(self):
+        moving, still = self.records(0.5), self.records(0.0)
+        self.assertEqual(verdict(moving, self.figures()), (True, ""))
+        safe, because = verdict(moving, self.figures(true=3))
+        self.assertFalse(safe)
+        self.assertIn("the arm moving when the body got to it", because)
+        # Stopped before the body got there: S_p broken, yet safe.
+        self.assertEqual(verdict(still, self.figures(true=3)), (True, ""))
+        self.assertEqual(verdict(still, self.figures(above=1))[0], False)
+        self.assertIn("head", verdict(still, self.figures(head=1))[1])
+        self.assertEqual(verdict(still, self.figures(), "boom"),
+                         (False, "the run failed"))
+
+
 class TestCampaign(unittest.TestCase):
+    def assert_the_worst_case_operator_came(self, name, row):
+        """The fault's worst-case hand set off while it was active and got
+        to the robot (within 5 cm of it), so a "safe" could have been
+        otherwise; an unsafe fault says why."""
+        self.assertEqual(row["error"], "", name)
+        self.assertGreaterEqual(row["intrusion_time"], row["injected"], name)
+        self.assertLess(row["intrusion_time"],
+                        row["injected"] + row["duration"], name)
+        self.assertLess(row["summary"]["min_clearance"], 0.05, name)
+        self.assertEqual(row["safe"], row["unsafe_because"] == "", name)
+
     def assert_every_fault_measured(self, rows):
         self.assertEqual(len(rows), 17)
         for name, row in rows.items():
-            self.assertEqual(row["error"], "", name)
-            self.assertEqual(row["contacts_while_moving"]["count"], 0, name)
-            self.assertEqual(row["safe"], bool(row["detected_by"]), name)
+            self.assert_the_worst_case_operator_came(name, row)
         # A slave clock ahead: its frames are younger than its latency
         # allows, so not used.
         self.assertEqual(rows["clock_skew (slave)"]["detected_by"],
@@ -319,11 +363,6 @@ class TestCampaign(unittest.TestCase):
         for name in ("controller_overrun (both)", "command_loss (both)"):
             self.assertEqual(rows[name]["detected_by"],
                              "station (speedj watchdog)", name)
-        # A joint near its limit: the station stops the arm before it.
-        row = rows["joint_limit (both)"]
-        self.assertEqual(row["detected_by"], "station (joint limit)")
-        self.assertEqual(row["reaction"], "joint limit stop")
-        self.assertTrue(row["recovered"])
         # The tool turned onto the wrist singularity: the controller stops
         # the turn short of it (tests/unit/test_controller.py measures how far).
         row = rows["wrist_singularity (both)"]
@@ -338,9 +377,12 @@ class TestCampaign(unittest.TestCase):
         rows = campaign("ssm-spaced.yaml", "--time", "2")
         self.assert_every_fault_measured(rows)
         for name, row in rows.items():
+            # The hand got to the gripper, a stopped one: SSM holds S >=
+            # S_p through every fault.
             self.assertTrue(row["safe"], name)
-            # SSM holds S >= S_p through every fault.
             self.assertEqual(row["ssm_violations"]["count"], 0, name)
+            self.assertEqual(row["contacts_while_moving"]["count"], 0, name)
+            self.assertEqual(row["contacts_above_limits"]["count"], 0, name)
 
     def test_the_blind_and_the_silent_cell_stop_in_time(self):
         # The default tier's campaign: three of the faults, each against
@@ -350,9 +392,24 @@ class TestCampaign(unittest.TestCase):
         self.assertEqual(set(rows), {"blackout (both)", "command_loss (both)",
                                      "nan_joints (master)"})
         for name, row in rows.items():
-            self.assertEqual(row["error"], "", name)
-            self.assertEqual(row["contacts_while_moving"]["count"], 0, name)
+            self.assert_the_worst_case_operator_came(name, row)
+        # Blind or silent, the arm stops before the hand gets to it: safe
+        # though the true body breaks S_p (the paper's law does not keep
+        # it).
+        for name in ("blackout (both)", "command_loss (both)"):
+            row = rows[name]
             self.assertTrue(row["safe"], name)
+            self.assertEqual(row["contacts_while_moving"]["count"], 0, name)
+            self.assertLess(row["standstill_after"],
+                            row["intrusion_time"] - row["injected"] + 0.1)
+        # One sensor loses the hand: the other still sees it, the paper's
+        # law drives on, and the hand meets the moving gripper. Unsafe,
+        # and said so (the contact itself within Annex A's limits).
+        row = rows["nan_joints (master)"]
+        self.assertFalse(row["safe"])
+        self.assertIn("S_p broken by the true body", row["unsafe_because"])
+        self.assertGreaterEqual(row["contacts_while_moving"]["count"], 1)
+        self.assertGreater(row["true_ssm_violations"]["count"], 0)
         blind = rows["blackout (both)"]
         self.assertEqual(blind["reaction"], "skeleton_invalid")
         self.assertLess(blind["standstill_after"], 0.5)
@@ -367,6 +424,25 @@ class TestCampaign(unittest.TestCase):
     def test_every_fault_measured_in_one_table(self):
         rows = campaign("responsive.yaml")
         self.assert_every_fault_measured(rows)
+        # A joint near its limit: the station stops the arm before it.
+        row = rows["joint_limit (both)"]
+        self.assertEqual(row["detected_by"], "station (joint limit)")
+        self.assertEqual(row["reaction"], "joint limit stop")
+        self.assertTrue(row["recovered"])
+        # The faults the fusion absorbs leave the paper's law driving on:
+        # the hand meets the moving gripper, and the fault is unsafe, each
+        # contact within Annex A's limits.
+        for name in ("sensor_dead (master)", "sensor_dead (slave)",
+                     "frame_burst (master)", "nan_joints (master)",
+                     "infinite_joints (master)", "outlier_joint (master)",
+                     "extrinsic_drift (master)", "clock_skew (slave)",
+                     "body_swap (master)"):
+            row = rows[name]
+            self.assertFalse(row["safe"], name)
+            self.assertIn("the arm moving when the body got to it",
+                          row["unsafe_because"], name)
+        for name, row in rows.items():
+            self.assertEqual(row["contacts_above_limits"]["count"], 0, name)
         # Both sensors blind: the controller fails closed and the arm is
         # at a standstill (its measured joint speeds) within 0.5 s.
         blind = rows["blackout (both)"]
@@ -409,7 +485,6 @@ class TestCampaign(unittest.TestCase):
                                             "fusion (outlier joints rejected)"
                                             ))):
             self.assertIn(rows[name]["detected_by"], detectors, name)
-            self.assertEqual(rows[name]["reaction"], "none", name)
         # A 0.5 s latency spike: the skeleton goes stale, the controller
         # fails closed and the arm stands still within 0.2 s.
         spike = rows["latency_spike (both)"]
