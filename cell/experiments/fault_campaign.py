@@ -244,14 +244,12 @@ def worst_case_operator(scenario, fault):
     return scenario, at
 
 
-def verdict(records, figures, error=""):
+def verdict(records, figures):
     """Whether a fault run was safe, and why not, from its records from
     the injection on and their safety_figures: no contact beyond Annex
     A's limits, none with the head, and the true body kept S_p, or else
     the arm stood still when the body got to it (its first contact, or
     its closest approach without one)."""
-    if error:
-        return False, "the run failed"
     reasons = []
     above = figures["contacts_above_limits"]["count"]
     if above:

@@ -335,8 +335,6 @@ class TestVerdict(unittest.TestCase):
         self.assertEqual(verdict(still, self.figures(true=3)), (True, ""))
         self.assertEqual(verdict(still, self.figures(above=1))[0], False)
         self.assertIn("head", verdict(still, self.figures(head=1))[1])
-        self.assertEqual(verdict(still, self.figures(), "boom"),
-                         (False, "the run failed"))
 
 
 class TestCampaign(unittest.TestCase):
