@@ -95,6 +95,8 @@ _RANGES = {
     "robot.gripper_open_width": _POSITIVE,
     # A person: ISO 7250 statures run from about 1.4 to 2.0 m.
     "operator.stature": (1.0, 2.5),
+    # The tallest operator the safety layer's bone bound admits.
+    "safety.max_stature": (1.0, 2.5),
     "operator.peak_hand_speed": _POSITIVE,
     "kinects[*].horizontal_fov_deg": (0.0, 180.0),
     "kinects[*].vertical_fov_deg": (0.0, 180.0),

@@ -15,8 +15,14 @@ import numba
 import numpy as np
 
 from cell.control.contact_limits import ROBOT_MASS_MODELS
-from cell.core.geometry import closest_pair
-from cell.core.skeleton import BODY_CAPSULES, UPPER_BODY, ImmutableValue
+from cell.core.geometry import closest_pair, tapered_closest_pair
+from cell.core.skeleton import (
+    BODY_CAPSULES,
+    UPPER_BODY,
+    UPPER_BODY_BONES,
+    ImmutableValue,
+    JointType,
+)
 
 SAFETY_MODES = ("paper", "ssm")
 SPEED_POLICIES = ("iso", "measured")
@@ -31,6 +37,35 @@ BODY_REGIONS = tuple(c[0] for c in BODY_CAPSULES)
 # walking speed to the torso and head.
 _LIMB = np.array([("arm" in name or "hand" in name) for name in
                   BODY_REGIONS])
+# The bones' lengths as fractions of stature (Drillis & Contini's segment
+# proportions, as in Winter, Biomechanics and Motor Control of Human
+# Movement, Fig. 3.1; the trunk's 0.288 H halved at SpineMid), for the
+# bound on where an untracked joint can be: within its bone of a
+# neighbour. The bound allows BONE_VARIATION on top of the proportions
+# (individuals differ from the mean proportions by a few per cent).
+_J = JointType
+_BONE_FRACTIONS = {
+    (_J.SpineBase, _J.SpineMid): 0.144, (_J.SpineMid, _J.SpineShoulder): 0.144,
+    (_J.SpineShoulder, _J.Neck): 0.04, (_J.Neck, _J.Head): 0.075,
+    (_J.SpineShoulder, _J.ShoulderLeft): 0.13,
+    (_J.SpineShoulder, _J.ShoulderRight): 0.13,
+    (_J.ShoulderLeft, _J.ElbowLeft): 0.186,
+    (_J.ShoulderRight, _J.ElbowRight): 0.186,
+    (_J.ElbowLeft, _J.WristLeft): 0.146, (_J.ElbowRight, _J.WristRight): 0.146,
+    (_J.WristLeft, _J.HandLeft): 0.045, (_J.WristRight, _J.HandRight): 0.045,
+    (_J.HandLeft, _J.HandTipLeft): 0.055,
+    (_J.HandRight, _J.HandTipRight): 0.055,
+}
+BONE_VARIATION = 0.1
+_BONES = np.array(UPPER_BODY_BONES)
+_BONE_STATURE_FRACTIONS = np.array([
+    _BONE_FRACTIONS[UPPER_BODY[a], UPPER_BODY[b]] for a, b in UPPER_BODY_BONES])
+
+
+def longest_bones(max_stature):
+    """The longest each upper-body bone (UPPER_BODY_BONES order) can be in
+    an operator up to `max_stature` [m]."""
+    return _BONE_STATURE_FRACTIONS * max_stature * (1 + BONE_VARIATION)
 
 
 @dataclasses.dataclass
@@ -62,8 +97,14 @@ class SafetyConfig:
     intrusion_distance: float = 0.02
     # Z_d = uncertainty_sigmas x the fusion's per-axis standard deviation
     # of a joint (99 % of an isotropic 3-D Gaussian lies within 3.37 sigma),
-    # plus hand_speed x the time since a sensor last saw that joint.
+    # plus hand_speed x the time since a sensor last tracked that joint
+    # (unseen or only inferred); when a neighbour bounds it tighter, the
+    # joint is placed at that neighbour with the neighbour's Z_d plus the
+    # longest their bone can be (the proportions of an operator of
+    # max_stature [m], plus 10 %). Along a body capsule Z_d varies
+    # linearly between its two ends'.
     uncertainty_sigmas: float = 3.4
+    max_stature: float = 2.0
     # Z_r [m]: the robot's position uncertainty: measured joint angles
     # (encoders, 0.1 mm repeatability) and the capsule model of the links.
     robot_uncertainty: float = 0.005
@@ -183,25 +224,32 @@ def largest_scale(a, b, c):
 
 @numba.njit(cache=True)
 def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
-                      measured, growth, cap, joint_z, starts, ends,
+                      measured, growth, cap, z_a, z_b, starts, ends,
                       robot_radii, end_velocity, constant, T_r, delay, lead,
                       lead_command, horizon, ahead_time, margin, age):
     """SeparationMonitor.evaluate's work for every pair (body capsule h,
     robot capsule m), in one compiled loop. end_velocity (m, 2, 2, 3):
     the velocities of each robot capsule's two ends at the measured
     (index 0 of the third axis) and the commanded joint velocities.
-    Returns (S, h and m of the critical pair, [S_p, S_h, S_r, S_s, v_r]
-    of that pair, violation, speed scale, and every pair's S_p less what
+    z_a, z_b (h,): Z_d at each body capsule's two ends; a pair is judged
+    where the capsule's distance less its Z_d (linear between the ends)
+    is least. Returns (S, h and m of the critical pair, [S_p, S_h, S_r,
+    S_s, v_r, Z_d] of that pair, violation, speed scale, and every pair's
+    S_p less what
     the human could have moved in the data's `age`: the S_p that holds
     for the body where it truly is at the control instant)."""
     best, critical_h, critical_m = np.inf, 0, 0
     pairs = np.empty((a.shape[0], starts.shape[0]))
-    least_margin, critical = np.inf, np.zeros(5)
+    least_margin, critical = np.inf, np.zeros(6)
     violation, stoppable, scale = False, True, 1.0
     for h in range(a.shape[0]):
         for m in range(starts.shape[0]):
-            distance, s, t = closest_pair(a[h], b[h], starts[m], ends[m])
-            separation = distance - body_radii[h] - robot_radii[m]
+            radii = body_radii[h] + robot_radii[m]
+            best = min(best, closest_pair(a[h], b[h], starts[m],
+                                          ends[m])[0] - radii)
+            distance, s, t, z = tapered_closest_pair(
+                a[h], b[h], z_a[h], z_b[h], starts[m], ends[m])
+            separation = distance - radii
             v_measured = v_command = toward_human = 0.0
             for k in range(3):
                 normal = ((starts[m, k] + t * (ends[m, k] - starts[m, k])) -
@@ -219,21 +267,20 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
             S_h = human_travel(start, growth, cap[h], T_r + delay + lead)
             S_r = v_measured * T_r
             S_s = v_measured * (delay + lead / 2)
-            protective = S_h + S_r + S_s + joint_z[h] + constant
+            protective = S_h + S_r + S_s + z + constant
             pairs[h, m] = protective - human_travel(start, growth, cap[h],
                                                     max(age, 0.0))
-            best = min(best, separation)
             violation |= separation < protective
             if separation - protective < least_margin:
                 least_margin = separation - protective
                 critical_h, critical_m = h, m
-                critical[:] = (protective, S_h, S_r, S_s, v_measured)
+                critical[:] = (protective, S_h, S_r, S_s, v_measured, z)
             v_h = min(cap[h], start + growth * horizon)
             room = separation - (v_h + max(v_measured, v_command)) * \
                 ahead_time - margin
             stoppable &= room >= protective
             fixed = human_travel(start, growth, cap[h], T_r + delay) + \
-                joint_z[h] + constant
+                z + constant
             scale = min(scale, largest_scale(
                 v_command * lead_command / 2,
                 v_h * lead_command + v_command * (T_r + delay), room - fixed))
@@ -242,33 +289,73 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
 
 
 @numba.njit(cache=True)
-def _monitor(positions, velocities, position_sigma, velocity_sigma, unseen,
-             capsule_a, capsule_b, body_radii, iso_speed, capsule_ends,
+def joint_uncertainty(positions, position_sigma, untracked, bones, longest,
+                      uncertainty_sigmas, hand_speed):
+    """Where each joint is known to be: (centres (n, 3), Z_d (n,)), the
+    true joint within Z_d of its centre. A joint's own estimate with
+    uncertainty_sigmas x its sigma plus hand_speed x the time since it was
+    last tracked (at most 10 s); or, when tighter, a neighbour's centre
+    with the neighbour's Z_d plus the longest the bone between them can be
+    (the true joint is within its bone of the true neighbour), relaxed
+    along the skeleton until nothing tightens (a shortest-path search):
+    a joint the sensors only infer for long is placed by its bones."""
+    n = positions.shape[0]
+    centres = positions.copy()
+    z = np.empty(n)
+    for j in range(n):
+        z[j] = uncertainty_sigmas * position_sigma[j] + \
+            hand_speed * min(untracked[j], 10.0)
+    for _ in range(n):
+        tightened = False
+        for k in range(bones.shape[0]):
+            for ja, jb in ((bones[k, 0], bones[k, 1]),
+                           (bones[k, 1], bones[k, 0])):
+                if z[jb] + longest[k] < z[ja]:
+                    z[ja] = z[jb] + longest[k]
+                    centres[ja] = centres[jb]
+                    tightened = True
+        if not tightened:
+            break
+    return centres, z
+
+
+def joint_bounds(human, config):
+    """joint_uncertainty of a HumanState under a SafetyConfig: where the
+    safety layer holds each joint to be, (centres (15, 3), Z_d (15,))."""
+    return joint_uncertainty(
+        human.positions, human.position_sigma, human.untracked, _BONES,
+        longest_bones(config.max_stature), config.uncertainty_sigmas,
+        config.hand_speed)
+
+
+@numba.njit(cache=True)
+def _monitor(positions, velocities, position_sigma, velocity_sigma,
+             untracked, bones, longest, capsule_a, capsule_b, body_radii,
+             iso_speed, capsule_ends,
              capsule_jacobians, robot_radii, qdot, command, measured,
              velocity_sigmas, max_acceleration, uncertainty_sigmas,
              hand_speed, constant, T_r, delay, acceleration, ahead_time,
              margin, age):
     """SeparationMonitor.evaluate from the human state's arrays and the
     robot's capsule ends and Jacobians: the per-capsule inputs of
-    _separation_pairs, then its result with Z_d of the critical pair and
-    the leading joint's braking time."""
+    _separation_pairs (the joints where joint_uncertainty places them,
+    with their Z_d), then its result and the leading joint's braking
+    time."""
+    centres, z_joint = joint_uncertainty(
+        positions, position_sigma, untracked, bones, longest,
+        uncertainty_sigmas, hand_speed)
     h = capsule_a.shape[0]
     a, b = np.empty((h, 3)), np.empty((h, 3))
     velocity_a, velocity_b = np.empty((h, 3)), np.empty((h, 3))
-    start_extra, z_d = np.empty(h), np.empty(h)
+    start_extra, z_a, z_b = np.empty(h), np.empty(h), np.empty(h)
     for i in range(h):
         ja, jb = capsule_a[i], capsule_b[i]
-        a[i], b[i] = positions[ja], positions[jb]
+        a[i], b[i] = centres[ja], centres[jb]
         velocity_a[i], velocity_b[i] = velocities[ja], velocities[jb]
         start_extra[i] = velocity_sigmas * max(
             velocity_sigma[ja], velocity_sigma[jb]) if measured \
             else iso_speed[i]
-        # Z_d: the joints' uncertainty, grown at the hand speed while
-        # unseen.
-        z_d[i] = max(uncertainty_sigmas * position_sigma[ja] +
-                     hand_speed * min(unseen[ja], 10.0),
-                     uncertainty_sigmas * position_sigma[jb] +
-                     hand_speed * min(unseen[jb], 10.0))
+        z_a[i], z_b[i] = z_joint[ja], z_joint[jb]
     m = capsule_ends.shape[0]
     end_velocity = np.zeros((m, 2, 2, 3))
     for i in range(m):
@@ -284,11 +371,11 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma, unseen,
     horizon = T_r + delay + max(lead, lead_command) + ahead_time
     separation, i, j, critical, violation, scale, pairs = _separation_pairs(
         a, b, body_radii, velocity_a, velocity_b, start_extra, measured,
-        max_acceleration if measured else 0.0, iso_speed, z_d,
+        max_acceleration if measured else 0.0, iso_speed, z_a, z_b,
         capsule_ends[:, 0], capsule_ends[:, 1], robot_radii, end_velocity,
         constant, T_r, delay, lead, lead_command, horizon, ahead_time,
         margin, age)
-    return separation, i, j, critical, violation, scale, z_d[i], lead, pairs
+    return separation, i, j, critical, violation, scale, lead, pairs
 
 
 class SeparationMonitor:
@@ -311,6 +398,7 @@ class SeparationMonitor:
         self._constant = config.intrusion_distance + config.robot_uncertainty
         self._iso_speed = np.where(_LIMB, config.hand_speed,
                                    config.body_speed).astype(float)
+        self._longest_bones = longest_bones(config.max_stature)
 
     def reaction_time(self, age):
         """T_r: the data's age (at least the sensors' latency) plus the
@@ -342,18 +430,19 @@ class SeparationMonitor:
         age = human.age(time)
         T_r = self.reaction_time(age)
         delay = config.stop_delay
-        separation, i, j, critical, violation, scale, z_d, lead, pairs = \
+        separation, i, j, critical, violation, scale, lead, pairs = \
             _monitor(
                 human.positions, human.velocities, human.position_sigma,
-                human.velocity_sigma, human.unseen, _CAPSULE_A, _CAPSULE_B,
-                _CAPSULE_RADII, self._iso_speed, capsule_ends,
-                capsule_jacobians, self._robot_radii, qdot, command,
+                human.velocity_sigma, human.untracked, _BONES,
+                self._longest_bones, _CAPSULE_A, _CAPSULE_B, _CAPSULE_RADII,
+                self._iso_speed, capsule_ends, capsule_jacobians,
+                self._robot_radii, qdot, command,
                 config.speed_policy == "measured", config.velocity_sigmas,
                 config.max_acceleration, config.uncertainty_sigmas,
                 config.hand_speed, self._constant, T_r, delay,
                 self._acceleration, self._period * config.lookahead_periods,
                 margin, age)
-        protective, S_h, S_r, S_s, v_r = critical
+        protective, S_h, S_r, S_s, v_r, z_d = critical
         T_s = delay + lead
         return SsmResult(
             separation=separation, protective_distance=protective,

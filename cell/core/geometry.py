@@ -56,6 +56,62 @@ def closest_pair(p1, q1, p2, q2):
 
 
 @numba.njit(cache=True)
+def _point_segment_distance(p, a, b):
+    """The distance from the point p to the segment [a, b]."""
+    ab = ap = 0.0
+    for k in range(3):
+        ab += (b[k] - a[k]) ** 2
+        ap += (p[k] - a[k]) * (b[k] - a[k])
+    t = _clip(ap / ab) if ab > _EPS else 0.0
+    gap = 0.0
+    for k in range(3):
+        gap += (p[k] - a[k] - t * (b[k] - a[k])) ** 2
+    return math.sqrt(gap)
+
+
+# Golden-section steps of tapered_closest_pair: the bracket shrinks to
+# 0.618^40 (1e-8) of the segment.
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+_GOLDEN_STEPS = 40
+
+
+@numba.njit(cache=True)
+def tapered_closest_pair(p1, q1, z1, w1, p2, q2):
+    """The segment [p1, q1] grown by a margin that varies linearly from z1
+    at p1 to w1 at q1, against the segment [p2, q2]: (distance, s, t,
+    margin) at the point s of the first segment where distance - margin
+    is least (distance to the second segment's nearest point t; margin =
+    (1 - s) z1 + s w1). Equal margins: closest_pair's points. The
+    function of s is convex (a convex distance less a linear margin), so
+    a golden-section search finds its minimum."""
+    if abs(z1 - w1) <= 1e-9:
+        distance, s, t = closest_pair(p1, q1, p2, q2)
+        return distance, s, t, z1
+    point = np.empty(3)
+    low, high = 0.0, 1.0
+    for _ in range(_GOLDEN_STEPS):
+        left = high - _GOLDEN * (high - low)
+        right = low + _GOLDEN * (high - low)
+        for k in range(3):
+            point[k] = p1[k] + left * (q1[k] - p1[k])
+        f_left = _point_segment_distance(point, p2, q2) - \
+            ((1.0 - left) * z1 + left * w1)
+        for k in range(3):
+            point[k] = p1[k] + right * (q1[k] - p1[k])
+        f_right = _point_segment_distance(point, p2, q2) - \
+            ((1.0 - right) * z1 + right * w1)
+        if f_left <= f_right:
+            high = right
+        else:
+            low = left
+    s = 0.5 * (low + high)
+    for k in range(3):
+        point[k] = p1[k] + s * (q1[k] - p1[k])
+    distance, _, t = closest_pair(point, point, p2, q2)
+    return distance, s, t, (1.0 - s) * z1 + s * w1
+
+
+@numba.njit(cache=True)
 def _closest_flat(p1, q1, p2, q2):
     n = p1.shape[0]
     distance, s, t = np.empty(n), np.empty(n), np.empty(n)

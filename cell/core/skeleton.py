@@ -224,7 +224,9 @@ class FusedSkeleton(ImmutableValue):
     swapped: how many sensor frames had their left and right swapped back
     so far (a tracker's left/right confusion); rejected_early: how many
     sensor frames were not used because they were stamped younger than
-    their sensor's latency allows (its clock ahead).
+    their sensor's latency allows (its clock ahead). tracked: the joints
+    some sensor Tracked in this frame (an Inferred joint is the sensor's
+    guess; None: every joint with a confidence).
     """
 
     positions: np.ndarray
@@ -238,6 +240,7 @@ class FusedSkeleton(ImmutableValue):
     ages: tuple = ()
     swapped: int = 0
     rejected_early: int = 0
+    tracked: np.ndarray = None
 
     def __post_init__(self):
         n = len(UPPER_BODY)
@@ -245,6 +248,9 @@ class FusedSkeleton(ImmutableValue):
             self.positions, shape=(n, 3)))
         object.__setattr__(self, "confidence", _frozen_array(
             self.confidence, shape=(n,)))
+        object.__setattr__(self, "tracked", _frozen_array(
+            np.asarray(self.confidence) > 0 if self.tracked is None
+            else self.tracked, dtype=bool, shape=(n,)))
         object.__setattr__(self, "uncertainty", _frozen_array(
             np.zeros(n) if self.uncertainty is None else self.uncertainty,
             shape=(n,)))
@@ -271,7 +277,8 @@ class FusedSkeleton(ImmutableValue):
                 "rejected_outliers": int(self.rejected_outliers),
                 "ages": [float(a) for a in self.ages],
                 "swapped": int(self.swapped),
-                "rejected_early": int(self.rejected_early)}
+                "rejected_early": int(self.rejected_early),
+                "tracked": self.tracked.tolist()}
 
     @staticmethod
     def from_dict(data):
@@ -281,7 +288,9 @@ class FusedSkeleton(ImmutableValue):
                              data.get("uncertainty"),
                              data.get("rejected_outliers", 0),
                              tuple(data.get("ages", ())),
-                             data.get("swapped", 0))
+                             data.get("swapped", 0),
+                             data.get("rejected_early", 0),
+                             data.get("tracked"))
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

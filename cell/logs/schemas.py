@@ -51,10 +51,12 @@ SCHEMAS = {
         "uncertainty": _NUMBERS, "rejected_outliers": {"type": "integer"},
         "ages": {"type": "array", "items": {"type": ["number", "null"]}},
         "swapped": {"type": "integer"},
-        "rejected_early": {"type": "integer"}},
+        "rejected_early": {"type": "integer"},
+        "tracked": {"type": "array", "items": {"type": "boolean"}}},
         "The optimized 15-joint skeleton in W, with each joint's "
-        "uncertainty (one standard deviation per axis, m) and each "
-        "sensor's frame age at the fusion instant (s; null: no frame)."),
+        "uncertainty (one standard deviation per axis, m), whether some "
+        "sensor tracked it (not only inferred) and each sensor's frame "
+        "age at the fusion instant (s; null: no frame)."),
     "hrc_cell.RobotJoints": _object("hrc_cell.RobotJoints", {
         "names": {"type": "array", "items": {"type": "string"}},
         "position": _NUMBERS, "velocity": _NUMBERS, "command": _NUMBERS,

@@ -23,6 +23,7 @@ from pydrake.systems.framework import LeafSystem
 from cell.core.rates import KINECT_PERIOD
 from cell.core.skeleton import (
     NOT_TRACKED,
+    TRACKED,
     UPPER_BODY,
     BodyFrame,
     FusedSkeleton,
@@ -224,6 +225,7 @@ class SkeletonFusion(LeafSystem):
         early = previous.fused.rejected_early
         bone_outliers = 0
         positions, weights, stamps, used, sigmas = [], [], [], [], []
+        trackings = []
         n = len(frames)
         last_samples = list(previous.last_samples)
         last_positions = list(previous.last_positions or (None,) * n)
@@ -283,6 +285,7 @@ class SkeletonFusion(LeafSystem):
                 config.weight_inferred, config.sigma_inferred)
             weights.append(weight)
             sigmas.append(sigma)
+            trackings.append(tracking)
             stamps.append(frame.sample_time)
             used.append(s)
         memory = (tuple(last_samples), tuple(last_positions), tuple(frozen),
@@ -315,9 +318,14 @@ class SkeletonFusion(LeafSystem):
         uncertainty = np.where(seen, uncertainty,
                                self._unseen_uncertainty(previous.fused,
                                                         stamp))
+        # Tracked by some sensor whose data survived the gates: only these
+        # joints reset the safety layer's clock of how long a joint has
+        # gone without a sensor tracking it (an Inferred joint is a guess).
+        tracked = np.any((np.array(trackings) == TRACKED) & (weights > 0),
+                         axis=0)
         fused = FusedSkeleton(x, confidence, stamp, True, len(used),
                               rejected, uncertainty, outliers, ages, swapped,
-                              early)
+                              early, tracked)
         return FusionState(fused, bone_sums, bone_counts, memory[0],
                            disagreement, *memory[1:4],
                            self._update_velocities(previous, velocities, x,

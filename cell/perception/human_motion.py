@@ -1,7 +1,8 @@
 """The operator's motion as the safety layer needs it: each fused joint's
 velocity from a constant-velocity Kalman filter, and how long each joint
-has gone unseen (its uncertainty then grows at the human's maximum speed
-instead of the joint being trusted where it was last seen)."""
+has gone without a sensor tracking it (its uncertainty then grows at the
+human's maximum speed: a joint no sensor sees, or one the sensors only
+infer, is not trusted where it was last tracked)."""
 
 import dataclasses
 
@@ -23,8 +24,10 @@ class HumanState(ImmutableValue):
     where it was last seen. velocities (15, 3) [m/s] and velocity_sigma
     (15,) [m/s, per axis]: the Kalman filter's estimate. position_sigma
     (15,) [m, per axis]: the fusion's uncertainty when last seen.
-    unseen (15,) [s]: how long before `stamp` each joint was last seen (0
-    for a joint seen in the newest frame). valid: False when the fused
+    untracked (15,) [s]: how long before `stamp` a sensor last tracked
+    each joint (0 for a joint tracked in the newest frame; inf for one
+    never tracked): an Inferred joint is the sensor's guess, so it counts
+    as untracked though the filter uses it. valid: False when the fused
     skeleton is invalid.
     """
 
@@ -32,7 +35,7 @@ class HumanState(ImmutableValue):
     velocities: np.ndarray
     position_sigma: np.ndarray
     velocity_sigma: np.ndarray
-    unseen: np.ndarray
+    untracked: np.ndarray
     stamp: float
     valid: bool
 
@@ -50,11 +53,11 @@ class HumanState(ImmutableValue):
 class FilterState(ImmutableValue):
     """The Kalman filter between frames: position and velocity per joint
     and axis, one 2 x 2 covariance per joint (the same for its three axes,
-    whose noises are alike), and when each joint was last seen."""
+    whose noises are alike), and when a sensor last tracked each joint."""
 
     human: HumanState
     covariance: np.ndarray        # (15, 2, 2)
-    last_seen: np.ndarray         # (15,) sample time [s]
+    last_tracked: np.ndarray      # (15,) sample time [s]
 
 
 def kalman_step(state, fused, acceleration_noise, initial_speed_sigma,
@@ -69,20 +72,21 @@ def kalman_step(state, fused, acceleration_noise, initial_speed_sigma,
     z = np.asarray(fused.positions)
     seen = (np.asarray(fused.confidence) > 0) & \
         (np.asarray(fused.uncertainty) > 0)
+    tracked = seen & np.asarray(fused.tracked)
     R = np.square(np.maximum(fused.uncertainty, 1e-4))
     previous = state.human
     dt = fused.stamp - previous.stamp
     if not np.isfinite(dt) or dt > restart_after or \
-            not np.any(np.isfinite(state.last_seen)):
+            not np.any(np.isfinite(state.last_tracked)):
         # (Re)start: positions as measured, velocities unknown.
         P = np.zeros((_N, 2, 2))
         P[:, 0, 0] = R
         P[:, 1, 1] = initial_speed_sigma ** 2
-        last_seen = np.where(seen, fused.stamp, -np.inf)
+        last_tracked = np.where(tracked, fused.stamp, -np.inf)
         human = HumanState(z, np.zeros((_N, 3)), np.sqrt(R),
                            np.full(_N, initial_speed_sigma),
-                           np.where(seen, 0.0, np.inf), fused.stamp, True)
-        return FilterState(human, P, last_seen)
+                           np.where(tracked, 0.0, np.inf), fused.stamp, True)
+        return FilterState(human, P, last_tracked)
     if dt <= 0:
         return state
     x = previous.positions + previous.velocities * dt
@@ -101,14 +105,14 @@ def kalman_step(state, fused, acceleration_noise, initial_speed_sigma,
     v_new = np.where(seen[:, None], v + gain[:, 1:] * innovation, v)
     updated = P - gain[:, :, None] * P[:, None, 0, :]
     P = np.where(seen[:, None, None], updated, P)
-    last_seen = np.where(seen, fused.stamp, state.last_seen)
+    last_tracked = np.where(tracked, fused.stamp, state.last_tracked)
     human = HumanState(
         x_new, v_new,
         np.where(seen, np.sqrt(np.maximum(P[:, 0, 0], 0.0)),
                  previous.position_sigma),
         np.sqrt(np.maximum(P[:, 1, 1], 0.0)),
-        fused.stamp - last_seen, fused.stamp, True)
-    return FilterState(human, P, last_seen)
+        fused.stamp - last_tracked, fused.stamp, True)
+    return FilterState(human, P, last_tracked)
 
 
 class HumanMotionEstimator(LeafSystem):

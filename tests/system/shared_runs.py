@@ -8,6 +8,9 @@ import functools
 import os
 from pathlib import Path
 
+from pydrake.systems.analysis import Simulator
+
+from cell.assembly.diagram import build_cell
 from cell.assembly.scenario import load_scenario
 from cell.assembly.simulation import simulate
 
@@ -23,6 +26,17 @@ def run_window(path, seconds, *overrides):
     scenario = load_scenario(ROOT / "diagrams" / path, list(overrides))
     run = simulate(scenario, duration=seconds)
     return run.summary, run.cell.monitor.log(run.context).array()
+
+
+def started_cell(path, *overrides):
+    """(scenario, cell, simulator, root context) of diagrams/`path` with
+    the `overrides`, initialized at t = 0, for a test to step itself."""
+    scenario = load_scenario(ROOT / "diagrams" / path, list(overrides))
+    cell = build_cell(scenario)
+    simulator = Simulator(cell.diagram)
+    context = simulator.get_mutable_context()
+    cell.initialize(context)
+    return scenario, cell, simulator, context
 
 
 @functools.cache

@@ -12,14 +12,19 @@ from pathlib import Path
 import unittest
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 
-from cell.assembly.diagram import build_cell
 from cell.assembly.scenario import load_scenario
 from cell.assembly.simulation import simulate
+from cell.control.safety import joint_bounds
 from cell.core.faults import Fault
+from cell.core.skeleton import UPPER_BODY, UPPER_BODY_INDICES, JointType
 from cell.task.monitor import COLUMNS
-from tests.system.shared_runs import SEEDS, run_window, window
+from tests.system.shared_runs import (
+    SEEDS,
+    run_window,
+    started_cell,
+    window,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 C = {name: i for i, name in enumerate(COLUMNS)}
@@ -83,11 +88,13 @@ class TestTruthBesidePerception(unittest.TestCase):
         # calibration not: they agree with each other, so nothing detects
         # it, and the perceived body lies farther from the robot than the
         # true one. SSM keeps S >= S_p for the body it sees; against the
-        # true body S_p is broken while the arm moves.
+        # true body S_p is broken while the arm moves, in most seeds (in
+        # some no hand comes close to the moving arm in these 10 s).
         faults = [Fault("extrinsic_drift", sensor=sensor, time=1.0,
                         duration=9.0, offset=[0.0, 0.0, -0.2], angle=0.0)
                   for sensor in ("master", "slave")]
-        for seed in (1, 2):
+        shown = 0
+        for seed in (1, 2, 3):
             scenario = load_scenario(
                 ROOT / "diagrams" / "intrusions.yaml",
                 [*INTRUDING, f"seed={seed}"])
@@ -99,7 +106,9 @@ class TestTruthBesidePerception(unittest.TestCase):
                   f"{summary.true_ssm_violations}, least true S - S_p "
                   f"{summary.min_true_ssm_margin:.3f} m")
             self.assertEqual(summary.ssm_violations["count"], 0)
-            self.assertGreater(summary.true_ssm_violations["count"], 0)
+            if summary.true_ssm_violations["count"] == 0:
+                continue
+            shown += 1
             self.assertLess(summary.min_true_ssm_margin, 0.0)
             # The arm did move while the true body broke S_p (measured
             # joint speeds of the records, not the summary's flag).
@@ -107,6 +116,43 @@ class TestTruthBesidePerception(unittest.TestCase):
             broken = data[:, C["true_ssm_margin"]] < 0
             self.assertGreater(data[broken, C["max_joint_speed"]].max(),
                                0.05)
+        self.assertGreaterEqual(shown, 2)
+
+
+class TestGuessedIsNotSeen(unittest.TestCase):
+    def test_the_hidden_spine_base_lies_within_its_bones_bound(self):
+        # The table hides the operator's spine base from both Kinects:
+        # they only infer it, all the time. The safety layer places it by
+        # its bone (within about 0.35 m of the spine mid, not 20 m, 10 s
+        # at the hand speed, around the guess), and the true spine base
+        # lies within that at every sample; the tracked right hand keeps
+        # a Z_d of centimetres.
+        scenario, cell, simulator, context = started_cell("responsive.yaml")
+        motion = cell.diagram.GetSubsystemByName("human_motion")
+        config = scenario.safety
+        base = UPPER_BODY.index(JointType.SpineBase)
+        hand = UPPER_BODY.index(JointType.HandRight)
+        bases, hands, untracked = [], [], []
+        for t in np.arange(1.0, 15.0, 0.1):
+            simulator.AdvanceTo(t)
+            human = motion.GetOutputPort("human").Eval(
+                motion.GetMyContextFromRoot(context))
+            truth = cell.operator.GetOutputPort("skeleton").Eval(
+                cell.operator.GetMyContextFromRoot(context)).positions
+            centres, z = joint_bounds(human, config)
+            error = np.linalg.norm(centres[base] -
+                                   truth[UPPER_BODY_INDICES[base]])
+            bases.append((error, z[base]))
+            hands.append(z[hand])
+            untracked.append(human.untracked[base])
+        bases = np.array(bases)
+        print(f"\n  spine base: error {bases[:, 0].max():.3f} m at most, "
+              f"Z_d {bases[:, 1].min():.3f}-{bases[:, 1].max():.3f} m; "
+              f"right hand Z_d at most {max(hands):.3f} m")
+        self.assertTrue(np.all(np.isinf(untracked)))
+        self.assertTrue(np.all(bases[:, 0] < bases[:, 1]))
+        self.assertTrue(np.all((bases[:, 1] > 0.3) & (bases[:, 1] < 0.5)))
+        self.assertLess(max(hands), 0.2)
 
 
 class TestPaperModeCountsContacts(unittest.TestCase):
@@ -122,11 +168,7 @@ class TestPaperModeCountsContacts(unittest.TestCase):
         # simulate to it, sample the capsule surfaces, and difference the
         # plant's joint positions over one control period.
         contact = summary.contacts[0]
-        scenario = load_scenario(ROOT / "diagrams" / "intrusions.yaml")
-        cell = build_cell(scenario)
-        simulator = Simulator(cell.diagram)
-        context = simulator.get_mutable_context()
-        cell.initialize(context)
+        scenario, cell, simulator, context = started_cell("intrusions.yaml")
         q_port = cell.station.GetOutputPort("q")
         station_context = cell.station.GetMyContextFromRoot(context)
         simulator.AdvanceTo(contact["time"] - 0.016)

@@ -193,6 +193,31 @@ class TestFusionStep(unittest.TestCase):
                                                      state.fused.stamp)
         self.assertAlmostEqual(later.uncertainty[hand], grown, places=9)
 
+    def test_a_joint_both_sensors_only_infer_is_not_tracked(self):
+        # The guess is used (the fused hand follows it), but the fused
+        # skeleton says no sensor tracked it; one sensor tracking it is
+        # enough.
+        hand = UPPER_BODY.index(JointType.HandRight)
+
+        def inferred_by(roles):
+            frames = []
+            for frame, role in zip(self.frames(0.0), ("master", "slave")):
+                tracking = frame.tracking.copy()
+                tracking[JointType.HandRight] = TrackingState.Inferred \
+                    if role in roles else TrackingState.Tracked
+                frames.append(dataclasses.replace(frame, tracking=tracking))
+            expected = np.any([f.tracking[UPPER_BODY_INDICES] ==
+                               TrackingState.Tracked for f in frames], axis=0)
+            return self.fusion.fuse(self.state, frames, 0.01).fused, expected
+
+        both, expected = inferred_by(("master", "slave"))
+        self.assertFalse(both.tracked[hand])
+        self.assertGreater(both.confidence[hand], 0.0)
+        np.testing.assert_array_equal(both.tracked, expected)
+        one, expected = inferred_by(("master",))
+        self.assertTrue(one.tracked[hand])
+        np.testing.assert_array_equal(one.tracked, expected)
+
     def test_one_sensor_alone_has_lower_confidence(self):
         both = self.fusion.fuse(self.state, self.frames(0.0), 0.01).fused
         master = self.frames(0.0)[0]

@@ -9,8 +9,39 @@ from cell.core.geometry import (
     point_capsule_distances,
     segment_distances,
     sight_blocked,
+    tapered_closest_pair,
 )
 from cell.core.skeleton import Capsules
+
+
+class TestTaperedSegment(unittest.TestCase):
+    def test_least_distance_less_margin_against_sampling(self):
+        # The body segment's margin (its Z_d) runs linearly from z at p1
+        # to w at q1: the point where distance - margin is least, against
+        # 20001 samples along the segment.
+        rng = np.random.default_rng(3)
+        s_grid = np.linspace(0.0, 1.0, 20001)[:, None]
+        for _ in range(100):
+            p1, q1, p2, q2 = rng.uniform(-1, 1, (4, 3))
+            z, w = rng.uniform(0.0, 0.8, 2)
+            distance, s, t, margin = tapered_closest_pair(p1, q1, z, w, p2,
+                                                          q2)
+            points = p1 + s_grid * (q1 - p1)
+            sampled = segment_distances(points, points, p2, q2) - \
+                ((1 - s_grid[:, 0]) * z + s_grid[:, 0] * w)
+            self.assertAlmostEqual(distance - margin, sampled.min(),
+                                   delta=1e-4)
+            self.assertAlmostEqual(margin, (1 - s) * z + s * w)
+            # distance is from the point s to the point t of the other.
+            gap = (p1 + s * (q1 - p1)) - (p2 + t * (q2 - p2))
+            self.assertAlmostEqual(distance, np.linalg.norm(gap), places=9)
+        # Equal margins: the plain closest pair.
+        distance, s, t, margin = tapered_closest_pair(
+            np.array([0.0, 0, 0]), np.array([1.0, 0, 0]), 0.2, 0.2,
+            np.array([0.5, 0.4, 0]), np.array([0.5, 0.4, 1.0]))
+        self.assertAlmostEqual(distance, 0.4)
+        self.assertAlmostEqual(s, 0.5)
+        self.assertEqual(margin, 0.2)
 
 
 class TestSegmentDistances(unittest.TestCase):

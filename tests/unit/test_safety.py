@@ -13,12 +13,15 @@ from cell.control.safety import (
     SafetyConfig,
     SeparationMonitor,
     human_travel,
+    joint_uncertainty,
     largest_scale,
+    longest_bones,
 )
 from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import (
     BODY_CAPSULES,
     UPPER_BODY,
+    UPPER_BODY_BONES,
     FusedSkeleton,
     JointType,
 )
@@ -33,7 +36,7 @@ LATENCY = 0.07
 
 
 def human_with_right_hand(wrist, tip, elbow, sigma=0.01, stamp=0.0,
-                          unseen=None, velocities=None):
+                          untracked=None, velocities=None):
     """Every joint 10 m away except the right arm's wrist, hand, tip and
     elbow (the shoulder far behind the elbow)."""
     positions = np.tile([10.0, 0.0, 0.0], (len(UPPER_BODY), 1))
@@ -45,7 +48,7 @@ def human_with_right_hand(wrist, tip, elbow, sigma=0.01, stamp=0.0,
     return HumanState(
         positions, np.zeros((n, 3)) if velocities is None else velocities,
         np.full(n, sigma), np.full(n, 0.1),
-        np.zeros(n) if unseen is None else unseen, stamp, True)
+        np.zeros(n) if untracked is None else untracked, stamp, True)
 
 
 def one_capsule_robot():
@@ -117,17 +120,25 @@ class TestProtectiveDistance(unittest.TestCase):
             slack = again.separation - ahead - again.protective_distance
             self.assertEqual(slack >= -1e-9, fits, (factor, slack))
 
-    def test_unseen_joint_grows_at_the_hand_speed(self):
-        seen = self.monitor.evaluate(0.05, self.human, self.ends,
-                                     self.jacobians, np.zeros(6), np.zeros(6))
-        unseen = np.zeros(len(UPPER_BODY))
-        unseen[U[J.HandTipRight]] = 0.1
-        hidden = dataclasses.replace(self.human, unseen=unseen)
-        later = self.monitor.evaluate(0.05, hidden, self.ends,
-                                      self.jacobians, np.zeros(6),
-                                      np.zeros(6))
-        self.assertAlmostEqual(later.terms["Z_d"] - seen.terms["Z_d"],
-                               2.0 * 0.1, places=9)
+    def evaluate_untracked(self, joint, seconds):
+        untracked = np.zeros(len(UPPER_BODY))
+        untracked[U[joint]] = seconds
+        hidden = dataclasses.replace(self.human, untracked=untracked)
+        return self.monitor.evaluate(0.05, hidden, self.ends, self.jacobians,
+                                     np.zeros(6), np.zeros(6))
+
+    def test_untracked_joint_grows_at_the_hand_speed(self):
+        # The wrist is the hand capsule's end nearest the robot: its Z_d
+        # grows by 2 m/s x 20 ms (within what its bones allow, see
+        # TestUntrackedJoints); the tip's growth, 0.1 m farther out, does
+        # not reach the nearest point (Z_d is linear along the capsule).
+        seen = self.evaluate_untracked(J.WristRight, 0.0)
+        wrist = self.evaluate_untracked(J.WristRight, 0.02)
+        self.assertAlmostEqual(wrist.terms["Z_d"] - seen.terms["Z_d"],
+                               2.0 * 0.02, places=6)
+        tip = self.evaluate_untracked(J.HandTipRight, 0.02)
+        self.assertAlmostEqual(tip.terms["Z_d"], seen.terms["Z_d"],
+                               places=6)
 
     def test_measured_policy_uses_the_directed_speed(self):
         config = SafetyConfig(mode="ssm", speed_policy="measured",
@@ -217,7 +228,7 @@ class TestHumanMotion(unittest.TestCase):
         self.assertLess(np.max(np.abs(errors.mean(axis=(0, 1)))), 0.05)
         self.assertLessEqual(rms, sigma)
 
-    def test_a_joint_nobody_sees_stays_and_counts_its_unseen_time(self):
+    def test_a_joint_nobody_sees_stays_and_counts_its_untracked_time(self):
         state = FilterState(HumanState.invalid(), np.zeros((15, 2, 2)),
                             np.full(15, -np.inf))
         confidence = np.ones(15)
@@ -230,10 +241,80 @@ class TestHumanMotion(unittest.TestCase):
             state = kalman_step(state, FusedSkeleton(
                 z, confidence, t, True, 1, 0, np.full(15, 0.01)),
                 10.0, 1.0, 0.5)
-        self.assertAlmostEqual(state.human.unseen[3], 5 / 30)
-        self.assertEqual(state.human.unseen[0], 0.0)
+        self.assertAlmostEqual(state.human.untracked[3], 5 / 30)
+        self.assertEqual(state.human.untracked[0], 0.0)
         self.assertLess(np.linalg.norm(state.human.positions[3] -
                                        [0.1 * 4 / 30, 0, 0]), 0.01)
+
+
+class TestUntrackedJoints(unittest.TestCase):
+    """Guessed is not seen: a joint the sensors only infer grows its Z_d
+    from when one last tracked it, bounded by its bones."""
+
+    def test_an_inferred_joint_counts_as_untracked(self):
+        # The head is Inferred from frame 5 on: the filter still follows
+        # the sensors' guess, but its untracked time runs.
+        state = FilterState(HumanState.invalid(), np.zeros((15, 2, 2)),
+                            np.full(15, -np.inf))
+        tracked = np.ones(15, dtype=bool)
+        for k in range(10):
+            t = k / 30
+            z = np.tile([0.1 * t, 0.0, 0.0], (15, 1))
+            if k >= 5:
+                tracked[3] = False
+            state = kalman_step(state, FusedSkeleton(
+                z, np.ones(15), t, True, 2, 0, np.full(15, 0.01),
+                tracked=tracked), 10.0, 1.0, 0.5)
+        self.assertAlmostEqual(state.human.untracked[3], 5 / 30)
+        self.assertEqual(state.human.untracked[0], 0.0)
+        self.assertLess(np.linalg.norm(state.human.positions[3] -
+                                       [0.1 * 9 / 30, 0, 0]), 0.01)
+
+    def test_the_bones_bound_a_joint_never_tracked(self):
+        # A skeleton 0.3 m per joint along z (in UPPER_BODY order), every
+        # joint at sigma 0.01 and tracked but the spine base, never
+        # tracked (the table hides it): it is placed at the spine mid,
+        # with the spine mid's Z_d plus the longest the bone between them
+        # can be, by hand.
+        n = len(UPPER_BODY)
+        positions = np.zeros((n, 3))
+        positions[:, 2] = 0.3 * np.arange(n)
+        sigma = np.full(n, 0.01)
+        untracked = np.zeros(n)
+        untracked[U[J.SpineBase]] = np.inf
+        bones = np.array(UPPER_BODY_BONES)
+        longest = longest_bones(2.0)
+
+        def bound():
+            return joint_uncertainty(positions, sigma, untracked, bones,
+                                     longest, 3.4, 2.0)
+        centres, z = bound()
+        spine = UPPER_BODY_BONES.index((U[J.SpineBase], U[J.SpineMid]))
+        self.assertAlmostEqual(longest[spine], 0.144 * 2.0 * 1.1)
+        self.assertAlmostEqual(z[U[J.SpineBase]], 3.4 * 0.01 + longest[spine])
+        np.testing.assert_array_equal(centres[U[J.SpineBase]],
+                                      positions[U[J.SpineMid]])
+        self.assertAlmostEqual(z[U[J.SpineMid]], 3.4 * 0.01)
+        np.testing.assert_array_equal(centres[U[J.SpineMid]],
+                                      positions[U[J.SpineMid]])
+        # Briefly untracked: its own estimate, grown at 2 m/s.
+        untracked[U[J.SpineBase]] = 0.05
+        centres, z = bound()
+        self.assertAlmostEqual(z[U[J.SpineBase]], 3.4 * 0.01 + 0.1)
+        np.testing.assert_array_equal(centres[U[J.SpineBase]],
+                                      positions[U[J.SpineBase]])
+        # Two in a row never tracked: the bound passes along the chain.
+        untracked[[U[J.HandRight], U[J.HandTipRight]]] = np.inf
+        centres, z = bound()
+        hand = UPPER_BODY_BONES.index((U[J.WristRight], U[J.HandRight]))
+        tip = UPPER_BODY_BONES.index((U[J.HandRight], U[J.HandTipRight]))
+        self.assertAlmostEqual(z[U[J.HandRight]],
+                               3.4 * 0.01 + longest[hand])
+        self.assertAlmostEqual(z[U[J.HandTipRight]],
+                               z[U[J.HandRight]] + longest[tip])
+        for joint in (J.HandRight, J.HandTipRight):
+            np.testing.assert_array_equal(centres[U[joint]],
+                                          positions[U[J.WristRight]])
 
 
 class TestStoppingModel(unittest.TestCase):
