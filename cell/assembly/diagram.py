@@ -131,7 +131,7 @@ def add_controller(*, builder, scenario, control_plant, station, fusion,
         "avoidance", PotentialFieldController(
             scenario.avoidance, control_plant, scenario.safety,
             station.capsules, scenario.robot.speedj_acceleration,
-            sensor_latency, scenario.faults))
+            sensor_latency, scenario.faults, station.fixed_boxes))
     builder.Connect(human.GetOutputPort("human"),
                     controller.GetInputPort("human"))
     builder.Connect(fusion.GetOutputPort("fused"),

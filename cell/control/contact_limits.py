@@ -17,6 +17,10 @@ import math
 ROBOT_MASS_MODELS = ("ts", "reflected")
 CONTACT_CLASSES = ("transient", "clamping")
 TRANSIENT_FACTOR = 2.0
+# A fixed surface or another link this close [m] behind a body part,
+# beyond the depth the robot presses in, pins it: the tolerance of the
+# capsule model of the body (clothing, the flesh the capsule leaves out).
+CLAMPING_TOLERANCE = 0.01
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +75,15 @@ def ts_robot_mass(moving_mass, payload):
     total mass of the robot's moving parts, m_L its payload (tool and
     part)."""
     return moving_mass / 2.0 + payload
+
+
+def capsule_speed_limits(capsule_names, robot_mass):
+    """The permissible contact speed [m/s] of each named body capsule (the
+    least over the regions it stands for), [[transient, clamping], ...];
+    0 where contact is not permitted (the head)."""
+    return [[min(permissible_speed(region, robot_mass, contact_class)
+                 for region in CAPSULE_REGIONS[name])
+             for contact_class in CONTACT_CLASSES] for name in capsule_names]
 
 
 def force_limit(region, contact_class):

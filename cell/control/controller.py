@@ -13,6 +13,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from cell.control.contact_limits import ts_robot_mass
 from cell.control.equations import (
     REFERENCE_SIZE,
     potential_field,
@@ -152,9 +153,11 @@ class PotentialFieldController(LeafSystem):
     distance], diagnostics (ControllerDiagnostics).
 
     safety (SafetyConfig): in "paper" mode the command is the paper's; in
-    "ssm" mode it is scaled by the SSM speed scale, and zero (reason
-    SEPARATION) while the scale is below safety.min_speed_scale.
-    robot_capsules: the robot's RobotCapsules (from the station);
+    "ssm" and "pfl" modes it is scaled by the monitor's speed scale, and
+    zero (reason SEPARATION) while the scale is below
+    safety.min_speed_scale. robot_capsules: the robot's RobotCapsules
+    (from the station); fixed_boxes: the cell's fixed surfaces (pfl: where
+    a body part could be pinned);
     speedj_acceleration [rad/s^2] and sensor_latency [s] enter T_s and T_r.
     Output command_stamp (1): the time of the update that made the command
     (the station's speedj watchdog reads it); data_stamp (1): the sample
@@ -165,7 +168,7 @@ class PotentialFieldController(LeafSystem):
 
     def __init__(self, config, control_plant, safety=None,
                  robot_capsules=(), speedj_acceleration=3.0,
-                 sensor_latency=0.0, faults=()):
+                 sensor_latency=0.0, faults=(), fixed_boxes=()):
         super().__init__()
         self._overruns = [f for f in faults if f.kind == "controller_overrun"]
         self._tilts = [f for f in faults if f.kind == "wrist_singularity"]
@@ -173,15 +176,19 @@ class PotentialFieldController(LeafSystem):
         self._speedj_acceleration = speedj_acceleration
         self._config = config
         self._safety = safety or SafetyConfig()
-        self._ssm_mode = self._safety.mode == "ssm"
+        self._ssm_mode = self._safety.mode in ("ssm", "pfl")
         if self._ssm_mode and not robot_capsules:
-            raise ValueError("ssm mode needs the robot's capsules")
+            raise ValueError(f"{self._safety.mode} mode needs the robot's "
+                             "capsules")
         self._kinematics = ArmKinematics(control_plant, config.control_points,
                                          capsules=robot_capsules)
+        # The TS robot mass with the heaviest payload (a part always held).
+        arm, tool = self._kinematics.moving_masses()
         self._separation = SeparationMonitor(
             self._safety, self._kinematics.capsule_radii,
-            speedj_acceleration, CONTROL_PERIOD, sensor_latency) \
-            if robot_capsules else None
+            speedj_acceleration, CONTROL_PERIOD, sensor_latency,
+            ts_robot_mass(arm, tool + self._safety.part_mass),
+            fixed_boxes) if robot_capsules else None
         clusters = self._kinematics.clusters
         self._counts = self._kinematics.joint_counts
         self._K = np.array([config.gain_position] * 3 +

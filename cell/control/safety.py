@@ -14,8 +14,16 @@ import math
 import numba
 import numpy as np
 
-from cell.control.contact_limits import ROBOT_MASS_MODELS
-from cell.core.geometry import closest_pair, tapered_closest_pair
+from cell.control.contact_limits import (
+    CLAMPING_TOLERANCE,
+    ROBOT_MASS_MODELS,
+    capsule_speed_limits,
+)
+from cell.core.geometry import (
+    closest_pair,
+    segment_box_distance,
+    tapered_closest_pair,
+)
 from cell.core.skeleton import (
     BODY_CAPSULES,
     UPPER_BODY,
@@ -24,7 +32,10 @@ from cell.core.skeleton import (
     JointType,
 )
 
-SAFETY_MODES = ("paper", "ssm")
+SAFETY_MODES = ("paper", "ssm", "pfl")
+# How the pair that limits the speed scale is held: by S_p, or by contact
+# at its permissible speed (pfl mode), free or pinned.
+LIMITING_CLASSES = ("ssm", "transient", "clamping")
 SPEED_POLICIES = ("iso", "measured")
 TERMS = ("S_h", "S_r", "S_s", "C", "Z_d", "Z_r")
 
@@ -76,7 +87,10 @@ class SafetyConfig:
     # "paper": the paper's controller alone (its rho_min stop); S, S_p and
     # the violations are still computed and reported. "ssm": the paper's
     # potential field, scaled down so that S >= S_p, with a protective
-    # stop when even the lowest speed would not keep it.
+    # stop when even the lowest speed would not keep it. "pfl": the same,
+    # where a pair that cannot keep S_p may instead meet the body part at
+    # no more than its permissible contact speed (ISO/TS 15066 Annex A;
+    # never the head).
     mode: str = "paper"
     # The human speed v_h of S_h. "iso": ISO 13855's constants (below).
     # "measured": each body point's measured speed toward the robot, plus
@@ -172,6 +186,13 @@ class SsmResult(ImmutableValue):
     speed_scale: float
     pair_protective: np.ndarray = dataclasses.field(
         default_factory=lambda: np.zeros((0, 0)))
+    # The pair that limits the speed scale, how ("ssm": S_p; "transient"
+    # or "clamping": contact at the permissible speed, pfl mode) and that
+    # speed [m/s].
+    limiting_body: int = -1
+    limiting_robot: int = -1
+    limiting_class: str = "ssm"
+    permissible_speed: float = 0.0
 
     @staticmethod
     def unknown():
@@ -188,7 +209,11 @@ class SsmResult(ImmutableValue):
                 "human_speed": self.human_speed,
                 "robot_speed": self.robot_speed,
                 "violation": self.violation,
-                "speed_scale": self.speed_scale}
+                "speed_scale": self.speed_scale,
+                "limiting_body": self.limiting_body,
+                "limiting_robot": self.limiting_robot,
+                "limiting_class": self.limiting_class,
+                "permissible_speed": self.permissible_speed}
 
 
 _NAN = float("nan")
@@ -226,22 +251,31 @@ def largest_scale(a, b, c):
 def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
                       measured, growth, cap, z_a, z_b, starts, ends,
                       robot_radii, end_velocity, constant, T_r, delay, lead,
-                      lead_command, horizon, ahead_time, margin, age):
+                      lead_command, horizon, ahead_time, margin, age,
+                      pfl_limits, clamping, speed_measured, speed_command):
     """SeparationMonitor.evaluate's work for every pair (body capsule h,
     robot capsule m), in one compiled loop. end_velocity (m, 2, 2, 3):
     the velocities of each robot capsule's two ends at the measured
     (index 0 of the third axis) and the commanded joint velocities.
     z_a, z_b (h,): Z_d at each body capsule's two ends; a pair is judged
     where the capsule's distance less its Z_d (linear between the ends)
-    is least. Returns (S, h and m of the critical pair, [S_p, S_h, S_r,
-    S_s, v_r, Z_d] of that pair, violation, speed scale, and every pair's
-    S_p less what
-    the human could have moved in the data's `age`: the S_p that holds
-    for the body where it truly is at the control instant)."""
+    is least. In pfl mode a pair is also safe at a scale s where its
+    robot capsule's fastest point moves no faster than the body capsule's
+    permissible contact speed, pfl_limits (h, 2) [transient, clamping]
+    (0: contact not permitted) by the pair's class, clamping (h, m); the
+    capsule's speeds are speed_measured and speed_command (m,) (at the
+    unscaled command).
+    Returns (S, h and m of the critical pair, [S_p, S_h, S_r, S_s, v_r,
+    Z_d] of that pair, violation, speed scale, every pair's S_p less what
+    the human could have moved in the data's `age` (the S_p that holds
+    for the body where it truly is at the control instant), and the pair
+    that limits the scale: [h, m, clamping, its permissible speed (0: it
+    is held by SSM), its scale])."""
     best, critical_h, critical_m = np.inf, 0, 0
     pairs = np.empty((a.shape[0], starts.shape[0]))
     least_margin, critical = np.inf, np.zeros(6)
-    violation, stoppable, scale = False, True, 1.0
+    violation, scale = False, 1.0
+    limiting = np.array([-1.0, -1.0, 0.0, 0.0, 1.0])
     for h in range(a.shape[0]):
         for m in range(starts.shape[0]):
             radii = body_radii[h] + robot_radii[m]
@@ -278,14 +312,31 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
             v_h = min(cap[h], start + growth * horizon)
             room = separation - (v_h + max(v_measured, v_command)) * \
                 ahead_time - margin
-            stoppable &= room >= protective
             fixed = human_travel(start, growth, cap[h], T_r + delay) + \
                 z + constant
-            scale = min(scale, largest_scale(
+            # SSM: the largest s that keeps S_p within the room, none when
+            # the current motion could not stop in it.
+            pair_scale = largest_scale(
                 v_command * lead_command / 2,
-                v_h * lead_command + v_command * (T_r + delay), room - fixed))
-    return best, critical_h, critical_m, critical, violation, \
-        scale if stoppable else 0.0, pairs
+                v_h * lead_command + v_command * (T_r + delay),
+                room - fixed) if room >= protective else 0.0
+            # PFL: contact allowed at the region's permissible speed.
+            limit = pfl_limits[h, 1 if clamping[h, m] else 0]
+            by_contact = 0.0
+            if limit > 0.0 and speed_measured[m] <= limit:
+                by_contact = 1.0 if speed_command[m] <= limit else \
+                    limit / speed_command[m]
+            if by_contact > pair_scale:
+                pair_scale = by_contact
+            else:
+                limit = 0.0
+            if pair_scale < scale:
+                scale = pair_scale
+                limiting[0], limiting[1] = h, m
+                limiting[2] = 1.0 if clamping[h, m] else 0.0
+                limiting[3], limiting[4] = limit, pair_scale
+    return best, critical_h, critical_m, critical, violation, scale, \
+        pairs, limiting
 
 
 @numba.njit(cache=True)
@@ -335,7 +386,7 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma,
              capsule_jacobians, robot_radii, qdot, command, measured,
              velocity_sigmas, max_acceleration, uncertainty_sigmas,
              hand_speed, constant, T_r, delay, acceleration, ahead_time,
-             margin, age):
+             margin, age, pfl_limits, clamping):
     """SeparationMonitor.evaluate from the human state's arrays and the
     robot's capsule ends and Jacobians: the per-capsule inputs of
     _separation_pairs (the joints where joint_uncertainty places them,
@@ -366,16 +417,26 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma,
                         i, e, k, j] * qdot[j]
                     end_velocity[i, e, 1, k] += capsule_jacobians[
                         i, e, k, j] * command[j]
+    speed_measured, speed_command = np.zeros(m), np.zeros(m)
+    for i in range(m):
+        for e in range(2):
+            speed_measured[i] = max(speed_measured[i], math.sqrt(
+                np.sum(end_velocity[i, e, 0] ** 2)))
+            speed_command[i] = max(speed_command[i], math.sqrt(
+                np.sum(end_velocity[i, e, 1] ** 2)))
     lead = np.max(np.abs(qdot)) / acceleration
     lead_command = np.max(np.abs(command)) / acceleration
     horizon = T_r + delay + max(lead, lead_command) + ahead_time
-    separation, i, j, critical, violation, scale, pairs = _separation_pairs(
-        a, b, body_radii, velocity_a, velocity_b, start_extra, measured,
-        max_acceleration if measured else 0.0, iso_speed, z_a, z_b,
-        capsule_ends[:, 0], capsule_ends[:, 1], robot_radii, end_velocity,
-        constant, T_r, delay, lead, lead_command, horizon, ahead_time,
-        margin, age)
-    return separation, i, j, critical, violation, scale, lead, pairs
+    separation, i, j, critical, violation, scale, pairs, limiting = \
+        _separation_pairs(
+            a, b, body_radii, velocity_a, velocity_b, start_extra, measured,
+            max_acceleration if measured else 0.0, iso_speed, z_a, z_b,
+            capsule_ends[:, 0], capsule_ends[:, 1], robot_radii,
+            end_velocity, constant, T_r, delay, lead, lead_command, horizon,
+            ahead_time, margin, age, pfl_limits, clamping, speed_measured,
+            speed_command)
+    return separation, i, j, critical, violation, scale, lead, pairs, \
+        limiting
 
 
 class SeparationMonitor:
@@ -385,12 +446,24 @@ class SeparationMonitor:
     capsule ends given to evaluate); acceleration: the speedj acceleration
     of the leading joint [rad/s^2]; control_period [s]; sensor_latency:
     the scenario's sampling-to-delivery time of a skeleton [s] (the least
-    data age T_r assumes).
+    data age T_r assumes); pfl mode: robot_mass, the robot's effective
+    mass [kg] (ISO/TS 15066 A.3.2), and fixed_boxes, the cell's surfaces
+    a body part could be pinned against.
     """
 
     def __init__(self, config, robot_radii, acceleration, control_period,
-                 sensor_latency):
+                 sensor_latency, robot_mass=None, fixed_boxes=()):
         self._config = config
+        n = len(BODY_REGIONS)
+        # pfl mode: each body capsule's permissible contact speeds for the
+        # robot's effective mass (transient, clamping).
+        if config.mode == "pfl" and robot_mass is None:
+            raise ValueError("pfl mode needs the robot's effective mass")
+        self._pfl_limits = np.array(
+            capsule_speed_limits(BODY_REGIONS, robot_mass), dtype=float) \
+            if config.mode == "pfl" else np.zeros((n, 2))
+        self._boxes = tuple(fixed_boxes)
+        self._thickness = 2 * _CAPSULE_RADII + CLAMPING_TOLERANCE
         self._robot_radii = np.asarray(robot_radii, dtype=float)
         self._acceleration = float(acceleration)
         self._period = float(control_period)
@@ -430,8 +503,11 @@ class SeparationMonitor:
         age = human.age(time)
         T_r = self.reaction_time(age)
         delay = config.stop_delay
-        separation, i, j, critical, violation, scale, lead, pairs = \
-            _monitor(
+        clamping = self.clamping(capsule_ends) if self._boxes and \
+            np.any(self._pfl_limits > 0) else \
+            np.zeros((len(BODY_REGIONS), capsule_ends.shape[0]), dtype=bool)
+        separation, i, j, critical, violation, scale, lead, pairs, \
+            limiting = _monitor(
                 human.positions, human.velocities, human.position_sigma,
                 human.velocity_sigma, human.untracked, _BONES,
                 self._longest_bones, _CAPSULE_A, _CAPSULE_B, _CAPSULE_RADII,
@@ -441,8 +517,9 @@ class SeparationMonitor:
                 config.max_acceleration, config.uncertainty_sigmas,
                 config.hand_speed, self._constant, T_r, delay,
                 self._acceleration, self._period * config.lookahead_periods,
-                margin, age)
+                margin, age, self._pfl_limits, clamping)
         protective, S_h, S_r, S_s, v_r, z_d = critical
+        h, m, clamped, permissible, _ = limiting
         T_s = delay + lead
         return SsmResult(
             separation=separation, protective_distance=protective,
@@ -452,7 +529,25 @@ class SeparationMonitor:
             body_part=i, robot_part=j, reaction_time=float(T_r),
             stopping_time=T_s, human_speed=S_h / (T_r + T_s),
             robot_speed=v_r, violation=violation, speed_scale=scale,
-            pair_protective=pairs)
+            pair_protective=pairs, limiting_body=int(h),
+            limiting_robot=int(m),
+            limiting_class=LIMITING_CLASSES[
+                0 if permissible <= 0 else 2 if clamped else 1],
+            permissible_speed=float(permissible))
+
+    def clamping(self, capsule_ends):
+        """(body capsules, robot capsules): whether a body part could be
+        pinned between the robot capsule and a fixed box (their gap
+        within the part's thickness)."""
+        n, m = len(BODY_REGIONS), capsule_ends.shape[0]
+        gaps = np.full(m, np.inf)
+        for box in self._boxes:
+            for j in range(m):
+                gaps[j] = min(gaps[j], segment_box_distance(
+                    capsule_ends[j, 0], capsule_ends[j, 1], box.R_WB,
+                    box.p_WB, box.half_size) - self._robot_radii[j])
+        return gaps[None, :] <= self._thickness[:, None] if n else \
+            np.zeros((0, m), dtype=bool)
 
 
 def validate_safety(config, fail):

@@ -193,6 +193,41 @@ def capsule_separations(capsules_a, capsules_b):
 
 
 @numba.njit(cache=True)
+def _point_box_distance(point, R, center, half):
+    gap = 0.0
+    for k in range(3):
+        local = 0.0
+        for i in range(3):
+            local += R[i, k] * (point[i] - center[i])
+        excess = abs(local) - half[k]
+        if excess > 0.0:
+            gap += excess * excess
+    return math.sqrt(gap)
+
+
+@numba.njit(cache=True)
+def segment_box_distance(p, q, R, center, half):
+    """The distance from the segment [p, q] to a box (rotation R_WB,
+    centre, half extents), 0 where they meet: a golden-section search
+    along the segment (the distance to a convex set is convex along a
+    line), to 1e-6 of its length."""
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    low, high = 0.0, 1.0
+    for _ in range(30):
+        a = high - ratio * (high - low)
+        b = low + ratio * (high - low)
+        if _point_box_distance(p + a * (q - p), R, center, half) <= \
+                _point_box_distance(p + b * (q - p), R, center, half):
+            high = b
+        else:
+            low = a
+    t = (low + high) / 2.0
+    return min(_point_box_distance(p + t * (q - p), R, center, half),
+               _point_box_distance(p, R, center, half),
+               _point_box_distance(q, R, center, half))
+
+
+@numba.njit(cache=True)
 def sight_hits(eye, target, starts, ends, radii, skip):
     """Whether the segment from `eye` to `target` passes through one of the
     capsules (starts, ends, radii) not marked in `skip` (m,) bool."""

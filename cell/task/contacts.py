@@ -16,7 +16,11 @@ import dataclasses
 
 import numpy as np
 
-from cell.control.contact_limits import judge_contact, ts_robot_mass
+from cell.control.contact_limits import (
+    CLAMPING_TOLERANCE,
+    judge_contact,
+    ts_robot_mass,
+)
 from cell.control.safety import BODY_REGIONS
 from cell.core.geometry import closest_points
 from cell.core.skeleton import BODY_CAPSULES
@@ -29,10 +33,6 @@ _BODY_RADII = {c[0]: c[3] for c in BODY_CAPSULES}
 # it presses in (the speedj ramp's tail decays to far less within a
 # control period of reaching standstill).
 ROBOT_APPROACH_SPEED = 0.001
-# A fixed surface or another link this close [m] behind the body part,
-# beyond the depth the robot pressed in, pins it: the tolerance of the
-# capsule model of the body (clothing, the flesh the capsule leaves out).
-CLAMPING_TOLERANCE = 0.01
 # ... and it must face the robot across the body part: the direction from
 # the part to it within 60 degrees of the opposite of the robot's.
 CLAMPING_FACING = -0.5

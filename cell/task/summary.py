@@ -277,6 +277,8 @@ def completed_cycles(log):
 _VIOLATION_MEANING = {
     "paper": "measured, not enforced in paper mode",
     "ssm": "the SSM layer failed: each is a defect",
+    "pfl": "allowed where contact is: a contact beyond Annex A's limits is "
+           "the defect",
 }
 
 

@@ -8,6 +8,7 @@ import unittest
 
 import numpy as np
 
+from cell.control.contact_limits import CAPSULE_REGIONS, permissible_speed
 from cell.control.safety import (
     BODY_REGIONS,
     SafetyConfig,
@@ -28,6 +29,7 @@ from cell.core.skeleton import (
 from cell.perception.human_motion import FilterState, HumanState, kalman_step
 from cell.robot.kinematics import STANDSTILL_SPEED
 from cell.robot.stopping import measure_stop, model_stop
+from cell.robot.ur3_station import FixedBox
 
 J = JointType
 U = {joint: i for i, joint in enumerate(UPPER_BODY)}
@@ -155,6 +157,87 @@ class TestProtectiveDistance(unittest.TestCase):
         # 0.5 m/s growing at 10 m/s^2 reaches the 2 m/s cap after 0.15 s.
         expected = 0.5 * H + 5.0 * H ** 2 if H < 0.15 else None
         self.assertAlmostEqual(result.terms["S_h"], expected, places=9)
+
+
+class TestPowerAndForceLimiting(unittest.TestCase):
+    """pfl mode: a pair that cannot keep S_p may meet the body part at its
+    permissible contact speed, by the contact's class; never the head."""
+
+    MASS = 5.3
+
+    def monitor(self, boxes=()):
+        return SeparationMonitor(SafetyConfig(mode="pfl"), [0.05], 3.0,
+                                 PERIOD, LATENCY, self.MASS, boxes)
+
+    def scale(self, monitor, human, speed):
+        ends, jacobians = one_capsule_robot()
+        command = np.array([speed, 0, 0, 0, 0, 0])
+        return monitor.evaluate(0.05, human, ends, jacobians, np.zeros(6),
+                                command)
+
+    def brute_force(self, contact_class, speed):
+        """The largest s on a fine grid at which the capsule's speed under
+        the scaled command is within the permissible speed of the hand and
+        of the forearm, whose wrist is as near (S_p cannot be kept this
+        close at any speed)."""
+        limit = min(permissible_speed(CAPSULE_REGIONS[name][0], self.MASS,
+                                      contact_class)
+                    for name in ("hand_right", "forearm_right"))
+        grid = np.linspace(0.0, 1.0, 100001)
+        return grid[grid * speed <= limit].max(), limit
+
+    def near_hand(self):
+        """The right hand 0.2 m from the robot, its elbow 3 m up (the upper
+        arm out of reach)."""
+        return human_with_right_hand([0.2, 0, 0.05], [0.3, 0, 0.05],
+                                     [0.2, 0, 3.0])
+
+    def test_a_hand_within_s_p_is_met_at_its_transient_speed(self):
+        # The hand 0.2 m away: S_p is out of reach (the ssm mode stops).
+        human = self.near_hand()
+        ends, jacobians = one_capsule_robot()
+        ssm = SeparationMonitor(SafetyConfig(mode="ssm"), [0.05], 3.0,
+                                PERIOD, LATENCY).evaluate(
+            0.05, human, ends, jacobians, np.zeros(6),
+            np.array([3.0, 0, 0, 0, 0, 0]))
+        self.assertEqual(ssm.speed_scale, 0.0)
+        for speed in (0.5, 2.0, 3.0):
+            result = self.scale(self.monitor(), human, speed)
+            expected, limit = self.brute_force("transient", speed)
+            self.assertAlmostEqual(result.speed_scale, expected, places=4)
+            if speed > limit:
+                self.assertEqual(result.limiting_class, "transient")
+                self.assertAlmostEqual(result.permissible_speed, limit)
+        # The forearm (lower arm, 1.33 m/s) limits before the hand (1.39).
+        self.assertEqual(BODY_REGIONS[result.limiting_body],
+                         "forearm_right")
+
+    def test_a_hand_that_could_be_pinned_gets_the_clamping_speed(self):
+        human = self.near_hand()
+        # A table top 3 cm below the capsule's lowest point: within a
+        # hand's thickness (2 x 0.045 m + 1 cm).
+        table = FixedBox("table", np.eye(3), np.array([0.0, 0.0, -0.28]),
+                         np.array([1.0, 1.0, 0.2]))
+        result = self.scale(self.monitor((table,)), human, 3.0)
+        expected, limit = self.brute_force("clamping", 3.0)
+        self.assertEqual(result.limiting_class, "clamping")
+        self.assertAlmostEqual(result.speed_scale, expected, places=4)
+        # The same table 0.5 m down: transient again, twice the speed.
+        far = dataclasses.replace(table, p_WB=np.array([0.0, 0.0, -0.75]))
+        result = self.scale(self.monitor((far,)), human, 3.0)
+        self.assertEqual(result.limiting_class, "transient")
+        self.assertAlmostEqual(result.permissible_speed, 2 * limit)
+
+    def test_the_head_is_never_offered_contact(self):
+        human = human_with_right_hand([10.0, 0, 0.05], [10.1, 0, 0.05],
+                                      [10.3, 0, 0.05])
+        positions = human.positions.copy()
+        positions[U[J.Neck]] = [0.25, 0.0, 0.0]
+        positions[U[J.Head]] = [0.25, 0.0, 0.2]
+        head = dataclasses.replace(human, positions=positions)
+        result = self.scale(self.monitor(), head, 0.1)
+        self.assertEqual(BODY_REGIONS[result.limiting_body], "head")
+        self.assertEqual(result.speed_scale, 0.0)
 
 
 class TestClosedForms(unittest.TestCase):
