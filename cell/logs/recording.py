@@ -137,12 +137,13 @@ class McapRecorder(LeafSystem):
             "min_distance": float(diagnostics.min_distance),
             "clearance": float(clearance)})
         ssm = diagnostics.ssm.to_dict()
-        body, robot_part = ssm.pop("body_part"), ssm.pop("robot_part")
-        log.write("/safety", t, {
-            "mode": self._safety_mode, **ssm,
-            "body_part": BODY_REGIONS[body] if body >= 0 else "",
-            "robot_part": self._robot_parts[robot_part]
-            if robot_part >= 0 else ""})
+        for key in ("body_part", "limiting_body"):
+            index = ssm[key]
+            ssm[key] = BODY_REGIONS[index] if index >= 0 else ""
+        for key in ("robot_part", "limiting_robot"):
+            index = ssm[key]
+            ssm[key] = self._robot_parts[index] if index >= 0 else ""
+        log.write("/safety", t, {"mode": self._safety_mode, **ssm})
         self._events(t, context, robot, diagnostics)
 
     def _events(self, t, context, robot, diagnostics):

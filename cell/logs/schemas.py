@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from cell.control.safety import TERMS
+from cell.control.safety import LIMITING_CLASSES, TERMS
 
 _VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3,
          "maxItems": 3}
@@ -86,11 +86,18 @@ SCHEMAS = {
         "reaction_time": {"type": "number"},
         "stopping_time": {"type": "number"},
         "human_speed": {"type": "number"}, "robot_speed": {"type": "number"},
-        "speed_scale": {"type": "number"}, "violation": {"type": "boolean"}},
+        "speed_scale": {"type": "number"}, "violation": {"type": "boolean"},
+        "limiting_body": {"type": "string"},
+        "limiting_robot": {"type": "string"},
+        "limiting_class": {"enum": list(LIMITING_CLASSES)},
+        "permissible_speed": {"type": "number"}},
         "Speed and separation monitoring at a control instant: S, S_p of "
         "the critical body/robot capsule pair with its terms "
         "(S_h + S_r + S_s + C + Z_d + Z_r), T_r, T_s, v_h, v_r and the "
-        "speed scale (ISO/TS 15066 5.5.4)."),
+        "speed scale (ISO/TS 15066 5.5.4); the pair that limits the "
+        "scale, whether by S_p (ssm) or by a transient or clamping "
+        "contact at its permissible speed [m/s] (pfl mode, ISO/TS 15066 "
+        "5.5.5)."),
     "hrc_cell.Event": _object("hrc_cell.Event", {
         "time": {"type": "number"}, "agent": {"type": "string"},
         "kind": {"type": "string"}, "name": {"type": "string"},

@@ -14,7 +14,7 @@ from cell.control.controller import (
     ControllerStatus,
     StopReason,
 )
-from cell.control.safety import BODY_REGIONS
+from cell.control.safety import BODY_REGIONS, LIMITING_CLASSES
 from cell.core.geometry import (
     capsule_separations,
     capsule_witness,
@@ -51,7 +51,12 @@ COLUMNS = ("time", "human_cycle", "human_phase", "human_waiting",
            # update (nan when unknown), and the pair where it occurs; the
            # terms of the controller's critical S_p.
            "ssm_unknown", "true_ssm_margin", "true_ssm_body",
-           "true_ssm_robot", "S_h", "S_r", "S_s", "Z_d")
+           "true_ssm_robot", "S_h", "S_r", "S_s", "Z_d",
+           # The pair that limited the speed scale (body and robot
+           # capsule, -1 for none), how (LIMITING_CLASSES: by S_p, or by
+           # a free or a pinned contact at its permissible speed [m/s]).
+           "limiting_body", "limiting_robot", "limiting_class",
+           "permissible_speed")
 _C = {name: i for i, name in enumerate(COLUMNS)}
 
 
@@ -201,7 +206,10 @@ class CycleMonitor(LeafSystem):
                ssm.violation, np.max(np.abs(qdot)),
                *self._q.Eval(context), clearance.body, clearance.robot,
                clearance.blend, clearance.nx, clearance.ny, clearance.nz,
-               *qdot, unknown, margin, body, robot_part, *terms]
+               *qdot, unknown, margin, body, robot_part, *terms,
+               ssm.limiting_body, ssm.limiting_robot,
+               LIMITING_CLASSES.index(ssm.limiting_class),
+               ssm.permissible_speed]
         log.append(row)
 
     @staticmethod
@@ -234,7 +242,12 @@ def named_rows(data, robot_parts):
              "robot_operation": ROBOT_OPERATIONS,
              "stop_reason": [r.name.lower() for r in StopReason],
              "clearance_body": BODY_REGIONS,
-             "clearance_robot": tuple(robot_parts)}
+             "clearance_robot": tuple(robot_parts),
+             "true_ssm_body": BODY_REGIONS,
+             "true_ssm_robot": tuple(robot_parts),
+             "limiting_body": BODY_REGIONS,
+             "limiting_robot": tuple(robot_parts),
+             "limiting_class": LIMITING_CLASSES}
     columns = [(COLUMNS.index(c), n) for c, n in names.items()]
     rows = data.tolist()
     for row in rows:

@@ -66,7 +66,7 @@ class TestEveryJsonAgainstTheSchema(unittest.TestCase):
         document = check_result(path, "compare")
         self.assertEqual([r["label"] for r in document["runs"]],
                          ["responsive (paper)", "responsive (ssm)",
-                          "sequential (paper)"])
+                          "responsive (pfl)", "sequential (paper)"])
         for entry in document["runs"]:
             self.assertEqual(entry["requested"]["duration"], 2.0)
             self.assertAlmostEqual(entry["summary"]["simulated_time"], 2.0)

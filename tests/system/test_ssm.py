@@ -15,7 +15,7 @@ import numpy as np
 
 from cell.assembly.scenario import load_scenario
 from cell.assembly.simulation import simulate
-from cell.control.safety import joint_bounds
+from cell.control.safety import BODY_REGIONS, joint_bounds
 from cell.core.faults import Fault
 from cell.core.skeleton import UPPER_BODY, UPPER_BODY_INDICES, JointType
 from cell.task.monitor import COLUMNS
@@ -153,6 +153,40 @@ class TestGuessedIsNotSeen(unittest.TestCase):
         self.assertTrue(np.all(bases[:, 0] < bases[:, 1]))
         self.assertTrue(np.all((bases[:, 1] > 0.3) & (bases[:, 1] < 0.5)))
         self.assertLess(max(hands), 0.2)
+
+
+# The paper's cell under the shield, as diagrams/pfl.yaml sets it.
+PFL = ("safety.mode=pfl", "safety.speed_policy=measured",
+       "robot.speedj_acceleration=6")
+
+
+class TestPowerAndForceLimitingCell(unittest.TestCase):
+    def test_hands_driven_into_the_arm_meet_it_within_annex_a(self):
+        # intrusions.yaml drives a hand at the moving robot at up to
+        # 2.0 m/s. Under pfl the arm keeps working where ssm stands
+        # still, and every contact it drove stays within Annex A's limits
+        # (judged from the true bodies, cell/task/contacts.py), none with
+        # the head. (What slows it is the head's S_p: contact with the
+        # head is never permitted.)
+        summary, data = window("intrusions.yaml", 20.0, *PFL)
+        ssm, _ = window("intrusions.yaml", 20.0, "safety.mode=ssm",
+                        "safety.speed_policy=measured",
+                        "robot.speedj_acceleration=6")
+        driven = [c for c in summary.contacts if c["robot_driven"]]
+        print(f"\n  pfl, intrusions.yaml 20 s: arm moving "
+              f"{summary.moving_share:.0%} (ssm {ssm.moving_share:.0%}), "
+              f"{len(driven)} contacts driven: " + ", ".join(
+                  f"{c['region']} {c['peak_relative_speed']:.2f} m/s "
+                  f"(limit {c['speed_limit']:.2f})" for c in driven))
+        self.assertEqual(summary.contacts_above_limits["count"], 0)
+        self.assertEqual(summary.head_contacts["count"], 0)
+        self.assertGreater(len(summary.contacts), 0)     # the hand came
+        self.assertGreater(summary.moving_share, 0.5)
+        self.assertGreater(summary.moving_share, ssm.moving_share + 0.3)
+        limited = data[:, C["speed_scale"]] < 0.999
+        head = BODY_REGIONS.index("head")
+        self.assertGreater(np.mean(data[limited, C["limiting_body"]] ==
+                                   head), 0.9)
 
 
 class TestPaperModeCountsContacts(unittest.TestCase):

@@ -1,0 +1,107 @@
+# The paper's responsive cell (diagrams/responsive.yaml, unchanged) under
+# the shield: speed and separation monitoring far from the operator, power
+# and force limiting near them (ISO/TS 15066 5.5.4 and 5.5.5, Annex A).
+# The paper's potential field is scaled down so that every pair of a body
+# capsule and a robot capsule either keeps S >= S_p or moves no faster
+# toward the body part than its permissible contact speed (twice the
+# quasi-static limit where it is free to recoil, the quasi-static limit
+# where it could be pinned against the table or a station; the head never
+# contact), with the TS robot mass M/2 + m_L.
+name: pfl
+description: Scimmi et al. 2021 cell, responsive, with the PFL/SSM shield
+collaboration: responsive
+seed: 1
+cycles: 3
+model_directives: package://hrc_cell/cell.dmd.yaml
+
+robot:
+  time_step: 0.008            # CB3 servo period (the paper's UR3); 0.002 = e-Series
+  # rad/s^2 of the leading axis: twice the paper cell's, so the arm
+  # brakes in half the time (T_s) and the head's S_p shrinks with it; UR
+  # allows up to 40, and `hrc-cell stopping diagrams/pfl.yaml` shows the
+  # stopping model still bounding the simulated stop at 6.
+  speedj_acceleration: 6.0
+  kp: [2000, 2000, 1000, 200, 200, 100]
+  kd: [100, 100, 50, 10, 10, 5]
+
+operator:
+  stature: 1.75               # m, a median adult
+  position: [0.82, 0.0]       # pelvis, 0.17 m beyond the table edge
+  floor_z: -0.9               # a 0.9 m assembly table
+  # Phase durations [s]. The paper gives only the totals (112 s cycle,
+  # waits of ~23 s and ~3 s in sequential mode); these are chosen so that
+  # the human phases of Figure 11 add up to 112 s and take B happens while
+  # the robot crosses p_B (Figure 9). "take" phases are reach, grasp
+  # (about 1 s, as the paper says) and return.
+  durations:
+    take_A: 2.0
+    glue_A: 12.5
+    take_B: 2.0
+    prepare_AB: 31.0
+    take_C: 2.0
+    assemble: 30.0
+    check_deliver: 32.5
+  peak_hand_speed: 1.3        # m/s: 1-1.6 m/s for deliberate reaches
+  work_right: [0.6, 0.12, 0.1]   # hands on the table, out of the robot's
+  work_left: [0.6, -0.12, 0.1]   # workspace (paper §2)
+  start_delay: 0.5
+  # Cycle-to-cycle variation (seeded): +-2 % durations, +-10 % reach
+  # speed, +-1 cm where the hand grasps.
+  duration_jitter: 0.02
+  hand_speed_jitter: 0.1
+  target_jitter: 0.01
+
+# Two Kinect v2, 1.5 m from the operator's chest (0.82, 0, 0.25) on either
+# side of the robot, 40 deg off the operator's line of sight and 0.55 m
+# above the chest, so that each sees the whole bench from its own angle
+# (paper §2) and the robot hides the hands from one of them at a time.
+kinects:
+- name: master
+  position: [-0.25, 0.9, 0.8]
+  look_at: [0.55, 0.0, 0.2]
+  sync: free_running          # no sync input; phase drawn from the seed
+  latency_frames: 2           # 67 ms, within the 50-100 ms measured
+  drop_probability: 0.02
+- name: slave
+  position: [-0.25, -0.9, 0.8]
+  look_at: [0.55, 0.0, 0.2]
+  sync: free_running          # hands over its newest frame on request
+  clock_drift_ppm: 100        # its clock against the master's
+  trigger_delay: 0.001        # the master's request over Ethernet
+  latency_frames: 2
+  drop_probability: 0.02
+
+fusion:
+  max_age: 0.2
+  bone_weight: 4.0
+  processing_delay: 0.004
+
+avoidance:
+  v_max: 0.3                  # paper
+  rho: 0.4                    # paper
+  alpha: 5.0                  # paper
+  gain_position: 4.0          # K of eq. (3), see cell/control/controller.py
+  gain_orientation: 4.0
+  rho_min: 0.15               # not in the paper; see cell/control/controller.py
+  resume_hysteresis: 0.03
+  max_skeleton_age: 0.25
+
+task:
+  path_height: 0.3            # paper: planar paths at z = 0.3 m
+  home: [0.0, -0.22]
+  gate: [0.12, -0.2]
+  # Slow in the collaborative zone, brisk in the pick zone where no one
+  # is expected; these set the robot's share of the cycle (Figure 11).
+  pick_zone_speed: 0.15
+  collaborative_zone_speed: 0.05
+  acceleration: 0.3
+  grasp_dwell: 1.0
+  release_dwell: 1.0
+
+safety:
+  mode: pfl
+  # The head keeps S_p (contact with it is never permitted) and limits the
+  # arm more than any other pair: its S_h from its measured speed toward
+  # the robot plus two sigmas, growing at max_acceleration up to ISO's
+  # 1.6 m/s, instead of 1.6 m/s from the start (docs/safety.md).
+  speed_policy: measured
