@@ -1,7 +1,8 @@
-# The paper's responsive cell over randomized operators, in both safety
-# modes: `hrc-cell study studies/paper.yaml` (README, "Studies").
+# The paper's responsive cell over randomized operators, in each safety
+# mode, 500 trials each: `hrc-cell study studies/paper.yaml` (README,
+# "Studies").
 scenario: ../diagrams/responsive.yaml
-trials: 1000
+trials: 1500
 seed: 2021
 cycles: 1
 # SSM trials crawl (README, "Speed and separation monitoring"): each trial
@@ -29,4 +30,7 @@ randomize:
   high: 6.0
 grid:
 - field: safety.mode
-  values: [paper, ssm]
+  values: [paper, ssm, pfl]
+  # The shield as diagrams/pfl.yaml runs it (docs/safety.md).
+  implies:
+    pfl: [robot.speedj_acceleration=6, safety.speed_policy=measured]

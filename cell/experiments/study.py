@@ -5,6 +5,7 @@ is a pure function of (study, trial number): its grid cell, its draws and
 its scenario seed all come from them, so it gives the same result on any
 engine and any number of workers."""
 
+import copy
 import dataclasses
 import hashlib
 import itertools
@@ -61,10 +62,13 @@ class Distribution:
 @dataclasses.dataclass
 class GridAxis:
     """One grid axis (an entry of `grid:`): a field and its values (YAML
-    text); every trial runs in one cell of the grid, in turn."""
+    text); every trial runs in one cell of the grid, in turn. implies:
+    overrides ("field=value") that a value brings with it, e.g. the
+    shield's braking and speed policy with `safety.mode: pfl`."""
 
     field: str = ""
     values: list[str] = dataclasses.field(default_factory=list)
+    implies: dict[str, list[str]] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass
@@ -100,6 +104,11 @@ class LoadedStudy:
         axes = [[(axis.field, v) for v in axis.values]
                 for axis in self.study.grid]
         return list(itertools.product(*axes)) or [()]
+
+    def implied(self, cell):
+        """The overrides a grid cell's values bring with them."""
+        return [override for axis, (_, value) in zip(self.study.grid, cell)
+                for override in axis.implies.get(value, [])]
 
     def columns(self):
         """The drawn and grid columns, in file order."""
@@ -146,6 +155,10 @@ def _check_study(study, path):
     for i, axis in enumerate(study.grid):
         if not axis.values:
             fail(f"grid[{i}].values", "a grid axis needs values")
+        for value in axis.implies:
+            if value not in axis.values:
+                fail(f"grid[{i}].implies", f"{value!r} is not one of the "
+                     f"axis's values {axis.values}")
 
 
 def load_study(path):
@@ -175,6 +188,13 @@ def load_study(path):
             apply_override(scenario, f"{field}={value}", path)
         except CellInputError as e:
             raise CellInputError(path, f"{field}: {e.problem}") from None
+    for i, axis in enumerate(study.grid):
+        for override in itertools.chain(*axis.implies.values()):
+            try:
+                apply_override(copy.deepcopy(scenario), override, path)
+            except CellInputError as e:
+                raise CellInputError(path, f"grid[{i}].implies: "
+                                     f"{e.problem}") from None
     digest = hashlib.sha256(path.read_bytes() + text.encode()).hexdigest()
     return dataclasses.replace(loaded, fingerprint=digest)
 
@@ -212,9 +232,14 @@ def trial_values(loaded, trial):
     rng = np.random.default_rng([loaded.study.seed, 500, trial])
     seed = int(rng.integers(2**31))
     values = {d.field: _draw(d, rng) for d in loaded.study.randomize}
-    cells = loaded.cells()
-    values.update(dict(cells[trial % len(cells)]))
+    values.update(dict(trial_cell(loaded, trial)))
     return seed, values
+
+
+def trial_cell(loaded, trial):
+    """The grid cell a trial runs in: ((field, value text), ...)."""
+    cells = loaded.cells()
+    return cells[trial % len(cells)]
 
 
 def trial_scenario(loaded, trial):
@@ -228,6 +253,8 @@ def trial_scenario(loaded, trial):
     for field, value in values.items():
         text = value if isinstance(value, str) else repr(value)
         scenario = apply_override(scenario, f"{field}={text}", loaded.path)
+    for override in loaded.implied(trial_cell(loaded, trial)):
+        scenario = apply_override(scenario, override, loaded.path)
     validate(scenario, f"{loaded.path} (trial {trial})")
     return scenario
 

@@ -17,12 +17,14 @@ import unittest
 
 import numpy as np
 
+from cell.assembly.scenario import load_scenario
 from cell.core.errors import CellInputError
 from cell.experiments.study import (
     METRICS,
     GridAxis,
     load_study,
     run_trial,
+    trial_scenario,
     trial_values,
 )
 from cell.experiments.study_report import (
@@ -73,6 +75,10 @@ class TestStudyFile(unittest.TestCase):
             "randomize:\n- field: operator.height\n  distribution: "
             "uniform\n  low: 1\n  high: 2\n": "operator.height",
             "grid:\n- field: safety.mode\n  values: []\n": "grid[0].values",
+            "grid:\n- field: safety.mode\n  values: [paper]\n  implies:\n"
+            "    ssm: [robot.speedj_acceleration=6]\n": "grid[0].implies",
+            "grid:\n- field: safety.mode\n  values: [pfl]\n  implies:\n"
+            "    pfl: [robot.brakes=6]\n": "grid[0].implies",
             "colour: red\n": "colour",
         }
         for text, field in cases.items():
@@ -96,6 +102,23 @@ class TestStudyFile(unittest.TestCase):
                 self.assertEqual(set(values), {
                     *(r.field for r in loaded.study.randomize),
                     *(g.field for g in loaded.study.grid)})
+
+    def test_a_grid_value_brings_what_it_implies(self):
+        # The committed study's pfl cell runs the shield as
+        # diagrams/pfl.yaml sets it; the other cells keep the base
+        # scenario's braking and speed policy.
+        loaded = load_study(ROOT / "studies" / "paper.yaml")
+        modes = {}
+        for trial in range(3):
+            scenario = trial_scenario(loaded, trial)
+            modes[scenario.safety.mode] = (
+                scenario.robot.speedj_acceleration,
+                scenario.safety.speed_policy)
+        pfl = load_scenario(ROOT / "diagrams" / "pfl.yaml")
+        self.assertEqual(modes, {
+            "paper": (3.0, "iso"), "ssm": (3.0, "iso"),
+            "pfl": (pfl.robot.speedj_acceleration,
+                    pfl.safety.speed_policy)})
 
     def test_trials_are_pure_functions_of_the_study_and_their_number(self):
         loaded = load_study(SMALL)
