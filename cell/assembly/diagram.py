@@ -31,6 +31,7 @@ from cell.perception.wiring import (
 from cell.robot.kinematics import ArmKinematics
 from cell.robot.models import station_layout
 from cell.robot.ur3_station import make_control_plant, set_station_configuration
+from cell.task.contacts import ContactForce
 from cell.task.monitor import CycleMonitor, HumanRobotClearance
 from cell.task.sequencer import TaskSequencer
 
@@ -172,8 +173,10 @@ def connect_task(*, builder, sequencer, station, operator, fusion,
 
 def add_monitor(*, builder, scenario, sequencer, station, operator,
                 controller):
-    """The true human-robot clearance and the cycle monitor that samples
-    everything at the control instants; returns (monitor, clearance)."""
+    """The true human-robot clearance, the force the robot presses into
+    the operator with (for the simulated station's force limit; a real
+    UR senses its own), and the cycle monitor that samples everything at
+    the control instants; returns (monitor, clearance)."""
     monitor = builder.AddNamedSystem(
         "monitor", CycleMonitor(sequencer.plan))
     clearance = builder.AddNamedSystem("clearance", HumanRobotClearance())
@@ -181,6 +184,16 @@ def add_monitor(*, builder, scenario, sequencer, station, operator,
                     clearance.GetInputPort("body"))
     builder.Connect(station.GetOutputPort("robot_geometry"),
                     clearance.GetInputPort("robot_geometry"))
+    if station.HasInputPort("contact_force"):
+        force = builder.AddNamedSystem("contact_force",
+                                       ContactForce(controller.kinematics))
+        builder.Connect(clearance.GetOutputPort("clearance"),
+                        force.GetInputPort("clearance"))
+        for name in ("q", "qdot"):
+            builder.Connect(station.GetOutputPort(name),
+                            force.GetInputPort(name))
+        builder.Connect(force.GetOutputPort("contact_force"),
+                        station.GetInputPort("contact_force"))
     for source, name in (
             (operator.GetOutputPort("phase"), "human_phase"),
             (sequencer.GetOutputPort("status"), "robot_status"),

@@ -91,6 +91,8 @@ _RANGES = {
     "robot.speedj_acceleration": _POSITIVE,
     # More than two control periods, or the watchdog trips in normal use.
     "robot.command_timeout": (0.032, 10.0),
+    # A UR's safety configuration allows force limits of 50-250 N.
+    "robot.force_limit": (50.0, 250.0),
     "robot.gripper_speed": _POSITIVE,
     "robot.gripper_open_width": _POSITIVE,
     # A person: ISO 7250 statures run from about 1.4 to 2.0 m.

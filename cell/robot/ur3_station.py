@@ -58,6 +58,12 @@ class RobotConfig:
     # The speedj watchdog: no new command for this long [s] (three 16 ms
     # control periods) and the arm ramps to a stop.
     command_timeout: float = 0.05
+    # The safety configuration's force limit [N] (UR's default in normal
+    # mode): a contact force above it makes a protective stop, held until
+    # the robot no longer presses that hard (the simulated station reads
+    # the force the robot presses into the operator with,
+    # ContactForce in cell/task/contacts.py).
+    force_limit: float = 150.0
     # Finger speed of the 2F-85 [m/s] (Robotiq: 20-150 mm/s).
     gripper_speed: float = 0.1
     # Opening of the open gripper [m] (the 2F-85's stroke).
@@ -95,8 +101,8 @@ def ramp_travel(v, acceleration):
 
 # Where the speedj servo keeps each part of its state.
 _Q, _V = slice(0, NUM_JOINTS), slice(NUM_JOINTS, 2 * NUM_JOINTS)
-(_REJECTED, _STAMP, _SEEN, _TRIPS, _STOPS, _STOPPING,
- _CENTRES) = range(2 * NUM_JOINTS, 2 * NUM_JOINTS + 7)
+(_REJECTED, _STAMP, _SEEN, _TRIPS, _STOPS, _STOPPING, _FORCE_STOPS,
+ _FORCE_STOPPING, _CENTRES) = range(2 * NUM_JOINTS, 2 * NUM_JOINTS + 9)
 
 
 class SpeedjServo(LeafSystem):
@@ -122,10 +128,16 @@ class SpeedjServo(LeafSystem):
     counted (output limit_stops) and logged; a command away from the
     limit is obeyed. A joint_limit fault closes a joint's limits in to
     `angle` either side of where the joint is when the fault starts.
+
+    Force limit: while the optional contact_force input (the force the
+    robot presses into the operator with [N]) is above `force_limit`,
+    the command is replaced by zero, a protective stop counted (output
+    force_stops) and logged.
     """
 
     def __init__(self, time_step, acceleration, q0=np.zeros(NUM_JOINTS),
-                 command_timeout=0.05, faults=(), lower=None, upper=None):
+                 command_timeout=0.05, faults=(), lower=None, upper=None,
+                 force_limit=np.inf):
         super().__init__()
         if not acceleration > 0:
             raise ValueError("speedj acceleration must be positive")
@@ -133,6 +145,7 @@ class SpeedjServo(LeafSystem):
         self._acceleration = acceleration
         self._dv_max = acceleration * time_step
         self._timeout = command_timeout
+        self._force_limit = force_limit
         self._losses = [f for f in faults if f.kind == "command_loss"]
         self._limit_faults = [f for f in faults if f.kind == "joint_limit"]
         self._lower = np.full(NUM_JOINTS, -np.inf) if lower is None \
@@ -142,6 +155,7 @@ class SpeedjServo(LeafSystem):
         self._command = self.DeclareVectorInputPort("qdot_command",
                                                     NUM_JOINTS)
         self._stamp = self.DeclareVectorInputPort("command_stamp", 1)
+        self._force = self.DeclareVectorInputPort("contact_force", 1)
         # [q_d (6), v_d (6), the counters and stamps named by _SERVO (the
         # rejected commands, the latest command stamp, when it arrived,
         # watchdog trips, limit stops, whether the last step was one), then
@@ -160,18 +174,22 @@ class SpeedjServo(LeafSystem):
                 context.get_discrete_state(self._state).value()[
                     _TRIPS:_TRIPS + 1]),
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
-        self.DeclareVectorOutputPort(
-            "limit_stops", 1,
-            lambda context, output: output.SetFromVector(
-                context.get_discrete_state(self._state).value()[
-                    _STOPS:_STOPS + 1]),
-            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+        for name, index in (("limit_stops", _STOPS),
+                            ("force_stops", _FORCE_STOPS)):
+            self.DeclareVectorOutputPort(
+                name, 1,
+                lambda context, output, index=index: output.SetFromVector(
+                    context.get_discrete_state(self._state).value()[
+                        index:index + 1]),
+                prerequisites_of_calc={
+                    self.discrete_state_ticket(self._state)})
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=time_step, offset_sec=0.0, update=self._Update)
 
     def _initial(self, q):
         return np.concatenate([q, np.zeros(NUM_JOINTS), [0.0, -np.inf, 0.0,
-                                                          0.0, 0.0, 0.0],
+                                                          0.0, 0.0, 0.0,
+                                                          0.0, 0.0],
                                np.full(len(self._limit_faults), np.nan)])
 
     def set_configuration(self, context, q):
@@ -210,6 +228,9 @@ class SpeedjServo(LeafSystem):
             rejected = x[_REJECTED] + 1
         else:
             rejected = x[_REJECTED]
+        pressing, force_stops = self._force_stop(context, x)
+        if pressing:
+            command = np.zeros(NUM_JOINTS)
         goal = np.minimum(np.maximum(command, -VELOCITY_LIMITS),
                           VELOCITY_LIMITS)
         centres, lower, upper = self._limits(context.get_time(), x)
@@ -231,9 +252,23 @@ class SpeedjServo(LeafSystem):
         next_state[_V] = v
         next_state[_Q] = x[_Q] + self._h * v
         next_state[_REJECTED:_CENTRES] = (rejected, stamp, seen, trips, stops,
-                                          stopping)
+                                          stopping, force_stops, pressing)
         next_state[_CENTRES:] = centres
         discrete_state.set_value(self._state, next_state)
+
+    def _force_stop(self, context, x):
+        """(pressing harder than the force limit, force stops so far)."""
+        if not self._force.HasValue(context):
+            return False, x[_FORCE_STOPS]
+        force = self._force.Eval(context)[0]
+        pressing = force > self._force_limit
+        stops = x[_FORCE_STOPS]
+        if pressing and not x[_FORCE_STOPPING]:
+            stops += 1
+            _log.warning("speedj: contact force %.0f N above the %.0f N "
+                         "limit at t = %.3f s; protective stop", force,
+                         self._force_limit, context.get_time())
+        return pressing, stops
 
     def _ramp(self, v, goal):
         return synchronized_ramp(v, goal, self._dv_max)
@@ -412,11 +447,12 @@ class Ur3Station(Diagram):
 
     Inputs: qdot_command (6, rad/s), gripper_command (1, opening in m),
     command_stamp (1, optional: the sender's time of its latest command,
-    for the speedj watchdog).
+    for the speedj watchdog), contact_force (1, optional: the force the
+    robot presses into the operator with [N], for the force limit).
     Outputs: q, qdot, state (measured), tcp_pose (RigidTransform),
     gripper_opening, desired_state (the servo reference),
-    rejected_commands, robot_geometry (Capsules in W), query_object (the
-    SceneGraph's).
+    rejected_commands, watchdog_trips, limit_stops, force_stops,
+    robot_geometry (Capsules in W), query_object (the SceneGraph's).
     Subsystems a caller may need: `plant` (its scene graph is named
     "scene_graph"), `servo` (the speedj servo), `capsules` (the robot's
     collision capsules).
@@ -442,7 +478,8 @@ class Ur3Station(Diagram):
             "speedj", SpeedjServo(config.time_step, config.speedj_acceleration,
                                   q0, config.command_timeout, faults,
                                   control_plant.GetPositionLowerLimits(),
-                                  control_plant.GetPositionUpperLimits()))
+                                  control_plant.GetPositionUpperLimits(),
+                                  config.force_limit))
         builder.Connect(servo.GetOutputPort("desired_state"),
                         plant.get_desired_state_input_port(models.ur3))
         gravity = builder.AddNamedSystem(
@@ -464,11 +501,10 @@ class Ur3Station(Diagram):
         gripper = builder.AddNamedSystem(
             "gripper", Gripper(config.gripper_speed, config.gripper_open_width))
 
-        for name in ("qdot_command", "command_stamp"):
+        for name in ("qdot_command", "command_stamp", "contact_force"):
             builder.ExportInput(servo.GetInputPort(name), name)
-        builder.ExportOutput(servo.GetOutputPort("watchdog_trips"),
-                             "watchdog_trips")
-        builder.ExportOutput(servo.GetOutputPort("limit_stops"), "limit_stops")
+        for name in ("watchdog_trips", "limit_stops", "force_stops"):
+            builder.ExportOutput(servo.GetOutputPort(name), name)
         builder.ExportInput(gripper.get_input_port(), "gripper_command")
         builder.ExportOutput(split.get_output_port(0), "q")
         builder.ExportOutput(split.get_output_port(1), "qdot")

@@ -10,21 +10,27 @@ whatever the arm's speed. It is judged over the samples up to the last
 one in which the robot's contact point still moved toward the body
 (faster than ROBOT_APPROACH_SPEED): what the body does to a robot that
 has stopped is not the robot's doing. A contact the robot never moved
-into is listed with `robot_driven` false and not judged."""
+into is listed with `robot_driven` false and not judged.
+
+ContactForce estimates the same force while the cell runs, as a robot's
+joint-torque sensing would feel it, for the station's force limit."""
 
 import dataclasses
 
 import numpy as np
+from pydrake.systems.framework import LeafSystem
 
 from cell.control.contact_limits import (
+    CAPSULE_REGIONS,
     CLAMPING_TOLERANCE,
     judge_contact,
     ts_robot_mass,
 )
 from cell.control.safety import BODY_REGIONS
 from cell.core.geometry import closest_points
+from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import BODY_CAPSULES
-from cell.task.monitor import COLUMNS
+from cell.task.monitor import CLEARANCE_SIZE, COLUMNS, Clearance
 from cell.task.sequencer import ROBOT_OPERATIONS
 
 _C = {name: i for i, name in enumerate(COLUMNS)}
@@ -87,16 +93,32 @@ def _normal(row):
     return row[_C["clearance_nx"]:_C["clearance_nz"] + 1]
 
 
-def _robot_point(model, row):
-    """The robot capsule's axis point of a record's contact, the point's
-    velocity [m/s] and all capsule ends at that sample."""
-    result = model.kinematics.evaluate(row[_C["q0"]:_C["q5"] + 1])
-    j, t = int(row[_C["clearance_robot"]]), float(row[_C["clearance_param"]])
+def robot_point(kinematics, q, qdot, part, blend):
+    """The point `blend` along the robot capsule `part` at joint positions
+    q, its velocity [m/s] at joint velocities qdot, and all capsule
+    ends."""
+    result = kinematics.evaluate(q)
     ends = result.capsule_ends
-    point = (1 - t) * ends[j, 0] + t * ends[j, 1]
-    jacobian = (1 - t) * result.capsule_jacobians[j, 0] + \
-        t * result.capsule_jacobians[j, 1]
-    return point, jacobian @ row[_C["qd0"]:_C["qd5"] + 1], ends
+    point = (1 - blend) * ends[part, 0] + blend * ends[part, 1]
+    jacobian = (1 - blend) * result.capsule_jacobians[part, 0] + \
+        blend * result.capsule_jacobians[part, 1]
+    return point, jacobian @ qdot, ends
+
+
+def robot_approach(velocity, normal):
+    """How fast the robot's contact point moves into the body [m/s]
+    (normal: the unit direction from the body to the robot), 0 below
+    ROBOT_APPROACH_SPEED: then the robot is not pressing in."""
+    toward = max(0.0, -float(velocity @ normal))
+    return toward if toward > ROBOT_APPROACH_SPEED else 0.0
+
+
+def _robot_point(model, row):
+    """robot_point of a record's contact."""
+    return robot_point(model.kinematics, row[_C["q0"]:_C["q5"] + 1],
+                       row[_C["qd0"]:_C["qd5"] + 1],
+                       int(row[_C["clearance_robot"]]),
+                       float(row[_C["clearance_param"]]))
 
 
 def _clamped(model, row, point, ends, body_radius):
@@ -160,8 +182,8 @@ def judge_contacts(data, model):
         for k in range(start, end):
             row = data[k]
             point, velocity, ends = _robot_point(model, row)
-            toward = max(0.0, -float(velocity @ _normal(row)))
-            if toward > ROBOT_APPROACH_SPEED:
+            toward = robot_approach(velocity, _normal(row))
+            if toward > 0.0:
                 driven_until = k
                 robot_speed = max(robot_speed, toward)
                 travel += toward * (t[k] - t[k - 1] if k > 0 else 0.0)
@@ -222,3 +244,60 @@ def contact_counts(contacts):
         "head_contacts": {"count": sum(
             1 for c in driven if c["body_capsule"] == "head")},
     }
+
+
+# Each body capsule's stiffest region [N/m]: the force a depth makes is
+# not underestimated where a capsule stands for several regions.
+_SPRINGS = np.array([max(r.spring for r in CAPSULE_REGIONS[name]) * 1e3
+                     for name in BODY_REGIONS])
+
+
+class ContactForce(LeafSystem):
+    """The force [N] the robot presses into the operator with, while the
+    cell runs (LeafSystem, at the control rate): judge_contacts' force,
+    k of the touched body capsule's stiffest region times the depth the
+    robot pressed in (its own travel into the body since the contact
+    began, at most the overlap), as a robot's joint-torque sensing would
+    feel it; the travel of a contact counts whichever pair is the deepest
+    at each sample, as judge_contacts counts it. The simulated station's
+    force limit reads it.
+
+    Inputs: clearance (7, a Clearance: the deepest body-robot pair, from
+    HumanRobotClearance), q and qdot (6 each, the measured arm); the
+    robot's `kinematics` (ArmKinematics with its capsules). Output:
+    contact_force (1), 0 without contact.
+    """
+
+    def __init__(self, kinematics, period=CONTROL_PERIOD):
+        super().__init__()
+        self._kinematics = kinematics
+        self._period = period
+        self._clearance = self.DeclareVectorInputPort("clearance",
+                                                      CLEARANCE_SIZE)
+        self._q = self.DeclareVectorInputPort("q", 6)
+        self._qdot = self.DeclareVectorInputPort("qdot", 6)
+        # [force, the robot's travel into the body in this contact].
+        self._state = self.DeclareDiscreteState([0.0, 0.0])
+        self.DeclareVectorOutputPort(
+            "contact_force", 1,
+            lambda context, output: output.SetAtIndex(
+                0, context.get_discrete_state(self._state).value()[0]),
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=period, offset_sec=0.0, update=self._Update)
+
+    def _Update(self, context, discrete_state):
+        travel = context.get_discrete_state(self._state).value()[1]
+        clearance = Clearance(self._clearance.Eval(context))
+        body, part = int(clearance.body), int(clearance.robot)
+        if not clearance.clearance <= 0.0 or part < 0:
+            discrete_state.set_value(self._state, [0.0, 0.0])
+            return
+        _, velocity, _ = robot_point(
+            self._kinematics, self._q.Eval(context),
+            self._qdot.Eval(context), part, clearance.blend)
+        normal = np.array([clearance.nx, clearance.ny, clearance.nz])
+        travel += robot_approach(velocity, normal) * self._period
+        pressed = min(travel, -clearance.clearance)
+        discrete_state.set_value(self._state, [_SPRINGS[body] * pressed,
+                                               travel])

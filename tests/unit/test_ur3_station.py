@@ -194,6 +194,40 @@ class TestWatchdog(unittest.TestCase):
         self.assertLess(still - silent_from, 0.05 + 0.1 + 0.05)
 
 
+class TestForceLimit(unittest.TestCase):
+    def push(self, force):
+        """The base joint commanded at 0.3 rad/s; from t = 0.5 s the
+        contact_force input reads `force` [N]. Returns (the base joint's
+        speed before the push, after 0.3 s of it, the force stops)."""
+        station = Ur3Station(RobotConfig(), DEFAULT_DIRECTIVES, Q_START)
+        simulator = Simulator(station)
+        context = simulator.get_mutable_context()
+        set_station_configuration(station, context, Q_START)
+        station.GetInputPort("qdot_command").FixValue(context, [0.3, 0, 0,
+                                                                0, 0, 0])
+        station.GetInputPort("gripper_command").FixValue(context, [0.085])
+        contact = station.GetInputPort("contact_force")
+        contact.FixValue(context, [0.0])
+        simulator.AdvanceTo(0.5)
+        before = station.GetOutputPort("qdot").Eval(context)[0]
+        contact.FixValue(context, [force])
+        simulator.AdvanceTo(0.8)
+        return (before, station.GetOutputPort("qdot").Eval(context)[0],
+                station.GetOutputPort("force_stops").Eval(context)[0])
+
+    def test_a_push_above_the_limit_stops_the_arm(self):
+        # UR's default 150 N: at 200 N the arm brakes on the speedj ramp
+        # (0.3 / 3 = 0.1 s) and stays stopped while the force lasts, one
+        # stop counted; at 100 N it drives on.
+        before, after, stops = self.push(200.0)
+        self.assertAlmostEqual(before, 0.3, delta=0.01)
+        self.assertLess(abs(after), 1e-3)
+        self.assertEqual(stops, 1)
+        before, after, stops = self.push(100.0)
+        self.assertAlmostEqual(after, 0.3, delta=0.01)
+        self.assertEqual(stops, 0)
+
+
 class TestRobotPose(unittest.TestCase):
     def test_capsules_and_tcp_equal_the_scene_graphs_poses(self):
         # The station's robot_geometry comes from one kinematics pass of the
