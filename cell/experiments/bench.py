@@ -174,20 +174,27 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
     # The same update with speed and separation monitoring against the
     # robot's capsules (ssm mode: S, S_p per pair and the speed scale).
     capsules = cell.station.capsules
-    ssm_controller = PotentialFieldController(
-        scenario.avoidance, control_plant,
-        dataclasses.replace(scenario.safety, mode="ssm"), capsules,
-        scenario.robot.speedj_acceleration)
     human = kalman_step(
         FilterState(HumanState.invalid(), np.zeros((15, 2, 2)),
                     np.full(15, -np.inf)), fused, 10.0, 1.0, 0.5)
-    rows.append(dict(name="controller update with SSM",
-                     budget_us=CONTROL_PERIOD * 1e6, **dict(zip(
-                         ("median_us", "p99_us"), _time_calls(
-                             lambda i: ssm_controller.compute(
-                                 fused.stamp, fused, configurations[i],
-                                 np.zeros(6), reference,
-                                 human=human.human), repeats)))))
+    # ... and with the shield (pfl mode: each pair's permissible contact
+    # speed and clamping class against the cell's fixed boxes as well).
+    for name, mode in (("controller update with SSM", "ssm"),
+                       ("controller update with the shield (pfl)", "pfl")):
+        monitored = PotentialFieldController(
+            scenario.avoidance, control_plant,
+            dataclasses.replace(scenario.safety, mode=mode), capsules,
+            scenario.robot.speedj_acceleration,
+            fixed_boxes=cell.station.fixed_boxes)
+        rows.append(dict(name=name, budget_us=CONTROL_PERIOD * 1e6, **dict(
+            zip(("median_us", "p99_us"), _time_calls(
+                lambda i, monitored=monitored: monitored.compute(
+                    fused.stamp, fused, configurations[i], np.zeros(6),
+                    reference, human=human.human), repeats)))))
+    plain = next(r for r in rows if r["name"] == "controller update "
+                 "(eqs. 1-4)")
+    rows.append(dict(name="  the shield's cost over the plain update",
+                     median_us=rows[-1]["median_us"] - plain["median_us"]))
 
     # The paper's knnsearch for 9 points against 15 joints: numpy's
     # vectorized search and SciPy's k-d tree against the compiled loop the
@@ -207,7 +214,7 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
             lambda i: nearest_joints(points, fused.positions), repeats)))))
     # The separation's pair geometry, body capsules x robot capsules: the
     # numpy broadcast of the previous rounds against the compiled loop.
-    ends = ssm_controller.kinematics.evaluate(q_home).capsule_ends
+    ends = monitored.kinematics.evaluate(q_home).capsule_ends
     pairs = f"({len(body.radii)} x {len(ends)})"
     rows.append(dict(name=f"capsule pairs {pairs}, numpy", **dict(zip(
         ("median_us", "p99_us"), _time_calls(

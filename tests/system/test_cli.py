@@ -154,6 +154,8 @@ class TestCommandLine(unittest.TestCase):
                               "--profile-seconds", "1", "--json", str(path))
             self.assertEqual(result.returncode, 0, result.stderr)
             for row in ("controller update", "fusion step", "Kinect step",
+                        "controller update with the shield (pfl)",
+                        "the shield's cost over the plain update",
                         "kinematics", "full cell", "UR3 station alone, 2 ms",
                         "UR3 station alone, 8 ms", "build the cell",
                         "full cell / station alone 2 ms",
