@@ -464,7 +464,11 @@ class TestRun(unittest.TestCase):
             document = check_result(out / "run.json", "run")
             messages, _ = read_log(out / "run.mcap")
         summary = document["summary"]
-        self.assertGreater(summary["real_time_factor"], 0.8)
+        # Paced by the wall clock, and keeping up: four real-time
+        # processes (the run, two nodes, the emulator) share the 2-core
+        # machine with the other flavour's suite, so under load the pace
+        # dips (0.67-0.73 measured); a blocked loop would crawl far lower.
+        self.assertGreater(summary["real_time_factor"], 0.5)
         self.assertLess(summary["real_time_factor"], 1.25)
         for sensor in ("master", "slave"):
             counts = document["streams"][sensor]
