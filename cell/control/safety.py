@@ -21,7 +21,7 @@ from cell.control.contact_limits import (
 )
 from cell.core.geometry import (
     closest_pair,
-    segment_box_distance,
+    segments_box_distances,
     tapered_closest_pair,
 )
 from cell.core.skeleton import (
@@ -68,6 +68,11 @@ _BONE_FRACTIONS = {
     (_J.HandRight, _J.HandTipRight): 0.055,
 }
 BONE_VARIATION = 0.1
+# A body capsule whose two ends' Z_d differ by at most this [m] takes the
+# larger all along (a little conservative, and no search along it for
+# the pairs whose ends' uncertainties differ only by noise); above it,
+# Z_d is linear between them.
+TAPER_TOLERANCE = 0.003
 _BONES = np.array(UPPER_BODY_BONES)
 _BONE_STATURE_FRACTIONS = np.array([
     _BONE_FRACTIONS[UPPER_BODY[a], UPPER_BODY[b]] for a, b in UPPER_BODY_BONES])
@@ -116,7 +121,8 @@ class SafetyConfig:
     # joint is placed at that neighbour with the neighbour's Z_d plus the
     # longest their bone can be (the proportions of an operator of
     # max_stature [m], plus 10 %). Along a body capsule Z_d varies
-    # linearly between its two ends'.
+    # linearly between its two ends' (the larger all along where they
+    # differ by at most TAPER_TOLERANCE).
     uncertainty_sigmas: float = 3.4
     max_stature: float = 2.0
     # Z_r [m]: the robot's position uncertainty: measured joint angles
@@ -281,8 +287,13 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
             radii = body_radii[h] + robot_radii[m]
             best = min(best, closest_pair(a[h], b[h], starts[m],
                                           ends[m])[0] - radii)
-            distance, s, t, z = tapered_closest_pair(
-                a[h], b[h], z_a[h], z_b[h], starts[m], ends[m])
+            if abs(z_a[h] - z_b[h]) <= TAPER_TOLERANCE:
+                distance, s, t = closest_pair(a[h], b[h], starts[m],
+                                              ends[m])
+                z = max(z_a[h], z_b[h])
+            else:
+                distance, s, t, z = tapered_closest_pair(
+                    a[h], b[h], z_a[h], z_b[h], starts[m], ends[m])
             separation = distance - radii
             v_measured = v_command = toward_human = 0.0
             for k in range(3):
@@ -542,10 +553,9 @@ class SeparationMonitor:
         n, m = len(BODY_REGIONS), capsule_ends.shape[0]
         gaps = np.full(m, np.inf)
         for box in self._boxes:
-            for j in range(m):
-                gaps[j] = min(gaps[j], segment_box_distance(
-                    capsule_ends[j, 0], capsule_ends[j, 1], box.R_WB,
-                    box.p_WB, box.half_size) - self._robot_radii[j])
+            gaps = np.minimum(gaps, segments_box_distances(
+                capsule_ends[:, 0], capsule_ends[:, 1], box.R_WB, box.p_WB,
+                box.half_size) - self._robot_radii)
         return gaps[None, :] <= self._thickness[:, None] if n else \
             np.zeros((0, m), dtype=bool)
 

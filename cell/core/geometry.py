@@ -70,9 +70,18 @@ def _point_segment_distance(p, a, b):
 
 
 # Golden-section steps of tapered_closest_pair: the bracket shrinks to
-# 0.618^40 (1e-8) of the segment.
+# 0.618^36 (3e-8) of the segment.
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
-_GOLDEN_STEPS = 40
+_GOLDEN_STEPS = 36
+
+
+@numba.njit(cache=True, inline="always")
+def _less_margin(p1, q1, z1, w1, p2, q2, s, point):
+    """distance - margin at the point s of the tapered segment."""
+    for k in range(3):
+        point[k] = p1[k] + s * (q1[k] - p1[k])
+    return _point_segment_distance(point, p2, q2) - ((1.0 - s) * z1 +
+                                                     s * w1)
 
 
 @numba.njit(cache=True)
@@ -83,27 +92,24 @@ def tapered_closest_pair(p1, q1, z1, w1, p2, q2):
     is least (distance to the second segment's nearest point t; margin =
     (1 - s) z1 + s w1). Equal margins: closest_pair's points. The
     function of s is convex (a convex distance less a linear margin), so
-    a golden-section search finds its minimum."""
+    a golden-section search finds its minimum (one evaluation a step)."""
     if abs(z1 - w1) <= 1e-9:
         distance, s, t = closest_pair(p1, q1, p2, q2)
         return distance, s, t, z1
     point = np.empty(3)
     low, high = 0.0, 1.0
+    left, right = high - _GOLDEN, _GOLDEN
+    f_left = _less_margin(p1, q1, z1, w1, p2, q2, left, point)
+    f_right = _less_margin(p1, q1, z1, w1, p2, q2, right, point)
     for _ in range(_GOLDEN_STEPS):
-        left = high - _GOLDEN * (high - low)
-        right = low + _GOLDEN * (high - low)
-        for k in range(3):
-            point[k] = p1[k] + left * (q1[k] - p1[k])
-        f_left = _point_segment_distance(point, p2, q2) - \
-            ((1.0 - left) * z1 + left * w1)
-        for k in range(3):
-            point[k] = p1[k] + right * (q1[k] - p1[k])
-        f_right = _point_segment_distance(point, p2, q2) - \
-            ((1.0 - right) * z1 + right * w1)
         if f_left <= f_right:
-            high = right
+            high, right, f_right = right, left, f_left
+            left = high - _GOLDEN * (high - low)
+            f_left = _less_margin(p1, q1, z1, w1, p2, q2, left, point)
         else:
-            low = left
+            low, left, f_left = left, right, f_right
+            right = low + _GOLDEN * (high - low)
+            f_right = _less_margin(p1, q1, z1, w1, p2, q2, right, point)
     s = 0.5 * (low + high)
     for k in range(3):
         point[k] = p1[k] + s * (q1[k] - p1[k])
@@ -192,13 +198,14 @@ def capsule_separations(capsules_a, capsules_b):
     return distance - capsules_a.radii[:, None] - capsules_b.radii[None, :]
 
 
-@numba.njit(cache=True)
-def _point_box_distance(point, R, center, half):
+@numba.njit(cache=True, inline="always")
+def _point_box_distance(p, q, s, R, center, half):
+    """The distance from the point s along [p, q] to a box."""
     gap = 0.0
     for k in range(3):
         local = 0.0
         for i in range(3):
-            local += R[i, k] * (point[i] - center[i])
+            local += R[i, k] * (p[i] + s * (q[i] - p[i]) - center[i])
         excess = abs(local) - half[k]
         if excess > 0.0:
             gap += excess * excess
@@ -210,21 +217,35 @@ def segment_box_distance(p, q, R, center, half):
     """The distance from the segment [p, q] to a box (rotation R_WB,
     centre, half extents), 0 where they meet: a golden-section search
     along the segment (the distance to a convex set is convex along a
-    line), to 1e-6 of its length."""
-    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    line, one evaluation a step), to 3e-8 of its length."""
     low, high = 0.0, 1.0
-    for _ in range(30):
-        a = high - ratio * (high - low)
-        b = low + ratio * (high - low)
-        if _point_box_distance(p + a * (q - p), R, center, half) <= \
-                _point_box_distance(p + b * (q - p), R, center, half):
-            high = b
+    left, right = high - _GOLDEN, _GOLDEN
+    f_left = _point_box_distance(p, q, left, R, center, half)
+    f_right = _point_box_distance(p, q, right, R, center, half)
+    for _ in range(_GOLDEN_STEPS):
+        if f_left <= f_right:
+            high, right, f_right = right, left, f_left
+            left = high - _GOLDEN * (high - low)
+            f_left = _point_box_distance(p, q, left, R, center, half)
         else:
-            low = a
-    t = (low + high) / 2.0
-    return min(_point_box_distance(p + t * (q - p), R, center, half),
-               _point_box_distance(p, R, center, half),
-               _point_box_distance(q, R, center, half))
+            low, left, f_left = left, right, f_right
+            right = low + _GOLDEN * (high - low)
+            f_right = _point_box_distance(p, q, right, R, center, half)
+    return min(_point_box_distance(p, q, 0.5 * (low + high), R, center,
+                                   half),
+               _point_box_distance(p, q, 0.0, R, center, half),
+               _point_box_distance(p, q, 1.0, R, center, half))
+
+
+@numba.njit(cache=True)
+def segments_box_distances(starts, ends, R, center, half):
+    """segment_box_distance of each segment [starts[j], ends[j]] (m, 3)."""
+    m = starts.shape[0]
+    distances = np.empty(m)
+    for j in range(m):
+        distances[j] = segment_box_distance(starts[j], ends[j], R, center,
+                                            half)
+    return distances
 
 
 @numba.njit(cache=True)
