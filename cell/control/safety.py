@@ -285,13 +285,10 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
     for h in range(a.shape[0]):
         for m in range(starts.shape[0]):
             radii = body_radii[h] + robot_radii[m]
-            best = min(best, closest_pair(a[h], b[h], starts[m],
-                                          ends[m])[0] - radii)
-            if abs(z_a[h] - z_b[h]) <= TAPER_TOLERANCE:
-                distance, s, t = closest_pair(a[h], b[h], starts[m],
-                                              ends[m])
-                z = max(z_a[h], z_b[h])
-            else:
+            distance, s, t = closest_pair(a[h], b[h], starts[m], ends[m])
+            best = min(best, distance - radii)
+            z = max(z_a[h], z_b[h])
+            if abs(z_a[h] - z_b[h]) > TAPER_TOLERANCE:
                 distance, s, t, z = tapered_closest_pair(
                     a[h], b[h], z_a[h], z_b[h], starts[m], ends[m])
             separation = distance - radii
@@ -474,6 +471,8 @@ class SeparationMonitor:
             capsule_speed_limits(BODY_REGIONS, robot_mass), dtype=float) \
             if config.mode == "pfl" else np.zeros((n, 2))
         self._boxes = tuple(fixed_boxes)
+        # Only contact-limited pairs have a class to tell.
+        self._classify = bool(self._boxes) and np.any(self._pfl_limits > 0)
         self._thickness = 2 * _CAPSULE_RADII + CLAMPING_TOLERANCE
         self._robot_radii = np.asarray(robot_radii, dtype=float)
         self._acceleration = float(acceleration)
@@ -514,8 +513,7 @@ class SeparationMonitor:
         age = human.age(time)
         T_r = self.reaction_time(age)
         delay = config.stop_delay
-        clamping = self.clamping(capsule_ends) if self._boxes and \
-            np.any(self._pfl_limits > 0) else \
+        clamping = self.clamping(capsule_ends) if self._classify else \
             np.zeros((len(BODY_REGIONS), capsule_ends.shape[0]), dtype=bool)
         separation, i, j, critical, violation, scale, lead, pairs, \
             limiting = _monitor(

@@ -214,7 +214,7 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
             lambda i: nearest_joints(points, fused.positions), repeats)))))
     # The separation's pair geometry, body capsules x robot capsules: the
     # numpy broadcast of the previous rounds against the compiled loop.
-    ends = monitored.kinematics.evaluate(q_home).capsule_ends
+    ends = cell.controller.kinematics.evaluate(q_home).capsule_ends
     pairs = f"({len(body.radii)} x {len(ends)})"
     rows.append(dict(name=f"capsule pairs {pairs}, numpy", **dict(zip(
         ("median_us", "p99_us"), _time_calls(
