@@ -38,6 +38,16 @@ def check_reachable(scenario, kinematics, plan):
     CellInputError naming the field that put a point out of reach."""
     task = scenario.task
     home = np.array([*task.home, task.path_height])
+    return solve_task_points(scenario, kinematics, plan)[
+        tuple(np.round(home, 9))]
+
+
+def solve_task_points(scenario, kinematics, plan):
+    """{point (rounded to 1e-9 m): joint positions} for home and every
+    point of the task's path, the tool down. Raises CellInputError naming
+    the field that put a point out of reach."""
+    task = scenario.task
+    home = np.array([*task.home, task.path_height])
     points = [home] + [p for operation in plan for segment in operation
                        for p in (segment.start, segment.end)]
     solved = {}
@@ -54,7 +64,7 @@ def check_reachable(scenario, kinematics, plan):
                 f"{_reachable_field(scenario, point)}: the UR3 cannot put "
                 f"its TCP at {np.round(point, 3).tolist()} with the tool "
                 "down (out of reach)") from None
-    return solved[tuple(np.round(home, 9))]
+    return solved
 
 
 def check_control_points(scenario, control_plant):

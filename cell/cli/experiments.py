@@ -54,6 +54,56 @@ def command_study(args):
     return 0
 
 
+def command_layout(args):
+    from cell.cli.progress import ITEMS, Bar
+    from cell.experiments.layout import load_layout
+    from cell.experiments.layout_search import (
+        candidates_table,
+        run_search,
+        write_results,
+    )
+    loaded = load_layout(args.layout)
+    out = Path(args.out or Path(args.layout).with_suffix(""))
+
+    def progress(total, done, infeasible):
+        bar = Bar("layout", total, ITEMS, "candidates", args.quiet)
+        bar.show(done, f"{infeasible} infeasible")
+
+        def report(done, infeasible):
+            bar.show(done, f"{infeasible} infeasible")
+        report.close = bar.close
+        return report
+    store, study, run = run_search(
+        loaded, out, args.candidates, args.operators, args.workers,
+        args.scheduler, progress)
+    print(f"{run.evaluated} candidates evaluated and {run.infeasible} "
+          f"found infeasible now, in {run.wall:.0f} s (the engine's share "
+          f"{run.engine / max(run.wall, 1e-9):.1%}); {len(study.trials)} "
+          f"in {out}")
+    paths = write_results(loaded, store, study)
+    print((store.out / "report.txt").read_text(), end="")
+    for path in paths:
+        print(f"wrote {path}")
+    if args.json:
+        scenario = options.load(loaded.scenario_source, args)
+        rows = candidates_table(loaded, store, study)
+        names = [v.name for v in loaded.search.variables]
+        candidates = [
+            {**{k: r[k] for k in ("candidate", "base", "state", "feasible",
+                                  "reason", "on_front", "trials")},
+             "variables": {n: r[n] for n in names},
+             "objectives": {o.metric: r[o.metric]
+                            for o in loaded.search.objectives}}
+            for r in rows]
+        options.write_result(
+            args.json, "layout", scenario,
+            requested(loaded.search.operators.cycles,
+                      loaded.search.operators.duration),
+            candidates=candidates)
+        print(f"wrote {args.json}")
+    return 0
+
+
 def command_faults(args):
     from cell.cli.progress import ITEMS, Bar
     from cell.experiments.fault_campaign import (
@@ -202,13 +252,7 @@ def add_parsers(commands):
     p.add_argument("study", help="study YAML, e.g. studies/paper.yaml")
     p.add_argument("--trials", type=options.count(1), metavar="N",
                    help="run trials 0 .. N-1 (default: the study's)")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=options.count(1), metavar="N",
-                       help="worker processes of the local cluster "
-                            "(default: one per core)")
-    where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="a running Dask scheduler, e.g. "
-                            "tcp://127.0.0.1:8786")
+    options.engine_options(p)
     p.add_argument("--out", metavar="DIR", help="results folder (default: "
                    "the study file's name without .yaml)")
     p.add_argument("--force", action="store_true",
@@ -223,6 +267,34 @@ def add_parsers(commands):
     p.add_argument("-q", "--quiet", action="store_true",
                    help="no progress lines")
     p.set_defaults(run=command_study)
+
+    p = commands.add_parser(
+        "layout", help="search the cell's layout on Optuna and Dask",
+        description="Searches the layout file's design variables (the "
+                    "stations, the operator, the robot's base, the "
+                    "Kinects) for its objectives: Optuna proposes "
+                    "candidates, the infeasible ones are set aside without "
+                    "simulating, the rest are tried with the file's "
+                    "randomized operators on dask.distributed. OUT holds "
+                    "Optuna's journal (a rerun resumes), each trial's "
+                    "row, candidates.parquet, the Pareto front as "
+                    "scenarios in front/ and report.txt.")
+    p.add_argument("layout", help="layout search YAML, e.g. "
+                   "studies/layout-pfl.yaml")
+    p.add_argument("--candidates", type=options.count(1), metavar="N",
+                   help="candidates to decide in all (default: the "
+                        "file's)")
+    p.add_argument("--operators", type=options.count(1), metavar="K",
+                   help="randomized operator trials per candidate "
+                        "(default: the file's)")
+    options.engine_options(p)
+    p.add_argument("--out", metavar="DIR", help="results folder (default: "
+                   "the layout file's name without .yaml)")
+    p.add_argument("--json", metavar="FILE",
+                   help="also write the candidates as JSON")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="no progress lines")
+    p.set_defaults(run=command_layout)
 
     p = commands.add_parser(
         "faults", help="run the scenario once per fault, in a table",

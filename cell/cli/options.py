@@ -58,6 +58,18 @@ def foxglove_option(p):
                         f"{DEFAULT_FOXGLOVE_PORT}; 0: any free one), "
                         "at real-time speed")
 
+def engine_options(p):
+    """--workers or --scheduler: where a study's or a search's trials
+    run."""
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=count(1), metavar="N",
+                       help="worker processes of the local cluster "
+                            "(default: one per core)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="a running Dask scheduler, e.g. "
+                            "tcp://127.0.0.1:8786")
+
+
 def scenario_options(p, cycles=True):
     """--seed, --cycles (where `cycles`), --set and -q."""
     p.add_argument("--seed", type=count(0),

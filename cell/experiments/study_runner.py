@@ -91,6 +91,21 @@ def read_results(out):
     return table.sort_by("trial")
 
 
+def dask_client(workers=None, scheduler=None):
+    """(Client, its LocalCluster or None): a client of the running
+    scheduler at `scheduler`, or of a new LocalCluster of `workers`
+    single-threaded processes (default: one per core)."""
+    from distributed import Client, LocalCluster
+    logging.getLogger("distributed").setLevel(logging.WARNING)
+    if scheduler:
+        return Client(scheduler), None
+    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                           threads_per_worker=1, processes=True,
+                           dashboard_address=None,
+                           silence_logs=logging.WARNING)
+    return Client(cluster), cluster
+
+
 def run_study(loaded, out, trials=None, workers=None, scheduler=None,
               force=False, progress=None):
     """Runs the study's unfinished trials (all of 0 .. trials-1 that have
@@ -100,8 +115,7 @@ def run_study(loaded, out, trials=None, workers=None, scheduler=None,
     each finished trial's row. Returns (store, trials run now, wall time
     [s])."""
 
-    from distributed import Client, LocalCluster, as_completed
-    logging.getLogger("distributed").setLevel(logging.WARNING)
+    from distributed import as_completed
     store = ResultStore(out, loaded, force)
     wanted = trials or loaded.study.trials
     todo = sorted(set(range(wanted)) - store.finished())
@@ -109,14 +123,7 @@ def run_study(loaded, out, trials=None, workers=None, scheduler=None,
         return store, 0, 0.0
     report = progress(len(todo)) if progress else None
     start = time.perf_counter()
-    if scheduler:
-        client, cluster = Client(scheduler), None
-    else:
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
-                               threads_per_worker=1, processes=True,
-                               dashboard_address=None,
-                               silence_logs=logging.WARNING)
-        client = Client(cluster)
+    client, cluster = dask_client(workers, scheduler)
     try:
         futures = [client.submit(run_trial, loaded, trial, pure=False,
                                  key=f"trial-{loaded.fingerprint[:12]}-"

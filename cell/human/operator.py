@@ -174,6 +174,28 @@ def _fits(hands, lean, rise, limit2):
     return True
 
 
+def reachable(stature, position, floor_z, target):
+    """Whether an operator of `stature` standing at `position` (the
+    pelvis on the floor plan, W) can put a hand on `target` (W) in front
+    of their shoulders: within the model's own envelope (_lean_for: 92 %
+    of arm reach, leaning forward up to 45 deg), with either hand."""
+    body = _Body(stature)
+    pelvis = np.array([position[0], position[1],
+                       floor_z + body.pelvis_height])
+    reach = body.upper_arm + body.forearm + body.wrist_to_hand
+    rise = body.trunk - body.shoulder_drop
+    if not target[0] < pelvis[0]:       # behind the shoulders
+        return False
+    for side in (1.0, -1.0):            # the right shoulder at +y
+        hand = np.asarray(target, dtype=float) - pelvis
+        hand[1] -= side * body.shoulder_half_width
+        hands = np.array([hand, hand])
+        if any(_fits(hands, lean, rise, (0.92 * reach) ** 2)
+               for lean in np.linspace(0.0, math.radians(45), 10)):
+            return True
+    return False
+
+
 @numba.njit(cache=True)
 def _unit(x, y, z):
     """The unit vector along (x, y, z), as three floats."""
