@@ -73,6 +73,17 @@ def command_layout(args):
             bar.show(done, f"{infeasible} infeasible")
         report.close = bar.close
         return report
+    if args.validate:
+        return _validate_layouts(args, loaded, out)
+    if args.dashboard:
+        from cell.experiments.layout_search import serve_dashboard
+        print(f"serving {out} at http://{args.host}:{args.port}/dashboard "
+              "(Ctrl-C ends it)", flush=True)
+        try:
+            serve_dashboard(out, args.host, args.port)
+        except KeyboardInterrupt:
+            return 130
+        return 0
     store, study, run = run_search(
         loaded, out, args.candidates, args.operators, args.workers,
         args.scheduler, progress)
@@ -101,6 +112,30 @@ def command_layout(args):
                       loaded.search.operators.duration),
             candidates=candidates)
         print(f"wrote {args.json}")
+    return 0
+
+
+def _validate_layouts(args, loaded, out):
+    """layout --validate K: the front and the base layout re-run with K
+    new operators each; the table printed and written to
+    OUT/validation.txt."""
+    from cell.cli.progress import StudyProgress
+    from cell.experiments.layout_search import (
+        format_validation,
+        open_search,
+        run_validation,
+    )
+    if not (out / "search.json").is_file():
+        raise CellInputError(out, "--validate: holds no search; run the "
+                             "search first (without --validate)")
+    store, study = open_search(loaded, out, args.operators)
+    results = run_validation(
+        loaded, store, study, args.validate, args.workers, args.scheduler,
+        lambda total: StudyProgress(total, args.quiet, label="validate"))
+    text = format_validation(loaded, study, results)
+    print(text)
+    (out / "validation.txt").write_text(text + "\n")
+    print(f"wrote {out / 'validation.txt'}")
     return 0
 
 
@@ -290,6 +325,18 @@ def add_parsers(commands):
     options.engine_options(p)
     p.add_argument("--out", metavar="DIR", help="results folder (default: "
                    "the layout file's name without .yaml)")
+    p.add_argument("--validate", type=options.count(1), metavar="K",
+                   help="instead of searching, re-run the front's layouts "
+                        "and the base one with K new randomized operators "
+                        "each, with 95 %% bounds")
+    p.add_argument("--dashboard", action="store_true",
+                   help="instead of searching, serve OUT's search to a "
+                        "browser with optuna-dashboard (it can watch a "
+                        "running search)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="with --dashboard: the address to serve on")
+    p.add_argument("--port", type=options.count(1), default=8080,
+                   help="with --dashboard: the port to serve on")
     p.add_argument("--json", metavar="FILE",
                    help="also write the candidates as JSON")
     p.add_argument("-q", "--quiet", action="store_true",

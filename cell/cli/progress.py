@@ -83,8 +83,8 @@ class RunProgress(Bar):
 class StudyProgress(Bar):
     """run_study()'s progress(row): trials done, failed, and the rate."""
 
-    def __init__(self, total, quiet=False, stream=None):
-        super().__init__("study", total, ITEMS, "trials", quiet, stream)
+    def __init__(self, total, quiet=False, stream=None, label="study"):
+        super().__init__(label, total, ITEMS, "trials", quiet, stream)
         self._done = self._failed = 0
 
     def __call__(self, row):

@@ -30,21 +30,24 @@ from cell.robot.models import resolve_path
 
 # The collaborative stations a search may move.
 MOVABLE_STATIONS = ("A", "B", "C")
-# Objectives: what they aggregate over a candidate's operator trials, and
-# which way is better.
+# Objectives: what they aggregate over a candidate's operator trials,
+# which way is better, and a figure's axis label.
 OBJECTIVES = {
     "mean_cycle_time": ("the mean cycle [s]; a trial that finished no "
-                        "cycle counts as its duration", "minimize"),
+                        "cycle counts as its duration", "minimize",
+                        "mean cycle time [s]"),
     "contacts_above_limits_rate": ("the share of trials with a contact "
-                                   "above the Annex A limits", "minimize"),
+                                   "above the Annex A limits", "minimize",
+                                   "trials with a contact above Annex A"),
     "head_contact_rate": ("the share of trials with a head contact",
-                          "minimize"),
+                          "minimize", "trials with a head contact"),
     "clearance_p5": ("the 5th percentile of the trials' least true "
-                     "clearance [m]", "maximize"),
+                     "clearance [m]", "maximize",
+                     "5th percentile of the least true clearance [m]"),
     "unfinished_share": ("the share of trials that finished no cycle",
-                         "minimize"),
+                         "minimize", "trials that finished no cycle"),
     "moving_share": ("the mean share of the time the arm moved",
-                     "maximize"),
+                     "maximize", "share of the time the arm moved"),
 }
 DIRECTIONS = ("minimize", "maximize")
 SAMPLERS = ("nsga2", "tpe")

@@ -29,13 +29,19 @@ from cell.experiments.layout import (
     write_candidate,
 )
 from cell.experiments.layout_feasibility import infeasibility
+from cell.experiments.layout_figures import write_layouts, write_pareto
 from cell.experiments.study import run_trial
-from cell.experiments.study_runner import dask_client, result_schema
+from cell.experiments.study_runner import (
+    clopper_pearson_upper,
+    dask_client,
+    result_schema,
+)
 
 STUDY_NAME = "layout"
 _MANIFEST = "search.json"
 _JOURNAL = "search.journal"
 _TRIALS = "trials"
+_VALIDATION = "validation"
 # The base layout's candidate is marked with this user attribute.
 BASE = "base"
 
@@ -111,21 +117,23 @@ class SearchStore:
     def journal(self):
         return str(self.out / _JOURNAL)
 
-    def _file(self, candidate, trial):
-        return self.out / _TRIALS / f"c{candidate:04d}-t{trial:03d}.parquet"
+    def _file(self, candidate, trial, folder=_TRIALS):
+        return self.out / folder / f"c{candidate:04d}-t{trial:03d}.parquet"
 
-    def rows(self, candidate):
-        """{trial: row} of a candidate's finished operator trials."""
+    def rows(self, candidate, trials=None, folder=_TRIALS):
+        """{trial: row} of a candidate's finished operator trials (of
+        `trials`, default the search's 0 .. operators-1) in `folder`."""
         rows = {}
-        for trial in range(self.operators):
-            path = self._file(candidate, trial)
+        for trial in trials or range(self.operators):
+            path = self._file(candidate, trial, folder)
             if path.is_file():
                 rows[trial] = pq.read_table(path).to_pylist()[0]
         return rows
 
-    def write(self, candidate, row):
+    def write(self, candidate, row, folder=_TRIALS):
         row = dict(row, candidate=candidate)
-        final = self._file(candidate, row["trial"])
+        final = self._file(candidate, row["trial"], folder)
+        final.parent.mkdir(exist_ok=True)
         partial = final.with_suffix(".partial")
         pq.write_table(pa.Table.from_pylist([row], schema=self._schema),
                        partial)
@@ -178,6 +186,21 @@ def open_search(loaded, out, operators=None):
              for v in loaded.search.variables},
             user_attrs={BASE: True})
     return store, study
+
+
+def serve_dashboard(out, host, port):
+    """Serves the search in OUT to a browser with optuna-dashboard at
+    http://HOST:PORT/dashboard until interrupted (the journal is read,
+    never written, so a running search can be watched)."""
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+    from optuna_dashboard import run_server
+    journal = Path(out) / _JOURNAL
+    if not journal.is_file():
+        raise CellInputError(out, "holds no layout search to show (no "
+                             f"{_JOURNAL})")
+    run_server(JournalStorage(JournalFileBackend(str(journal))), host=host,
+               port=port)
 
 
 def search_space(search):
@@ -313,7 +336,8 @@ def candidates_table(loaded, store, study):
 
 def write_results(loaded, store, study):
     """OUT/candidates.parquet, OUT/front/layout-NNNN.yaml (each front
-    layout as a scenario) and OUT/report.txt; returns the paths."""
+    layout as a scenario), the figures (layout_figures.py) and
+    OUT/report.txt; returns the paths."""
     rows = candidates_table(loaded, store, study)
     paths = []
     table = store.out / "candidates.parquet"
@@ -324,6 +348,8 @@ def write_results(loaded, store, study):
     for t in study.best_trials:
         paths.append(write_candidate(loaded, t.params, front_folder,
                                      f"layout-{t.number:04d}"))
+    paths += write_pareto(loaded, rows, store.out)
+    paths.append(write_layouts(loaded, rows, store.out))
     report = store.out / "report.txt"
     report.write_text(format_report(loaded, rows, store.operators) + "\n")
     paths.append(report)
@@ -359,4 +385,77 @@ def format_report(loaded, rows, operators):
         lines.append("  ".join(cells))
     lines.append("* on the Pareto front; the front's layouts are in "
                  "front/ as scenarios")
+    return "\n".join(lines)
+
+
+def run_validation(loaded, store, study, trials, workers=None,
+                   scheduler=None, progress=None):
+    """Re-runs the base layout and every layout of the front with
+    `trials` new randomized operators each (operator trials after the
+    search's own, so none of them chose the front), kept in
+    OUT/validation; returns {candidate: [rows]}. progress(total) makes a
+    callable handed each finished row."""
+    from distributed import as_completed
+    chosen = [t for t in study.trials if t.user_attrs.get(BASE)] + \
+        [t for t in study.best_trials if not t.user_attrs.get(BASE)]
+    wanted = range(store.operators, store.operators + trials)
+    results = {t.number: store.rows(t.number, wanted, _VALIDATION)
+               for t in chosen}
+    todo = [(t, k) for t in chosen for k in wanted
+            if k not in results[t.number]]
+    report = progress(len(todo)) if progress and todo else None
+    client, cluster = dask_client(workers, scheduler)
+    try:
+        futures = {client.submit(evaluate_operator_trial, loaded, t.params,
+                                 k, pure=False): t.number for t, k in todo}
+        for future in as_completed(futures):
+            row = future.result()
+            store.write(futures[future], row, _VALIDATION)
+            results[futures[future]][row["trial"]] = row
+            if report:
+                report(row)
+    finally:
+        if report:
+            report.close()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return {n: [rows[k] for k in sorted(rows)] for n, rows in results.items()}
+
+
+def format_validation(loaded, study, results):
+    """The validated layouts' figures with their 95 % bounds: the mean
+    cycle with its confidence interval (a trial that finished no cycle
+    at its duration), the trials that finished, and for contacts above
+    the Annex A limits and head contacts the trials with one and the
+    one-sided upper bound on the per-trial rate (Clopper-Pearson)."""
+    from scipy import stats
+    duration = loaded.search.operators.duration
+    lines = ["validation: each layout with new randomized operators "
+             "(95 % bounds)",
+             f"{'layout':>12s} {'trials':>6s} {'mean cycle [s]':>22s} "
+             f"{'finished':>8s} {'above Annex A (bound)':>22s} "
+             f"{'head (bound)':>14s} {'p5 clearance [m]':>16s}"]
+    bases = {t.number for t in study.trials if t.user_attrs.get(BASE)}
+    for number, rows in results.items():
+        ok = [r for r in rows if r["error"] is None]
+        n = len(ok)
+        if n == 0:
+            lines.append(f"{number:>12d} no trial ran")
+            continue
+        values = objective_values(ok, duration)
+        cycles = np.array([r["mean_cycle_time"] if r["cycles_completed"]
+                           else duration for r in ok])
+        half = stats.t.ppf(0.975, n - 1) * cycles.std(ddof=1) / \
+            math.sqrt(n) if n > 1 else math.nan
+        above = sum(r["contacts_above_limits"] > 0 for r in ok)
+        head = sum(r["head_contacts"] > 0 for r in ok)
+        finished = sum(r["cycles_completed"] > 0 for r in ok)
+        label = f"{number} base" if number in bases else f"{number}"
+        lines.append(
+            f"{label:>12s} {n:>6d} {cycles.mean():>12.1f} +- {half:<7.1f} "
+            f"{finished:>8d} {above:>10d} "
+            f"({clopper_pearson_upper(above, n):.3f}){'':>3s} "
+            f"{head:>5d} ({clopper_pearson_upper(head, n):.3f}) "
+            f"{values['clearance_p5']:>16.3f}")
     return "\n".join(lines)

@@ -5,13 +5,16 @@ candidate finished on resume, a changed layout file refused, the
 results' files, the front's scenarios that simulate, and the command's
 JSON against the result schema."""
 
+import json
 from pathlib import Path
 import shutil
 import subprocess
 import sys
 import tempfile
 import textwrap
+import time
 import unittest
+import urllib.request
 
 import pyarrow.parquet as pq
 
@@ -20,8 +23,10 @@ from cell.assembly.simulation import simulate
 from cell.core.errors import CellInputError
 from cell.experiments.layout import load_layout
 from cell.experiments.layout_search import (
+    format_validation,
     open_search,
     run_search,
+    run_validation,
     search_space,
     write_results,
 )
@@ -46,6 +51,8 @@ LAYOUT = textwrap.dedent(f"""\
       - {{field: operator.stature, distribution: uniform, low: 1.55,
           high: 1.95}}
     """)
+# Each Drake flavour runs the suite at the same time: its own port.
+DASHBOARD_PORT = 18800 + 10 * sys.version_info.minor
 # Beyond the UR3's reach with the tool down (unit test_layout).
 UNREACHABLE = {"station_A.x": 0.45, "operator.x": 0.82}
 
@@ -143,6 +150,59 @@ class TestLayoutSearch(unittest.TestCase):
         self.assertIn("0 candidates evaluated", done.stdout)
         document = check_result(path, "layout")
         self.assertEqual(len(document["candidates"]), 4)
+
+
+    def test_validation_uses_new_operators_with_bounds(self):
+        out = Path(self.folder.name) / "validated"
+        shutil.copytree(self.out, out)
+        store, study = open_search(self.loaded, out)
+        results = run_validation(self.loaded, store, study, 2, workers=2)
+        front = {t.number for t in study.best_trials}
+        self.assertEqual(set(results), front | {self.killed})
+        for number, rows in results.items():
+            # The operators after the search's own two.
+            self.assertEqual([r["trial"] for r in rows], [2, 3])
+            searched = store.rows(number)
+            self.assertNotEqual(rows[0]["operator.stature"],
+                                searched[0]["operator.stature"])
+        text = format_validation(self.loaded, study, results)
+        # No contact in 2 trials: the 95 % bound is 1 - 0.05^(1/2).
+        self.assertIn(f"({1 - 0.05 ** 0.5:.3f})", text)
+
+    def test_the_dashboard_serves_the_search(self):
+        host = "127.0.0.4"
+        server = subprocess.Popen(
+            [sys.executable, "-m", "cell.cli", "layout", str(self.file),
+             "--out", str(self.out), "--dashboard", "--host", host,
+             "--port", str(DASHBOARD_PORT)],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.addCleanup(server.wait, 10)
+        self.addCleanup(server.terminate)
+        url = f"http://{host}:{DASHBOARD_PORT}"
+        studies = None
+        for _ in range(120):
+            try:
+                with urllib.request.urlopen(f"{url}/api/studies",
+                                            timeout=2) as answer:
+                    studies = json.load(answer)
+                break
+            except OSError:
+                time.sleep(0.25)
+        self.assertIsNotNone(studies, "the dashboard did not answer")
+        self.assertEqual([s["study_name"] for s in
+                          studies["study_summaries"]], ["layout"])
+        browser = shutil.which("chromium")
+        if not browser:
+            self.skipTest("Debian's chromium is not installed (tools/test "
+                          "installs it where it can)")
+        page = subprocess.run(
+            [browser, "--headless=new", "--no-sandbox", "--disable-gpu",
+             "--virtual-time-budget=5000", "--dump-dom",
+             f"{url}/dashboard"], capture_output=True, text=True,
+            timeout=120).stdout
+        # The page's script ran and listed the study by name.
+        self.assertIn("layout", page)
+        self.assertIn("minimize", page.lower())
 
 
 if __name__ == "__main__":
