@@ -33,7 +33,7 @@ from cell.experiments.layout_figures import write_layouts, write_pareto
 from cell.experiments.study import run_trial
 from cell.experiments.study_runner import (
     clopper_pearson_upper,
-    dask_client,
+    dask_engine,
     result_schema,
 )
 
@@ -235,38 +235,37 @@ def run_search(loaded, out, candidates=None, operators=None, workers=None,
 
     report = progress(wanted, len(decided()), infeasible_count()) \
         if progress else None
-    client, cluster = dask_client(workers, scheduler)
-    n_workers = max(1, len(client.scheduler_info()["workers"]))
-    # Enough candidates in flight to keep every worker busy.
-    in_flight = max(1, math.ceil(n_workers / store.operators))
-    active = {}           # candidate number -> (params, {trial: row})
-    futures = {}          # future -> (candidate number, operator trial)
+    with dask_engine(workers, scheduler, report) as client:
+        n_workers = max(1, len(client.scheduler_info()["workers"]))
+        # Enough candidates in flight to keep every worker busy.
+        in_flight = max(1, math.ceil(n_workers / store.operators))
+        active = {}           # candidate number -> (params, {trial: row})
+        futures = {}          # future -> (candidate number, operator trial)
 
-    def submit(number, params):
-        rows = store.rows(number)
-        active[number] = (params, rows)
-        for trial in range(store.operators):
-            if trial not in rows:
-                run.submitted[number] += 1
-                future = client.submit(
-                    evaluate_operator_trial, loaded, params, trial,
-                    pure=False, key=f"layout-{number}-{trial}-"
-                                    f"{loaded.fingerprint[:8]}")
-                futures[future] = (number, trial)
+        def submit(number, params):
+            rows = store.rows(number)
+            active[number] = (params, rows)
+            for trial in range(store.operators):
+                if trial not in rows:
+                    run.submitted[number] += 1
+                    future = client.submit(
+                        evaluate_operator_trial, loaded, params, trial,
+                        pure=False, key=f"layout-{number}-{trial}-"
+                                        f"{loaded.fingerprint[:8]}")
+                    futures[future] = (number, trial)
 
-    def finish(number):
-        _, rows = active.pop(number)
-        rows = [rows[k] for k in sorted(rows)]
-        if any(r["error"] is not None for r in rows):
-            study.tell(number, state=TrialState.FAIL)
-        else:
-            values = objective_values(rows, search.operators.duration)
-            study.tell(number, [values[m] for m in metrics])
-        run.evaluated += 1
-        if report:
-            report(len(decided()), infeasible_count())
+        def finish(number):
+            _, rows = active.pop(number)
+            rows = [rows[k] for k in sorted(rows)]
+            if any(r["error"] is not None for r in rows):
+                study.tell(number, state=TrialState.FAIL)
+            else:
+                values = objective_values(rows, search.operators.duration)
+                study.tell(number, [values[m] for m in metrics])
+            run.evaluated += 1
+            if report:
+                report(len(decided()), infeasible_count())
 
-    try:
         engine = time.perf_counter()
         for trial in study.get_trials(states=(TrialState.RUNNING,)):
             submit(trial.number, trial.params)     # a killed search's
@@ -299,12 +298,6 @@ def run_search(loaded, out, candidates=None, operators=None, workers=None,
                 if len(active[number][1]) == store.operators:
                     finish(number)
         run.engine += time.perf_counter() - engine
-    finally:
-        if report:
-            report.close()
-        client.close()
-        if cluster is not None:
-            cluster.close()
     run.wall = time.perf_counter() - start
     return store, study, run
 
@@ -404,8 +397,7 @@ def run_validation(loaded, store, study, trials, workers=None,
     todo = [(t, k) for t in chosen for k in wanted
             if k not in results[t.number]]
     report = progress(len(todo)) if progress and todo else None
-    client, cluster = dask_client(workers, scheduler)
-    try:
+    with dask_engine(workers, scheduler, report) as client:
         futures = {client.submit(evaluate_operator_trial, loaded, t.params,
                                  k, pure=False): t.number for t, k in todo}
         for future in as_completed(futures):
@@ -414,12 +406,6 @@ def run_validation(loaded, store, study, trials, workers=None,
             results[futures[future]][row["trial"]] = row
             if report:
                 report(row)
-    finally:
-        if report:
-            report.close()
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return {n: [rows[k] for k in sorted(rows)] for n, rows in results.items()}
 
 

@@ -4,6 +4,7 @@ keeps their results as a Parquet dataset, one file per trial written as
 it finishes: a killed study loses only the trials in flight, and a rerun
 skips the finished ones."""
 
+import contextlib
 import json
 import logging
 import math
@@ -91,19 +92,30 @@ def read_results(out):
     return table.sort_by("trial")
 
 
-def dask_client(workers=None, scheduler=None):
-    """(Client, its LocalCluster or None): a client of the running
-    scheduler at `scheduler`, or of a new LocalCluster of `workers`
-    single-threaded processes (default: one per core)."""
+@contextlib.contextmanager
+def dask_engine(workers=None, scheduler=None, report=None):
+    """A Client of the running scheduler at `scheduler`, or of a new
+    LocalCluster of `workers` single-threaded processes (default: one per
+    core); on leaving, the progress `report`, the client and its cluster
+    are closed."""
     from distributed import Client, LocalCluster
     logging.getLogger("distributed").setLevel(logging.WARNING)
     if scheduler:
-        return Client(scheduler), None
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
-                           threads_per_worker=1, processes=True,
-                           dashboard_address=None,
-                           silence_logs=logging.WARNING)
-    return Client(cluster), cluster
+        client, cluster = Client(scheduler), None
+    else:
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                               threads_per_worker=1, processes=True,
+                               dashboard_address=None,
+                               silence_logs=logging.WARNING)
+        client = Client(cluster)
+    try:
+        yield client
+    finally:
+        if report:
+            report.close()
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def run_study(loaded, out, trials=None, workers=None, scheduler=None,
@@ -123,8 +135,7 @@ def run_study(loaded, out, trials=None, workers=None, scheduler=None,
         return store, 0, 0.0
     report = progress(len(todo)) if progress else None
     start = time.perf_counter()
-    client, cluster = dask_client(workers, scheduler)
-    try:
+    with dask_engine(workers, scheduler, report) as client:
         futures = [client.submit(run_trial, loaded, trial, pure=False,
                                  key=f"trial-{loaded.fingerprint[:12]}-"
                                      f"{trial}")
@@ -134,12 +145,6 @@ def run_study(loaded, out, trials=None, workers=None, scheduler=None,
             store.write(row)
             if report:
                 report(row)
-    finally:
-        if report:
-            report.close()
-        client.close()
-        if cluster is not None:
-            cluster.close()
     return store, len(todo), time.perf_counter() - start
 
 

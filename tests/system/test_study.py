@@ -92,7 +92,9 @@ class TestStudyFile(unittest.TestCase):
     def test_the_committed_studies_load(self):
         # Each committed study, with its first trial's values applied to
         # its scenario (load_study checks that).
-        studies = sorted((ROOT / "studies").glob("*.yaml"))
+        # (layout-*.yaml are layout searches: test_layout.py loads them.)
+        studies = sorted(p for p in (ROOT / "studies").glob("*.yaml")
+                         if not p.name.startswith("layout-"))
         self.assertGreaterEqual(len(studies), 2)
         for path in studies:
             with self.subTest(study=path.name):

@@ -15,7 +15,10 @@ import numpy as np
 from cell.core.errors import CellInputError
 from cell.experiments.layout import candidate_layout, load_layout
 from cell.experiments.layout_feasibility import infeasibility
-from cell.experiments.layout_search import objective_values
+from cell.experiments.layout_search import (
+    candidate_infeasibility,
+    objective_values,
+)
 from cell.human.operator import _Body, reachable
 from cell.robot.models import station_layout
 from cell.robot.ur3_station import make_control_plant
@@ -96,6 +99,16 @@ class TestLayoutFile(LayoutCase):
         self.assert_refused(
             layout_text(VARIABLES, "- metric: mean_cycle"),
             "objectives[0].metric", "did you mean 'mean_cycle_time'")
+
+    def test_the_committed_searches_load_and_start_feasible(self):
+        searches = sorted((ROOT / "studies").glob("layout-*.yaml"))
+        self.assertEqual([p.name for p in searches],
+                         ["layout-pfl.yaml", "layout-ssm.yaml"])
+        for path in searches:
+            with self.subTest(search=path.name):
+                loaded = load_layout(path)
+                self.assertGreaterEqual(loaded.search.operators.trials, 6)
+                self.assertIsNone(candidate_infeasibility(loaded, {}))
 
     def test_missing_file(self):
         with self.assertRaises(CellInputError):
