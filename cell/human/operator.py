@@ -11,7 +11,7 @@ import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from cell.core.faults import walk_away
 from cell.core.rates import CONTROL_PERIOD
@@ -341,13 +341,28 @@ class OperatorModel(LeafSystem):
         self._intrusion = self.DeclareDiscreteState(np.zeros(9))
         self.DeclareStateOutputPort("phase", self._state)
         self.DeclareStateOutputPort("intrusion", self._intrusion)
-        self._skeleton_port = self.DeclareAbstractOutputPort(
+        # The body at an instant, computed once for every system that
+        # samples it: it depends on the time and this system's own state
+        # only (not on the robot's state, which changes between them).
+        self._pose = self.DeclareCacheEntry(
+            "pose", ValueProducer(
+                allocate=AbstractValue.Make((
+                    Skeleton(np.zeros((NUM_KINECT_JOINTS, 3))),
+                    Capsules.none())).Clone,
+                calc=self._CalcPose),
+            {self.time_ticket(), self.discrete_state_ticket(self._state),
+             self.discrete_state_ticket(self._intrusion)})
+        self.DeclareAbstractOutputPort(
             "skeleton", lambda: AbstractValue.Make(
                 Skeleton(np.zeros((NUM_KINECT_JOINTS, 3)))),
-            self._CalcSkeleton)
+            lambda context, output: output.set_value(
+                self._pose.Eval(context)[0]),
+            {self._pose.ticket()})
         self.DeclareAbstractOutputPort(
             "body", lambda: AbstractValue.Make(Capsules.none()),
-            self._CalcBody)
+            lambda context, output: output.set_value(
+                self._pose.Eval(context)[1]),
+            {self._pose.ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self.PERIOD, offset_sec=0.0, update=self._Update)
 
@@ -561,12 +576,9 @@ class OperatorModel(LeafSystem):
     def _phase_state(self, context):
         return context.get_discrete_state(self._state).value()
 
-    def _CalcSkeleton(self, context, output):
+    def _CalcPose(self, context, value):
         t = context.get_time()
-        output.set_value(Skeleton(self.skeleton_at(
+        skeleton = Skeleton(self.skeleton_at(
             self._phase_state(context), t,
-            context.get_discrete_state(self._intrusion).value()), t))
-
-    def _CalcBody(self, context, output):
-        skeleton = self._skeleton_port.Eval(context)
-        output.set_value(body_capsules(skeleton.positions))
+            context.get_discrete_state(self._intrusion).value()), t)
+        value.set_value((skeleton, body_capsules(skeleton.positions)))
