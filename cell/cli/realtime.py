@@ -43,6 +43,7 @@ def command_run(args):
     if args.keys and not args.skeletons:
         raise CellInputError(args.keys, "--keys secures --skeletons")
     options.warm_up(scenario)
+    policy = _request_real_time(args)
     receivers = None
     if args.skeletons:
         receivers = [FrameReceiver(endpoint, kinect.name, args.keys)
@@ -74,6 +75,7 @@ def command_run(args):
           f"{jitter['p99'] * 1e3:.2f} ms over {jitter['count']} periods")
     print(f"frame sample to speedJ             latency p99 "
           f"{latency['p99'] * 1e3:.1f} ms over {latency['count']} commands")
+    print(f"scheduling                         {policy}")
     streams = {r.sensor: r.counts() for r in receivers or ()}
     for sensor, counts in streams.items():
         print(f"{sensor + ' stream':34s} " + ", ".join(
@@ -86,7 +88,8 @@ def command_run(args):
             args.json, "run", scenario,
             requested(args.cycles or scenario.cycles,
                            wall_time=args.wall_time),
-            summary=run.summary.to_dict(), control_loop=loop, **extra)
+            summary=run.summary.to_dict(),
+            control_loop=dict(loop, scheduling=policy), **extra)
         print(f"\nsummary written to {args.json}")
     return 0
 
@@ -147,6 +150,7 @@ def command_ur_emulator(args):
     )
     scenario = options.load(args.scenario, args)
     options.warm_up(scenario)
+    policy = _request_real_time(args)
     emulator = UrEmulator(scenario.robot,
                           scenario.resolve(scenario.model_directives),
                           home_configuration(scenario), args.host)
@@ -159,13 +163,37 @@ def command_ur_emulator(args):
     print(f"UR3 emulator (PolyScope {version}, "
           f"{1 / scenario.robot.time_step:.0f} Hz) on {args.host}: RTDE "
           f"{RTDE_PORT}, dashboard {DASHBOARD_PORT}, script {SCRIPT_PORT}; "
-          "the arm at the scenario's home. Ctrl-C stops.", flush=True)
+          f"the arm at the scenario's home; {policy}. Ctrl-C stops.",
+          flush=True)
     done = threading.Event()
     for number in (signal.SIGINT, signal.SIGTERM):
         signal.signal(number, lambda *_: done.set())
     done.wait(args.wall_time)
     emulator.stop()
     return 0
+
+
+def _real_time_option(p):
+    from cell.core.scheduling import DEFAULT_PRIORITY
+    p.add_argument("--priority", type=options.count(0),
+                   default=DEFAULT_PRIORITY, metavar="P",
+                   help="ask for SCHED_FIFO at priority P (1-99) and locked "
+                        "memory, as ur_rtde recommends; 0 runs without (a "
+                        "refusal is reported and the run goes on)")
+
+
+def _request_real_time(args):
+    """SCHED_FIFO and locked memory at --priority (0: not asked); prints
+    what the OS refused. Returns the policy the program runs under."""
+    from cell.core.scheduling import request_real_time, scheduling_policy
+    if args.priority:
+        if args.priority > 99:
+            raise CellInputError("--priority", f"{args.priority}: a "
+                                 "SCHED_FIFO priority is 1-99")
+        for sentence in request_real_time(args.priority):
+            print(f"hrc-cell: real-time scheduling refused: {sentence}; "
+                  "running without it", file=sys.stderr)
+    return scheduling_policy()
 
 
 def add_parsers(commands):
@@ -190,6 +218,7 @@ def add_parsers(commands):
     p.add_argument("--wall-time", type=options.positive, metavar="S",
                    help="stop after S seconds of wall-clock time (default: "
                         "when the cycles are done)")
+    _real_time_option(p)
     p.add_argument("--json", metavar="FILE",
                    help="also write the summary as JSON")
     p.add_argument("--log", nargs="?", const="auto", metavar="FILE.mcap",
@@ -271,5 +300,6 @@ def add_parsers(commands):
     p.add_argument("--wall-time", type=options.positive, metavar="S",
                    help="stop after S seconds of wall-clock time (default: "
                         "until Ctrl-C)")
+    _real_time_option(p)
     options.scenario_options(p, cycles=False)
     p.set_defaults(run=command_ur_emulator)

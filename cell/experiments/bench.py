@@ -4,12 +4,14 @@ run so their ratios can be compared on a noisy machine."""
 
 import dataclasses
 import importlib.metadata
+import json
 import os
 from pathlib import Path
 import platform
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -22,6 +24,7 @@ from cell.control.controller import PotentialFieldController
 from cell.control.equations import nearest_joints
 from cell.core.geometry import segment_grid
 from cell.core.rates import CONTROL_PERIOD, KINECT_PERIOD
+from cell.core.scheduling import DEFAULT_PRIORITY
 from cell.core.skeleton import body_capsules
 from cell.experiments.profiling import SystemProfile, profiled_systems
 from cell.human.operator import OperatorModel
@@ -317,52 +320,63 @@ def real_time_rows(scenario_path, seconds, host):
     latency of `hrc-cell run` for `seconds` against `hrc-cell
     ur-emulator` on `host`, the Kinects in-process, then as two
     kinect-nodes over ZeroMQ; every program in a process of its own on
-    this machine (a lab has the robot and the trackers elsewhere)."""
-    import json
-    import tempfile
+    this machine (a lab has the robot and the trackers elsewhere). Each
+    set-up runs twice in the same bench, with real-time scheduling asked
+    for (`--priority`, the default) and without (`--priority 0`), so
+    that the two compare under the same load."""
     rows = []
     for networked in (False, True):
-        children = [_start(["ur-emulator", str(scenario_path), "--host",
-                            host], "UR3 emulator")]
-        options = []
-        try:
-            if networked:
-                endpoints = [f"tcp://{host}:{port}" for port in (5901, 5902)]
-                epoch = time.time() + 3.0
-                children += [_start(
-                    ["kinect-node", str(scenario_path), "--sensor", sensor,
-                     "--simulate", "--publish", where, "--epoch",
-                     str(epoch)], "kinect-node")
-                    for sensor, where in zip(("master", "slave"),
-                                             endpoints)]
-                options = ["--skeletons", *endpoints]
-            with tempfile.TemporaryDirectory() as out:
-                summary = Path(out) / "run.json"
-                subprocess.run(
-                    [sys.executable, "-m", "cell.cli", "run",
-                     str(scenario_path), "--robot", host, "-q",
-                     "--wall-time", str(seconds), "--json", str(summary),
-                     *options], check=True, stdout=subprocess.DEVNULL)
-                result = json.loads(summary.read_text())
-        finally:
-            for child in children:
-                child.terminate()
-                child.wait()
-        kinects = "2 kinect-nodes" if networked else "Kinects in-process"
-        for name, key, budget in (
-                ("loop jitter", "control_loop_jitter", 2e-3),
-                ("frame->speedJ", "frame_to_command_latency", 0.1)):
-            rows.append(dict(
-                name=f"RTDE run, {kinects}: {name}",
-                median_us=result[f"{key}_median"] * 1e6,
-                p99_us=result[f"{key}_p99"] * 1e6, budget_us=budget * 1e6,
-                rtf=result["real_time_factor"]))
+        for priority in (DEFAULT_PRIORITY, 0):
+            result = _real_time_run(scenario_path, seconds, host, networked,
+                                    str(priority))
+            kinects = "2 kinect-nodes" if networked else "Kinects in-process"
+            policy = result["control_loop"].get("scheduling", "")
+            loop = result["control_loop"]
+            for name, key, budget in (("loop jitter", "jitter", 2e-3),
+                                      ("frame->speedJ", "latency", 0.1)):
+                rows.append(dict(
+                    name=f"RTDE run, {kinects}, {policy}: {name}",
+                    median_us=loop[key]["median"] * 1e6,
+                    p99_us=loop[key]["p99"] * 1e6, budget_us=budget * 1e6,
+                    rtf=result["summary"]["real_time_factor"]))
     return rows
+
+
+def _real_time_run(scenario_path, seconds, host, networked, priority):
+    """One `hrc-cell run` against the emulator (and two kinect-nodes when
+    `networked`), the emulator and the run at SCHED_FIFO `priority` (0:
+    not asked); its --json document."""
+    children = [_start(["ur-emulator", str(scenario_path), "--host", host,
+                        "--priority", priority], "UR3 emulator")]
+    options = []
+    try:
+        if networked:
+            endpoints = [f"tcp://{host}:{port}" for port in (5901, 5902)]
+            epoch = time.time() + 3.0
+            children += [_start(
+                ["kinect-node", str(scenario_path), "--sensor", sensor,
+                 "--simulate", "--publish", where, "--epoch", str(epoch)],
+                "kinect-node")
+                for sensor, where in zip(("master", "slave"), endpoints)]
+            options = ["--skeletons", *endpoints]
+        with tempfile.TemporaryDirectory() as out:
+            summary = Path(out) / "run.json"
+            subprocess.run(
+                [sys.executable, "-m", "cell.cli", "run", str(scenario_path),
+                 "--robot", host, "-q", "--wall-time", str(seconds),
+                 "--priority", priority, "--json", str(summary), *options],
+                check=True, stdout=subprocess.DEVNULL)
+            return json.loads(summary.read_text())
+    finally:
+        for child in children:
+            child.terminate()
+            child.wait()
 
 
 def format_table(rows):
     """The benchmark rows as a text table."""
-    lines = [f"{'benchmark':40s} {'median':>10s} {'p99':>10s} "
+    width = max([40] + [len(row["name"]) for row in rows])
+    lines = [f"{'benchmark':{width}s} {'median':>10s} {'p99':>10s} "
              f"{'budget':>10s} {'RTF':>7s}"]
     for row in rows:
         def us(key):
@@ -370,6 +384,6 @@ def format_table(rows):
         rtf = (f"{row['rtf']:6.2f}x" if "rtf" in row else
                f"{row['ratio']:6.2f} " if "ratio" in row else " " * 7)
         median = f"{row['mb']:8.0f}MB" if "mb" in row else us("median_us")
-        lines.append(f"{row['name']:40s} {median} {us('p99_us')} "
+        lines.append(f"{row['name']:{width}s} {median} {us('p99_us')} "
                      f"{us('budget_us')} {rtf}")
     return "\n".join(lines)
