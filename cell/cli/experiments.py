@@ -41,7 +41,11 @@ def command_study(args):
     out = Path(args.out or Path(args.study).with_suffix(""))
     store, ran, wall = run_study(
         loaded, out, args.trials, args.workers, args.scheduler, args.force,
-        progress=lambda total: StudyProgress(total, args.quiet))
+        progress=lambda total: StudyProgress(total, args.quiet),
+        check=not args.no_check)
+    if store.checked:
+        print(f"re-ran the stored trials {store.checked}: their rows are "
+              "unchanged, so the new trials belong to the same study")
     table = store.table()
     print(f"{ran} trials run now in {wall:.0f} s, {table.num_rows} in "
           f"{out}/trials")
@@ -293,6 +297,10 @@ def add_parsers(commands):
     p.add_argument("--force", action="store_true",
                    help="start over in a folder that holds another "
                         "study's results")
+    p.add_argument("--no-check", action="store_true",
+                   help="resume without first re-running the first stored "
+                        "trial of each grid cell to check that the code "
+                        "still gives its row")
     p.add_argument("--trial", type=options.count(0), metavar="K",
                    help="run only trial K, here, and print its row")
     p.add_argument("--json", metavar="FILE",

@@ -60,9 +60,15 @@ class ResultStore:
             {"fingerprint": loaded.fingerprint, "study": loaded.path,
              "scenario": loaded.scenario_source}, indent=2))
         shutil.copyfile(loaded.path, self.out / "study.yaml")
+        # The finished trials a resumed run re-ran and found unchanged.
+        self.checked = []
 
     def _file(self, trial):
         return self.out / _TRIALS / f"trial-{trial:06d}.parquet"
+
+    def row(self, trial):
+        """The stored row of a finished trial (a dict)."""
+        return pq.read_table(self._file(trial)).to_pylist()[0]
 
     def finished(self):
         """The trial numbers with a result on disk."""
@@ -118,33 +124,87 @@ def dask_engine(workers=None, scheduler=None, report=None):
             cluster.close()
 
 
+def row_differences(old, new):
+    """{column: (old, new)} where two rows of the same trial differ (NaN
+    equal to NaN; the wall time is not a result)."""
+    def same(a, b):
+        if isinstance(a, float) and isinstance(b, float):
+            return a == b or (math.isnan(a) and math.isnan(b))
+        return a == b
+    return {k: (old[k], new.get(k)) for k in old
+            if k != "wall_time" and not same(old[k], new.get(k))}
+
+
+def _check_trials(loaded, finished):
+    """The finished trials a resumed study re-runs first: the first of
+    each grid cell (a change of the code that alters one cell's results
+    shows in its first trial as in any)."""
+    cells = len(loaded.cells())
+    chosen = {}
+    for trial in sorted(finished):
+        chosen.setdefault(trial % cells, trial)
+    return sorted(chosen.values())
+
+
 def run_study(loaded, out, trials=None, workers=None, scheduler=None,
-              force=False, progress=None):
+              force=False, progress=None, check=True):
     """Runs the study's unfinished trials (all of 0 .. trials-1 that have
     no result in `out`). workers: processes of the default LocalCluster
     (default: one per core); scheduler: the address of a running Dask
     scheduler instead; progress(total) makes a callable that is handed
-    each finished trial's row. Returns (store, trials run now, wall time
-    [s])."""
-
+    each finished trial's row. check: when `out` already holds trials,
+    re-run the first finished trial of each grid cell beside the new ones
+    and refuse to go on (CellInputError) if its row is not the stored one
+    (the code changed what a trial measures: the folder's trials and the
+    new ones would be two different studies); the trials re-run are kept
+    in store.checked. Returns (store, trials run now, wall time [s])."""
     from distributed import as_completed
     store = ResultStore(out, loaded, force)
     wanted = trials or loaded.study.trials
-    todo = sorted(set(range(wanted)) - store.finished())
+    finished = store.finished()
+    todo = sorted(set(range(wanted)) - finished)
     if not todo:
         return store, 0, 0.0
+    checks = _check_trials(loaded, finished) if check else []
     report = progress(len(todo)) if progress else None
     start = time.perf_counter()
+    key = f"trial-{loaded.fingerprint[:12]}"
     with dask_engine(workers, scheduler, report) as client:
-        futures = [client.submit(run_trial, loaded, trial, pure=False,
-                                 key=f"trial-{loaded.fingerprint[:12]}-"
-                                     f"{trial}")
-                   for trial in todo]
+        futures = {client.submit(run_trial, loaded, trial, pure=False,
+                                 key=f"{key}-{trial}-check"): trial
+                   for trial in checks}
+        futures.update({client.submit(run_trial, loaded, trial, pure=False,
+                                      key=f"{key}-{trial}"): None
+                        for trial in todo})
+        # New rows wait until every check has passed: none is kept if the
+        # code turns out to have changed.
+        waiting = []
         for future in as_completed(futures):
             row = future.result()
-            store.write(row)
-            if report:
-                report(row)
+            if futures[future] is not None:
+                differences = row_differences(store.row(row["trial"]), row)
+                if differences:
+                    client.cancel(list(futures))
+                    raise CellInputError(
+                        store.out, f"trial {row['trial']} re-run gives "
+                        "another row than the one stored ("
+                        + ", ".join(f"{k}: {a} -> {b}" for k, (a, b) in
+                                    list(differences.items())[:3])
+                        + "): the code changed what a trial measures, so "
+                        "the folder's trials and new ones would not be one "
+                        "study; use another --out, or --force to start "
+                        "over")
+                store.checked.append(row["trial"])
+            else:
+                waiting.append(row)
+            if len(store.checked) < len(checks):
+                continue
+            for row in waiting:
+                store.write(row)
+                if report:
+                    report(row)
+            waiting.clear()
+    store.checked.sort()
     return store, len(todo), time.perf_counter() - start
 
 

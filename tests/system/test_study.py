@@ -16,6 +16,8 @@ import time
 import unittest
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from cell.assembly.scenario import load_scenario
 from cell.core.errors import CellInputError
@@ -364,6 +366,30 @@ class TestStudyOnDask(unittest.TestCase):
         (self.out / "local" / "trials" / "trial-000009.partial").write_text(
             "x")
         self.assertEqual(read_results(self.out / "local").num_rows, 4)
+
+    def test_a_resumed_study_checks_the_code_still_gives_its_rows(self):
+        out = self.out / "resumed"
+        shutil.copytree(self.out / "local", out)
+        (out / "trials" / "trial-000003.parquet").unlink()
+        store, ran, _ = run_study(self.loaded, out, workers=2)
+        self.assertEqual(ran, 1)
+        # The first stored trial of each grid cell, re-run and unchanged.
+        self.assertEqual(store.checked, [0, 1])
+        # A stored row that no longer matches what the code measures (as
+        # if trial 0 had been made by other code): refused, nothing new
+        # written.
+        path = out / "trials" / "trial-000000.parquet"
+        table = pq.read_table(path)
+        row = table.to_pylist()[0]
+        row["min_clearance"] += 0.001
+        pq.write_table(pa.Table.from_pylist([row], schema=table.schema),
+                       path)
+        (out / "trials" / "trial-000003.parquet").unlink()
+        with self.assertRaises(CellInputError) as caught:
+            run_study(self.loaded, out, workers=2)
+        self.assertIn("trial 0 re-run gives another row", str(caught.exception))
+        self.assertIn("min_clearance", str(caught.exception))
+        self.assertFalse((out / "trials" / "trial-000003.parquet").exists())
 
     def test_command_line_reports_a_finished_study(self):
         # Nothing left to run: the command prints the report from the
