@@ -26,6 +26,7 @@ from cell.assembly.scenario import (
 )
 from cell.assembly.simulation import simulate
 from cell.core.errors import CellInputError
+from cell.robot.models import resolve_path
 
 DISTRIBUTIONS = ("normal", "uniform", "choice")
 # What every trial reports, beside its number, seed and drawn values.
@@ -91,7 +92,8 @@ class Study:
 @dataclasses.dataclass
 class LoadedStudy:
     """A study with its base scenario's text (what a worker needs; no file
-    is read on the worker) and a fingerprint of both."""
+    is read on the worker) and a fingerprint of the files it is made of
+    (the study, the scenario, the scenario's model directives)."""
 
     study: Study
     scenario_yaml: str
@@ -195,7 +197,12 @@ def load_study(path):
             except CellInputError as e:
                 raise CellInputError(path, f"grid[{i}].implies: "
                                      f"{e.problem}") from None
-    digest = hashlib.sha256(path.read_bytes() + text.encode()).hexdigest()
+    # The files the study is made of: the study, its scenario and the
+    # scenario's models. What the code makes of them (the defaults, the
+    # cell) is checked when a study resumes (study_runner.run_study).
+    directives = resolve_path(scenario.resolve(scenario.model_directives))
+    digest = hashlib.sha256(path.read_bytes() + scenario_path.read_bytes() +
+                            Path(directives).read_bytes()).hexdigest()
     return dataclasses.replace(loaded, fingerprint=digest)
 
 
