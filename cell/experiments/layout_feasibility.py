@@ -21,7 +21,7 @@ from cell.robot.models import (
     add_cell_models,
     station_layout,
 )
-from cell.robot.ur3_station import fixed_boxes, make_control_plant
+from cell.robot.ur3_station import fixed_boxes
 from cell.task.sequencer import TaskSequencer
 
 # The smallest operator the cell is laid out for [m]: ISO 7250's 5th
@@ -39,14 +39,20 @@ def _footprint(p_W, R_WB, half_size):
     return np.asarray(p_W)[:2], (np.abs(R_WB) @ half_size)[:2]
 
 
-def _table_and_stations(directives):
-    """The footprints of the table top (its collision box) and of each
-    station's plate (its drawn box: a 5 mm plate has no collision
-    geometry), from the models."""
+def cell_plant(directives):
+    """A finalized continuous plant of the models with its SceneGraph:
+    one parse serves every check (kinematics, the footprints)."""
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
     add_cell_models(plant, directives)
     plant.Finalize()
+    return plant, scene_graph
+
+
+def table_and_stations(plant, scene_graph):
+    """The footprints of the table top (its collision box) and of each
+    station's plate (its drawn box: a 5 mm plate has no collision
+    geometry), as (xy centre, xy half extents) in W."""
     table, = [_footprint(box.p_WB, box.R_WB, box.half_size)
               for box in fixed_boxes(plant, scene_graph)
               if box.name.startswith("table::")]
@@ -67,8 +73,8 @@ def _table_and_stations(directives):
     return table, stations
 
 
-def _check_table(directives):
-    table, stations = _table_and_stations(directives)
+def _check_table(plant, scene_graph):
+    table, stations = table_and_stations(plant, scene_graph)
     (tc, th) = table
     for name, (c, h) in stations.items():
         if np.any(np.abs(c - tc) + h > th + 1e-9):
@@ -83,9 +89,8 @@ def _check_table(directives):
     return None
 
 
-def _check_arm(scenario, directives, joint_margin):
+def _check_arm(scenario, control_plant, joint_margin):
     """(why the arm cannot do the task or None, the StationLayout)."""
-    control_plant = make_control_plant(directives)
     layout = station_layout(control_plant)
     sequencer = TaskSequencer(scenario.task, layout, scenario.collaboration,
                               scenario.robot.gripper_open_width)
@@ -143,9 +148,10 @@ def _check_kinects(scenario, layout):
 def infeasibility(scenario, directives, joint_margin):
     """Why a candidate cannot work (a sentence), or None when it passes
     every check. `directives` is the path of its model directives."""
-    reason = _check_table(directives)
+    plant, scene_graph = cell_plant(directives)
+    reason = _check_table(plant, scene_graph)
     if reason:
         return reason
-    reason, layout = _check_arm(scenario, directives, joint_margin)
+    reason, layout = _check_arm(scenario, plant, joint_margin)
     return reason or _check_operator(scenario, layout) or \
         _check_kinects(scenario, layout)

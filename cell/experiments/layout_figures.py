@@ -11,7 +11,7 @@ import tempfile
 import numpy as np
 
 from cell.experiments.layout import OBJECTIVES, candidate_layout
-from cell.experiments.layout_feasibility import _table_and_stations
+from cell.experiments.layout_feasibility import cell_plant, table_and_stations
 
 # The UR3's reach from its shoulder axis [m] (Universal Robots' data
 # sheet: 500 mm).
@@ -87,7 +87,8 @@ def _draw_layout(axes, loaded, values, title):
     with tempfile.TemporaryDirectory(prefix="hrc-layout-") as folder:
         path = Path(folder) / "cell.dmd.yaml"
         path.write_text(directives)
-        (table_c, table_h), stations = _table_and_stations(str(path))
+        (table_c, table_h), stations = table_and_stations(
+            *cell_plant(str(path)))
     axes.add_patch(Rectangle(table_c + base - table_h, *(2 * table_h),
                              color="#dddddd", label="table"))
     for name, (c, h) in stations.items():
