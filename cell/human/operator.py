@@ -29,8 +29,14 @@ HUMAN_PHASES = ("take_A", "glue_A", "take_B", "prepare_AB", "take_C",
 # The phases that reach into the collaborative zone, and their station.
 TAKE_STATIONS = {0: "A", 2: "B", 4: "C"}
 COLLABORATION_MODES = ("responsive", "sequential")
-# Unplanned motions an operator makes (operator.intrusions).
-INTRUSION_KINDS = ("reach_across", "reach_gripper", "lean_in", "hand_rest")
+# Unplanned motions an operator makes (operator.intrusions), and those
+# random intrusions draw from by default (head_in, the worst case for
+# the head, is asked for by name).
+INTRUSION_KINDS = ("reach_across", "reach_gripper", "lean_in", "hand_rest",
+                   "head_in")
+RANDOM_INTRUSION_KINDS = INTRUSION_KINDS[:4]
+# How far a head_in intrusion bends the torso forward [rad].
+HEAD_IN_LEAN = math.radians(45)
 
 
 @dataclasses.dataclass
@@ -43,6 +49,9 @@ class Intrusion:
     goes to where the gripper is when the motion starts. lean_in: the
     operator leans over the table with both hands forward. hand_rest: a
     hand rests on the table in the collaborative zone for `hold`.
+    head_in: the operator bends over the stations to look closely, the
+    torso leaning to 45 deg and the head coming down over the row at the
+    height of the arm's wrists, the hands where the plan has them.
     """
 
     kind: str = "reach_across"
@@ -58,7 +67,7 @@ class RandomIntrusions:
 
     rate_per_minute: float = 0.0
     kinds: list[str] = dataclasses.field(
-        default_factory=lambda: list(INTRUSION_KINDS))
+        default_factory=lambda: list(RANDOM_INTRUSION_KINDS))
     # Peak hand speed and hold drawn uniformly from these ranges.
     peak_hand_speed: list[float] = dataclasses.field(
         default_factory=lambda: [1.0, 2.0])
@@ -238,11 +247,12 @@ def _arm(p, joints, shoulder, hand, outward, lengths):
 
 
 @numba.njit(cache=True)
-def _upper_body(p, pelvis, right_hand, left_hand, lengths):
+def _upper_body(p, pelvis, right_hand, left_hand, lengths, min_lean):
     """Fills the torso, head and arms of p (25, 3) for the hand targets:
-    the torso leans forward (_lean_for) until both hands are in reach;
-    the spine top and the shoulders follow the lean."""
-    lean = _lean_for(pelvis, right_hand, left_hand, lengths)
+    the torso leans forward (_lean_for) until both hands are in reach, or
+    at least min_lean [rad]; the spine top and the shoulders follow the
+    lean."""
+    lean = max(_lean_for(pelvis, right_hand, left_hand, lengths), min_lean)
     up = np.array([-math.sin(lean), 0.0, math.cos(lean)])
     spine_top = pelvis + lengths[_TRUNK] * up
     drop = lengths[_SHOULDER_DROP] * up
@@ -420,6 +430,9 @@ class OperatorModel(LeafSystem):
             return np.array(tcp), (1.0 if tcp[1] >= 0 else -1.0)
         if intrusion.kind == "lean_in":
             return np.array([row_x + 0.05, side * 0.1, 0.2]), side
+        if intrusion.kind == "head_in":
+            # Where the head goes: over the row at the wrists' height.
+            return np.array([row_x, 0.0, 0.5]), side
         return np.array([row_x - 0.02, side * 0.06, 0.05]), side
 
     def _update_intrusion(self, context, discrete_state, phase_state, t):
@@ -446,14 +459,26 @@ class OperatorModel(LeafSystem):
         return int(cycle), int(phase), bool(waiting), time - start
 
     def _intrude(self, intrusion, time, right, left):
-        """The hands (and, through the lean, the torso) during an
-        intrusion: minimum-jerk from the planned hand to the target, a
-        hold, and back to where the plan has the hand by then."""
+        """The hands and the least lean [rad] during an intrusion (the
+        lean 0 outside one): a hand (both for lean_in) minimum-jerk from
+        the planned hand to the target, a hold, and back to where the plan
+        has the hand by then; for head_in, the hands where the plan has
+        them and the torso leaning to HEAD_IN_LEAN and back on the same
+        timing."""
         active, kind, start, reach, hold, tx, ty, tz, side = intrusion
         if not active or time < start:
-            return right, left
-        target = np.array([tx, ty, tz])
+            return right, left, 0.0
         tau = time - start
+        if tau < reach:
+            blend = tau / reach
+        elif tau < reach + hold:
+            blend = 1.0
+        else:
+            blend = 1.0 - (tau - reach - hold) / reach
+        if int(kind) == INTRUSION_KINDS.index("head_in"):
+            return right, left, float(minimum_jerk(0.0, HEAD_IN_LEAN,
+                                                   blend))
+        target = np.array([tx, ty, tz])
         hands = {1.0: right, -1.0: left}
         movers = (1.0, -1.0) if int(kind) == INTRUSION_KINDS.index(
             "lean_in") else (side,)
@@ -468,7 +493,7 @@ class OperatorModel(LeafSystem):
             else:
                 hands[hand] = minimum_jerk(goal, planned,
                                            (tau - reach - hold) / reach)
-        return hands[1.0], hands[-1.0]
+        return hands[1.0], hands[-1.0], 0.0
 
     # Phase logic.
 
@@ -563,12 +588,12 @@ class OperatorModel(LeafSystem):
     def skeleton_at(self, phase_state, time, intrusion=np.zeros(9)):
         """The 25 joints (25, 3) in W for a phase state, a time and an
         intrusion state (the `intrusion` output's layout)."""
-        right_hand, left_hand = self._intrude(
+        right_hand, left_hand, lean = self._intrude(
             intrusion, time,
             *self._hand_targets(*self._plan_args(phase_state, time)))
         p = self._standing.copy()
         _upper_body(p, self._pelvis, np.asarray(right_hand, dtype=float),
-                    np.asarray(left_hand, dtype=float), self._lengths)
+                    np.asarray(left_hand, dtype=float), self._lengths, lean)
         if self._faults:
             p += walk_away(self._faults, time)
         return p

@@ -18,8 +18,10 @@ from cell.assembly.simulation import simulate
 from cell.control.safety import BODY_REGIONS, joint_bounds
 from cell.core.faults import Fault
 from cell.core.skeleton import UPPER_BODY, UPPER_BODY_INDICES, JointType
+from cell.robot.kinematics import STANDSTILL_SPEED
 from cell.task.monitor import COLUMNS
 from tests.system.shared_runs import (
+    LONG,
     SEEDS,
     run_window,
     started_cell,
@@ -187,6 +189,50 @@ class TestPowerAndForceLimitingCell(unittest.TestCase):
         head = BODY_REGIONS.index("head")
         self.assertGreater(np.mean(data[limited, C["limiting_body"]] ==
                                    head), 0.9)
+
+
+# The operator bends over the stations at 17 s, while the robot carries
+# a cube along the row (cell/human/operator.py, head_in), for 3 s.
+HEAD_IN = ("operator.intrusions=[{kind: head_in, time: 17.0, hold: 3.0, "
+           "hand: right, peak_hand_speed: 1.5}]")
+HEAD_SEEDS = range(1, 21) if LONG else range(1, 4)
+
+
+class TestTheHeadUnderTheShield(unittest.TestCase):
+    def head_touches(self, data):
+        """(the least true clearance where the head is the closest part,
+        the arm's fastest joint [rad/s] while it touches the head)."""
+        head = data[:, C["clearance_body"]] == BODY_REGIONS.index("head")
+        touching = head & (data[:, C["clearance"]] <= 0.0)
+        least = data[head, C["clearance"]].min() if head.any() else np.inf
+        speed = data[touching, C["max_joint_speed"]].max() \
+            if touching.any() else 0.0
+        return least, speed
+
+    def test_a_head_bent_over_the_row_never_meets_a_moving_arm(self):
+        # Could be otherwise: under the paper's law the arm is still
+        # moving when the head reaches it.
+        _, paper = window("responsive.yaml", 22.0, HEAD_IN)
+        least, speed = self.head_touches(paper)
+        print(f"\n  head_in, paper mode: head clearance {least:.3f} m, "
+              f"the arm at {speed:.3f} rad/s while touching it")
+        self.assertLess(least, 0.0)
+        self.assertGreater(speed, STANDSTILL_SPEED)
+        for seed in HEAD_SEEDS:
+            with self.subTest(seed=seed):
+                summary, data = window("responsive.yaml", 22.0, HEAD_IN,
+                                       *PFL, f"seed={seed}")
+                least, speed = self.head_touches(data)
+                print(f"  head_in, pfl, seed {seed}: head clearance "
+                      f"{least:.3f} m, the arm at {speed:.4f} rad/s while "
+                      f"touching it, {summary.head_contacts['count']} head "
+                      f"contacts, arm moving {summary.moving_share:.0%}")
+                # The head reached the arm's capsules, and the arm stood
+                # still whenever it touched them.
+                self.assertLess(least, 0.0)
+                self.assertLessEqual(speed, STANDSTILL_SPEED)
+                self.assertEqual(summary.head_contacts["count"], 0)
+                self.assertGreater(summary.moving_share, 0.5)
 
 
 class TestPaperModeCountsContacts(unittest.TestCase):
