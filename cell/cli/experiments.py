@@ -252,6 +252,10 @@ def command_bench(args):
     if args.real_time:
         rows += real_time_rows(args.scenario, args.real_time,
                                args.real_time_host)
+    if args.study:
+        from cell.experiments.bench import study_rows
+        from cell.experiments.study import load_study
+        rows += study_rows(load_study(args.study), args.study_trials)
     if args.memory_cycles > 0:
         rows.append(dict(
             name=f"peak memory, {args.memory_cycles}-cycle run",
@@ -438,6 +442,12 @@ def add_parsers(commands):
     p.add_argument("--real-time-host", default="127.0.0.2", metavar="HOST",
                    help="loopback address for those runs (default "
                         "127.0.0.2)")
+    p.add_argument("--study", metavar="STUDY.yaml",
+                   help="also run the study's first trials as a study runs "
+                        "them, one worker per core: each grid cell's wall "
+                        "time per trial and the trials an hour")
+    p.add_argument("--study-trials", type=options.count(1), default=40,
+                   metavar="N", help="with --study: how many trials")
     p.add_argument("--profile-seconds", type=options.positive, default=20.0,
                    metavar="S", help="simulated seconds profiled "
                                      "(default 20)")

@@ -373,6 +373,43 @@ def _real_time_run(scenario_path, seconds, host, networked, priority):
             child.wait()
 
 
+def study_rows(loaded, trials, workers=None):
+    """The study's throughput: its first `trials` trials (every grid cell
+    in turn), run as a study runs them (lean: no log, no scene) on a
+    LocalCluster of `workers` processes (default: one per core) but kept
+    nowhere. Rows: each grid cell's wall time per trial (median, p99) and
+    the trials an hour the cluster made, counted over its whole wall
+    time."""
+    from distributed import as_completed
+
+    from cell.experiments.study import run_trial, trial_cell
+    from cell.experiments.study_runner import dask_engine
+    start = time.perf_counter()
+    with dask_engine(workers) as client:
+        n = len(client.scheduler_info()["workers"])
+        futures = [client.submit(run_trial, loaded, trial, pure=False)
+                   for trial in range(trials)]
+        rows = [future.result() for future in as_completed(futures)]
+    wall = time.perf_counter() - start
+    failed = [r["error"] for r in rows if r["error"] is not None]
+    if failed:
+        raise RuntimeError(f"a study trial failed: {failed[0]}")
+    table = []
+    for cell in loaded.cells():
+        label = ", ".join(f"{f}={v}" for f, v in cell) or "all"
+        walls = [r["wall_time"] for r in rows
+                 if trial_cell(loaded, r["trial"]) == cell]
+        if walls:
+            table.append(dict(
+                name=f"study trial (lean), {label}",
+                median_us=float(np.median(walls)) * 1e6,
+                p99_us=float(np.percentile(walls, 99)) * 1e6))
+    table.append(dict(name=f"study: trials an hour ({trials} trials, "
+                           f"{n} workers)",
+                      ratio=3600.0 * trials / wall))
+    return table
+
+
 def format_table(rows):
     """The benchmark rows as a text table."""
     width = max([40] + [len(row["name"]) for row in rows])

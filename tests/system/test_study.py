@@ -391,6 +391,22 @@ class TestStudyOnDask(unittest.TestCase):
         self.assertIn("min_clearance", str(caught.exception))
         self.assertFalse((out / "trials" / "trial-000003.parquet").exists())
 
+    def test_the_bench_measures_the_study_throughput(self):
+        from cell.experiments.bench import study_rows
+        rows = study_rows(self.loaded, 4, workers=2)
+        cells = [r for r in rows if r["name"].startswith("study trial")]
+        self.assertEqual([r["name"] for r in cells],
+                         ["study trial (lean), avoidance.rho=0.4",
+                          "study trial (lean), avoidance.rho=0.3"])
+        rate = rows[-1]["ratio"]
+        # Two workers cannot finish more than two trials at a time, and
+        # the whole run took at least its slowest trial.
+        fastest = min(r["median_us"] for r in cells) * 1e-6
+        slowest = max(r["p99_us"] for r in cells) * 1e-6
+        self.assertLessEqual(rate, 2 * 3600 / fastest)
+        self.assertLessEqual(rate, 4 * 3600 / slowest)
+        self.assertGreater(rate, 0)
+
     def test_command_line_reports_a_finished_study(self):
         # Nothing left to run: the command prints the report from the
         # dataset and writes it and the figures beside the results.
