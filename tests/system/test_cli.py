@@ -171,7 +171,8 @@ class TestCommandLine(unittest.TestCase):
 # Each command with the arguments it requires, for the parser tests.
 REQUIRED = {
     "simulate": [RESPONSIVE], "compare": [], "replay": ["run.mcap"],
-    "study": ["studies/paper.yaml"], "faults": [], "stopping": [],
+    "study": ["studies/paper.yaml"], "layout": ["studies/layout-pfl.yaml"],
+    "faults": [], "stopping": [],
     "calibrate": [RESPONSIVE], "bench": [], "plot": ["run.mcap"],
     "graph": [RESPONSIVE], "run": [RESPONSIVE, "--robot", "127.0.0.1"],
     "kinect-node": [RESPONSIVE, "--sensor", "master", "--simulate",
