@@ -5,6 +5,7 @@ memory locked (mlockall), so that a page fault cannot; ur_rtde asks the
 same of its clients. Where the OS refuses (no CAP_SYS_NICE, a container,
 a memory-lock limit), the program says so once and runs as before."""
 
+import contextlib
 import ctypes
 import ctypes.util
 import logging
@@ -63,3 +64,24 @@ def scheduling_policy():
     if policy in (os.SCHED_FIFO, os.SCHED_RR):
         name += f" {os.sched_getparam(0).sched_priority}"
     return name
+
+
+@contextlib.contextmanager
+def fifo_while(priority=DEFAULT_PRIORITY):
+    """This thread under SCHED_FIFO at `priority` for the `with` block
+    (a real-time loop inside a program that must not stay real-time,
+    e.g. a test), its policy restored after; where the OS refuses, the
+    block runs as before. Yields whether SCHED_FIFO was granted."""
+    if not hasattr(os, "sched_setscheduler"):
+        yield False
+        return
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError:
+        yield False
+        return
+    try:
+        yield True
+    finally:
+        os.sched_setscheduler(0, policy, param)
