@@ -81,10 +81,10 @@ def command_layout(args):
         return _validate_layouts(args, loaded, out)
     if args.dashboard:
         from cell.experiments.layout_search import serve_dashboard
-        print(f"serving {out} at http://{args.host}:{args.port}/dashboard "
-              "(Ctrl-C ends it)", flush=True)
         try:
-            serve_dashboard(out, args.host, args.port)
+            serve_dashboard(out, args.host, args.port, lambda: print(
+                f"serving {out} at http://{args.host}:{args.port}/"
+                "dashboard (Ctrl-C ends it)", flush=True))
         except KeyboardInterrupt:
             return 130
         return 0

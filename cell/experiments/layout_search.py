@@ -188,10 +188,11 @@ def open_search(loaded, out, operators=None):
     return store, study
 
 
-def serve_dashboard(out, host, port):
+def serve_dashboard(out, host, port, serving=None):
     """Serves the search in OUT to a browser with optuna-dashboard at
     http://HOST:PORT/dashboard until interrupted (the journal is read,
-    never written, so a running search can be watched)."""
+    never written, so a running search can be watched); serving() is
+    called once the journal is found, before the server starts."""
     from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileBackend
     from optuna_dashboard import run_server
@@ -199,6 +200,8 @@ def serve_dashboard(out, host, port):
     if not journal.is_file():
         raise CellInputError(out, "holds no layout search to show (no "
                              f"{_JOURNAL})")
+    if serving:
+        serving()
     run_server(JournalStorage(JournalFileBackend(str(journal))), host=host,
                port=port)
 
