@@ -37,6 +37,7 @@ from cell.experiments.study_runner import (
     result_schema,
 )
 
+# The Optuna study of a search (one per out folder).
 STUDY_NAME = "layout"
 _MANIFEST = "search.json"
 _JOURNAL = "search.journal"
