@@ -48,6 +48,8 @@ BODY_REGIONS = tuple(c[0] for c in BODY_CAPSULES)
 # walking speed to the torso and head.
 _LIMB = np.array([("arm" in name or "hand" in name) for name in
                   BODY_REGIONS])
+# The trunk's capsule, whose acceleration bound is its own.
+_TORSO = np.array([name == "torso" for name in BODY_REGIONS])
 # The bones' lengths as fractions of stature (Drillis & Contini's segment
 # proportions, as in Winter, Biomechanics and Motor Control of Human
 # Movement, Fig. 3.1; the trunk's 0.288 H halved at SpineMid), for the
@@ -107,9 +109,13 @@ class SafetyConfig:
     hand_speed: float = 2.0
     body_speed: float = 1.6
     # "measured" only: the bound on the human's acceleration [m/s^2] over
-    # the reaction time, and how many standard deviations of the velocity
-    # estimate are added to the measured speed.
+    # the reaction time (arms, hands and head; trunk_acceleration for the
+    # torso), and how many standard deviations of the velocity estimate
+    # are added to the measured speed. SaRA (sara-shield's human model)
+    # takes 50 m/s^2 for arms, hands and head and 20 for neck and hip;
+    # the simulated operator's fast reaches exceed 10 (docs/safety.md).
     max_acceleration: float = 10.0
+    trunk_acceleration: float = 10.0
     velocity_sigmas: float = 2.0
     # C [m]: how far the body reaches beyond its capsule model (fingers
     # spread past the hand tip joint, clothing).
@@ -306,21 +312,21 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
             v_measured, v_command = max(v_measured, 0.0), max(v_command, 0.0)
             start = start_extra[h] + (max(toward_human, 0.0) if measured
                                       else 0.0)
-            S_h = human_travel(start, growth, cap[h], T_r + delay + lead)
+            S_h = human_travel(start, growth[h], cap[h], T_r + delay + lead)
             S_r = v_measured * T_r
             S_s = v_measured * (delay + lead / 2)
             protective = S_h + S_r + S_s + z + constant
-            pairs[h, m] = protective - human_travel(start, growth, cap[h],
-                                                    max(age, 0.0))
+            pairs[h, m] = protective - human_travel(
+                start, growth[h], cap[h], max(age, 0.0))
             violation |= separation < protective
             if separation - protective < least_margin:
                 least_margin = separation - protective
                 critical_h, critical_m = h, m
                 critical[:] = (protective, S_h, S_r, S_s, v_measured, z)
-            v_h = min(cap[h], start + growth * horizon)
+            v_h = min(cap[h], start + growth[h] * horizon)
             room = separation - (v_h + max(v_measured, v_command)) * \
                 ahead_time - margin
-            fixed = human_travel(start, growth, cap[h], T_r + delay) + \
+            fixed = human_travel(start, growth[h], cap[h], T_r + delay) + \
                 z + constant
             # SSM: the largest s that keeps S_p within the room, none when
             # the current motion could not stop in it.
@@ -392,7 +398,7 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma,
              untracked, bones, longest, capsule_a, capsule_b, body_radii,
              iso_speed, capsule_ends,
              capsule_jacobians, robot_radii, qdot, command, measured,
-             velocity_sigmas, max_acceleration, uncertainty_sigmas,
+             velocity_sigmas, growth, uncertainty_sigmas,
              hand_speed, constant, T_r, delay, acceleration, ahead_time,
              margin, age, pfl_limits, clamping):
     """SeparationMonitor.evaluate from the human state's arrays and the
@@ -438,7 +444,7 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma,
     separation, i, j, critical, violation, scale, pairs, limiting = \
         _separation_pairs(
             a, b, body_radii, velocity_a, velocity_b, start_extra, measured,
-            max_acceleration if measured else 0.0, iso_speed, z_a, z_b,
+            growth, iso_speed, z_a, z_b,
             capsule_ends[:, 0], capsule_ends[:, 1], robot_radii,
             end_velocity, constant, T_r, delay, lead, lead_command, horizon,
             ahead_time, margin, age, pfl_limits, clamping, speed_measured,
@@ -481,6 +487,12 @@ class SeparationMonitor:
         self._constant = config.intrusion_distance + config.robot_uncertainty
         self._iso_speed = np.where(_LIMB, config.hand_speed,
                                    config.body_speed).astype(float)
+        # Each body capsule's acceleration bound (measured policy only:
+        # the iso policy's speed does not grow).
+        self._growth = np.where(
+            _TORSO, config.trunk_acceleration,
+            config.max_acceleration).astype(float) * (
+            config.speed_policy == "measured")
         self._longest_bones = longest_bones(config.max_stature)
 
     def reaction_time(self, age):
@@ -523,7 +535,7 @@ class SeparationMonitor:
                 self._iso_speed, capsule_ends, capsule_jacobians,
                 self._robot_radii, qdot, command,
                 config.speed_policy == "measured", config.velocity_sigmas,
-                config.max_acceleration, config.uncertainty_sigmas,
+                self._growth, config.uncertainty_sigmas,
                 config.hand_speed, self._constant, T_r, delay,
                 self._acceleration, self._period * config.lookahead_periods,
                 margin, age, self._pfl_limits, clamping)
@@ -576,7 +588,8 @@ def validate_safety(config, fail):
                   "kalman_acceleration_noise"):
         if not getattr(config, field) > 0:
             fail(f"safety.{field}", "must be positive")
-    for field in ("max_acceleration", "velocity_sigmas",
+    for field in ("max_acceleration", "trunk_acceleration",
+                  "velocity_sigmas",
                   "intrusion_distance", "uncertainty_sigmas",
                   "robot_uncertainty", "resume_hysteresis"):
         if not getattr(config, field) >= 0:

@@ -159,6 +159,51 @@ class TestProtectiveDistance(unittest.TestCase):
         self.assertAlmostEqual(result.terms["S_h"], expected, places=9)
 
 
+class TestAccelerationByBodyPart(unittest.TestCase):
+    """The measured policy's acceleration bound per body part, as SaRA
+    sets them: the torso by trunk_acceleration, the rest by
+    max_acceleration (S_h in closed form: the integral of min(cap,
+    start + a t))."""
+
+    def torso_near(self):
+        """The torso (spine base to shoulders) 0.5 m from the robot,
+        moving toward it at 0.5 m/s; every other joint 10 m away."""
+        positions = np.tile([10.0, 0.0, 0.0], (len(UPPER_BODY), 1))
+        positions[U[J.SpineBase]] = [0.5, 0.0, -0.3]
+        positions[U[J.SpineMid]] = [0.5, 0.0, 0.0]
+        positions[U[J.SpineShoulder]] = [0.5, 0.0, 0.3]
+        velocities = np.zeros((len(UPPER_BODY), 3))
+        for joint in (J.SpineBase, J.SpineMid, J.SpineShoulder):
+            velocities[U[joint]] = [-0.5, 0.0, 0.0]
+        n = len(UPPER_BODY)
+        return HumanState(positions, velocities, np.full(n, 0.01),
+                          np.full(n, 0.1), np.zeros(n), 0.0, True)
+
+    @staticmethod
+    def travel(start, acceleration, cap, horizon):
+        reach = min((cap - start) / acceleration, horizon)
+        return start * reach + acceleration * reach ** 2 / 2 + \
+            cap * (horizon - reach)
+
+    def test_the_torso_takes_the_trunk_bound(self):
+        ends, jacobians = one_capsule_robot()
+        H = LATENCY + PERIOD + SafetyConfig().stop_delay
+        for arms, trunk in ((50.0, 20.0), (50.0, 50.0), (10.0, 10.0)):
+            with self.subTest(arms=arms, trunk=trunk):
+                config = SafetyConfig(
+                    mode="ssm", speed_policy="measured", velocity_sigmas=0.0,
+                    max_acceleration=arms, trunk_acceleration=trunk)
+                result = SeparationMonitor(
+                    config, [0.05], 3.0, PERIOD, LATENCY).evaluate(
+                        0.05, self.torso_near(), ends, jacobians,
+                        np.zeros(6), np.zeros(6))
+                self.assertEqual(result.body_part,
+                                 BODY_REGIONS.index("torso"))
+                self.assertAlmostEqual(
+                    result.terms["S_h"],
+                    self.travel(0.5, trunk, config.body_speed, H), places=9)
+
+
 class TestPowerAndForceLimiting(unittest.TestCase):
     """pfl mode: a pair that cannot keep S_p may meet the body part at its
     permissible contact speed, by the contact's class; never the head."""
