@@ -175,11 +175,12 @@ def command_ur_emulator(args):
 
 def _real_time_option(p):
     from cell.core.scheduling import DEFAULT_PRIORITY
-    p.add_argument("--priority", type=options.count(0),
-                   default=DEFAULT_PRIORITY, metavar="P",
-                   help="ask for SCHED_FIFO at priority P (1-99) and locked "
-                        "memory, as ur_rtde recommends; 0 runs without (a "
-                        "refusal is reported and the run goes on)")
+    p.add_argument("--priority", type=options.count(0), default=0,
+                   metavar="P",
+                   help=f"ask for SCHED_FIFO at priority P (1-99; ur_rtde "
+                        f"recommends {DEFAULT_PRIORITY}) and locked memory "
+                        "for a PC that runs only the cell (a refusal is "
+                        "reported and the run goes on); 0 does not ask")
 
 
 def _request_real_time(args):

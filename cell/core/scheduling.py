@@ -1,11 +1,13 @@
 """Real-time scheduling for the programs that keep a control loop (`run`
-and `ur-emulator`): the process under SCHED_FIFO at a priority, so that
-the other programs on the PC cannot delay a control period, and its
-memory locked (mlockall), so that a page fault cannot; ur_rtde asks the
-same of its clients. Where the OS refuses (no CAP_SYS_NICE, a container,
-a memory-lock limit), the program says so once and runs as before."""
+and `ur-emulator`, with --priority): the process under SCHED_FIFO at a
+priority, so that the other programs on the PC cannot delay a control
+period, and its memory locked (mlockall), so that a page fault cannot;
+ur_rtde asks the same of its clients. It is for a PC that runs the cell
+alone: SCHED_FIFO threads of one priority do not share a core, so several
+real-time programs on one small machine can hold each other up. Where
+the OS refuses (no CAP_SYS_NICE, a container, a memory-lock limit), the
+program says so once and runs as before."""
 
-import contextlib
 import ctypes
 import ctypes.util
 import logging
@@ -65,23 +67,3 @@ def scheduling_policy():
         name += f" {os.sched_getparam(0).sched_priority}"
     return name
 
-
-@contextlib.contextmanager
-def fifo_while(priority=DEFAULT_PRIORITY):
-    """This thread under SCHED_FIFO at `priority` for the `with` block
-    (a real-time loop inside a program that must not stay real-time,
-    e.g. a test), its policy restored after; where the OS refuses, the
-    block runs as before. Yields whether SCHED_FIFO was granted."""
-    if not hasattr(os, "sched_setscheduler"):
-        yield False
-        return
-    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except OSError:
-        yield False
-        return
-    try:
-        yield True
-    finally:
-        os.sched_setscheduler(0, policy, param)

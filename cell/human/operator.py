@@ -189,20 +189,16 @@ def reachable(stature, position, floor_z, target):
     of their shoulders: within the model's own envelope (_lean_for: 92 %
     of arm reach, leaning forward up to 45 deg), with either hand."""
     body = _Body(stature)
-    pelvis = np.array([position[0], position[1],
-                       floor_z + body.pelvis_height])
+    pelvis = np.array([*position[:2], floor_z + body.pelvis_height])
     reach = body.upper_arm + body.forearm + body.wrist_to_hand
-    rise = body.trunk - body.shoulder_drop
     if not target[0] < pelvis[0]:       # behind the shoulders
         return False
-    for side in (1.0, -1.0):            # the right shoulder at +y
-        hand = np.asarray(target, dtype=float) - pelvis
-        hand[1] -= side * body.shoulder_half_width
-        hands = np.array([hand, hand])
-        if any(_fits(hands, lean, rise, (0.92 * reach) ** 2)
-               for lean in np.linspace(0.0, math.radians(45), 10)):
-            return True
-    return False
+    hands = [np.asarray(target, dtype=float) - pelvis - [0.0, side, 0.0]
+             for side in (body.shoulder_half_width, -body.shoulder_half_width)]
+    return any(_fits(np.array([hand, hand]), lean,
+                     body.trunk - body.shoulder_drop, (0.92 * reach) ** 2)
+               for hand in hands
+               for lean in np.linspace(0.0, math.radians(45), 10))
 
 
 @numba.njit(cache=True)
@@ -469,15 +465,10 @@ class OperatorModel(LeafSystem):
         if not active or time < start:
             return right, left, 0.0
         tau = time - start
-        if tau < reach:
-            blend = tau / reach
-        elif tau < reach + hold:
-            blend = 1.0
-        else:
-            blend = 1.0 - (tau - reach - hold) / reach
         if int(kind) == INTRUSION_KINDS.index("head_in"):
-            return right, left, float(minimum_jerk(0.0, HEAD_IN_LEAN,
-                                                   blend))
+            # Out in `reach`, held, back in `reach` (minimum_jerk clips).
+            blend = min(tau, 2 * reach + hold - tau, reach) / reach
+            return right, left, float(minimum_jerk(0.0, HEAD_IN_LEAN, blend))
         target = np.array([tx, ty, tz])
         hands = {1.0: right, -1.0: left}
         movers = (1.0, -1.0) if int(kind) == INTRUSION_KINDS.index(

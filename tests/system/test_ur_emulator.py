@@ -28,7 +28,6 @@ import rtde_receive
 from cell.assembly.checks import home_configuration
 from cell.assembly.scenario import load_scenario
 from cell.core.errors import CellInputError
-from cell.core.scheduling import fifo_while
 from cell.logs.mcap_file import log_is_complete, read_log
 from cell.robot import rtde_protocol as rtde
 from cell.robot.rtde_station import (
@@ -282,13 +281,8 @@ class TestRtdeStation(unittest.TestCase):
     def run_station(self, qdot, seconds, stall=math.inf, go_home=False):
         """The station driven by a constant qdot_command for `seconds` of
         real time; returns (station, context)."""
-        # Real-time from the watchdog's arming on, as `hrc-cell run` is
-        # (cell/core/scheduling.py): a test process stalled by a busy
-        # machine would trip UR's 100 ms RTDE watchdog.
-        with fifo_while():
-            station, simulator = self.station_simulator(qdot, stall,
-                                                        go_home)
-            simulator.AdvanceTo(seconds)
+        station, simulator = self.station_simulator(qdot, stall, go_home)
+        simulator.AdvanceTo(seconds)
         return station, station.GetMyContextFromRoot(
             simulator.get_context())
 
@@ -361,10 +355,8 @@ class TestRtdeStation(unittest.TestCase):
         self.assertLess(travelled, 0.15 * (0.5 + 0.05 + 0.1))
 
     def test_a_program_stopped_under_the_cell_ends_the_run(self):
-        with fifo_while():
-            station, simulator = self.station_simulator(
-                [0.15, 0, 0, 0, 0, 0])
-            simulator.AdvanceTo(0.5)
+        station, simulator = self.station_simulator([0.15, 0, 0, 0, 0, 0])
+        simulator.AdvanceTo(0.5)
         self.assertIn("Stopped", dashboard("stop"))
         with self.assertRaisesRegex(RobotProgramStopped, "not running"):
             simulator.AdvanceTo(1.0)

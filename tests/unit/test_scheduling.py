@@ -2,18 +2,13 @@
 process so that the suite itself keeps its own policy: either the OS
 grants SCHED_FIFO and the process then runs under it at the priority
 asked, or the refusal is returned as a sentence and the policy is
-unchanged; never a silent half-way. And SCHED_FIFO for one block of a
-program, its policy restored after."""
+unchanged; never a silent half-way."""
 
 import subprocess
 import sys
 import unittest
 
-from cell.core.scheduling import (
-    fifo_while,
-    request_real_time,
-    scheduling_policy,
-)
+from cell.core.scheduling import request_real_time
 
 _CHILD = """
 import json, sys
@@ -43,13 +38,6 @@ class TestRequestRealTime(unittest.TestCase):
         for sentence in result["refused"]:
             self.assertIn(sentence.split(":")[0],
                           ("SCHED_FIFO 7", "mlockall"))
-
-    def test_fifo_for_a_block_only(self):
-        before = scheduling_policy()
-        with fifo_while(6) as granted:
-            inside = scheduling_policy()
-        self.assertEqual(scheduling_policy(), before)
-        self.assertEqual(inside, "SCHED_FIFO 6" if granted else before)
 
     def test_a_priority_outside_1_to_99_is_refused(self):
         for priority in (0, 100):
