@@ -174,11 +174,11 @@ def command_ur_emulator(args):
 
 
 def _real_time_option(p):
-    from cell.core.scheduling import DEFAULT_PRIORITY
+    from cell.core.scheduling import RECOMMENDED_PRIORITY
     p.add_argument("--priority", type=options.count(0), default=0,
                    metavar="P",
                    help=f"ask for SCHED_FIFO at priority P (1-99; ur_rtde "
-                        f"recommends {DEFAULT_PRIORITY}) and locked memory "
+                        f"recommends {RECOMMENDED_PRIORITY}) and locked memory "
                         "for a PC that runs only the cell (a refusal is "
                         "reported and the run goes on); 0 does not ask")
 

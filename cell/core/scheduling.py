@@ -17,12 +17,12 @@ _log = logging.getLogger(__name__)
 
 # ur_rtde's examples run their control threads at SCHED_FIFO 80; the
 # kernel's own threads that must not wait for ours run at 99.
-DEFAULT_PRIORITY = 80
+RECOMMENDED_PRIORITY = 80
 # mlockall's flags (sys/mman.h): the pages mapped now and those to come.
 _MCL_CURRENT, _MCL_FUTURE = 1, 2
 
 
-def request_real_time(priority=DEFAULT_PRIORITY):
+def request_real_time(priority=RECOMMENDED_PRIORITY):
     """Asks for SCHED_FIFO at `priority` (1-99) and locked memory for this
     process (the threads it starts later inherit the policy). Returns
     what was refused, as sentences (empty when both were granted); each

@@ -24,7 +24,7 @@ from cell.control.controller import PotentialFieldController
 from cell.control.equations import nearest_joints
 from cell.core.geometry import segment_grid
 from cell.core.rates import CONTROL_PERIOD, KINECT_PERIOD
-from cell.core.scheduling import DEFAULT_PRIORITY
+from cell.core.scheduling import RECOMMENDED_PRIORITY
 from cell.core.skeleton import body_capsules
 from cell.experiments.profiling import SystemProfile, profiled_systems
 from cell.human.operator import OperatorModel
@@ -326,7 +326,7 @@ def real_time_rows(scenario_path, seconds, host):
     that the two compare under the same load."""
     rows = []
     for networked in (False, True):
-        for priority in (DEFAULT_PRIORITY, 0):
+        for priority in (RECOMMENDED_PRIORITY, 0):
             result = _real_time_run(scenario_path, seconds, host, networked,
                                     str(priority))
             kinects = "2 kinect-nodes" if networked else "Kinects in-process"
