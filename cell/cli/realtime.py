@@ -180,7 +180,8 @@ def _real_time_option(p):
                    help=f"ask for SCHED_FIFO at priority P (1-99; ur_rtde "
                         f"recommends {RECOMMENDED_PRIORITY}) and locked memory "
                         "for a PC that runs only the cell (a refusal is "
-                        "reported and the run goes on); 0 does not ask")
+                        "reported and the run goes on); 0, the default, "
+                        "does not ask")
 
 
 def _request_real_time(args):
