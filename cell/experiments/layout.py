@@ -11,10 +11,12 @@ base stands at the origin. Moving the base by (robot.x, robot.y) on the
 table moves everything else by the opposite in W, the robot's own frame
 (the task's home and gate stay where they are for the arm)."""
 
+import contextlib
 import dataclasses
 import hashlib
 import math
 from pathlib import Path
+import tempfile
 
 from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
 
@@ -285,6 +287,19 @@ def candidate_layout(loaded, values):
         # A calibration belongs to the sensors where they were.
         scenario.fusion.extrinsics_file = ""
     return scenario, yaml_dump(directives)
+
+
+@contextlib.contextmanager
+def candidate_on_disk(loaded, values):
+    """A candidate's Scenario with its model directives written to a
+    temporary file of its own (the scenario's model_directives points
+    there) for the `with` block; the file is removed after."""
+    scenario, directives = candidate_layout(loaded, values)
+    with tempfile.TemporaryDirectory(prefix="hrc-layout-") as folder:
+        path = Path(folder) / "cell.dmd.yaml"
+        path.write_text(directives)
+        scenario.model_directives = str(path)
+        yield scenario
 
 
 def write_candidate(loaded, values, folder, name):

@@ -6,11 +6,10 @@ fields of view, in the table's frame."""
 
 import math
 from pathlib import Path
-import tempfile
 
 import numpy as np
 
-from cell.experiments.layout import OBJECTIVES, candidate_layout
+from cell.experiments.layout import OBJECTIVES, candidate_on_disk
 from cell.experiments.layout_feasibility import cell_plant, table_and_stations
 
 # The UR3's reach from its shoulder axis [m] (Universal Robots' data
@@ -82,13 +81,10 @@ def write_pareto(loaded, rows, out):
 def _draw_layout(axes, loaded, values, title):
     """One layout's top view in the table's frame T."""
     from matplotlib.patches import Circle, Rectangle
-    scenario, directives = candidate_layout(loaded, values)
     base = np.array([values.get("robot.x", 0.0), values.get("robot.y", 0.0)])
-    with tempfile.TemporaryDirectory(prefix="hrc-layout-") as folder:
-        path = Path(folder) / "cell.dmd.yaml"
-        path.write_text(directives)
+    with candidate_on_disk(loaded, values) as scenario:
         (table_c, table_h), stations = table_and_stations(
-            *cell_plant(str(path)))
+            *cell_plant(scenario.model_directives))
     axes.add_patch(Rectangle(table_c + base - table_h, *(2 * table_h),
                              color="#dddddd", label="table"))
     for name, (c, h) in stations.items():

@@ -14,7 +14,6 @@ import os
 from pathlib import Path
 import re
 import shutil
-import tempfile
 import time
 
 import numpy as np
@@ -25,7 +24,7 @@ from cell.assembly.scenario import dump_scenario
 from cell.core.errors import CellInputError
 from cell.experiments.layout import (
     OBJECTIVES,
-    candidate_layout,
+    candidate_on_disk,
     write_candidate,
 )
 from cell.experiments.layout_feasibility import infeasibility
@@ -68,23 +67,16 @@ def objective_values(rows, duration):
 def evaluate_operator_trial(loaded, values, trial):
     """One operator trial of a candidate (run on a worker): its study row.
     The candidate's model directives go to a file of its own for the run."""
-    scenario, directives = candidate_layout(loaded, values)
-    with tempfile.TemporaryDirectory(prefix="hrc-layout-") as folder:
-        path = Path(folder) / "cell.dmd.yaml"
-        path.write_text(directives)
-        scenario.model_directives = str(path)
-        study = loaded.operators_study(dump_scenario(scenario))
-        return run_trial(study, trial)
+    with candidate_on_disk(loaded, values) as scenario:
+        return run_trial(loaded.operators_study(dump_scenario(scenario)),
+                         trial)
 
 
 def candidate_infeasibility(loaded, values):
     """Why a candidate cannot work, or None (the checks of
     layout_feasibility, on its own directives file)."""
-    scenario, directives = candidate_layout(loaded, values)
-    with tempfile.TemporaryDirectory(prefix="hrc-layout-") as folder:
-        path = Path(folder) / "cell.dmd.yaml"
-        path.write_text(directives)
-        return infeasibility(scenario, str(path),
+    with candidate_on_disk(loaded, values) as scenario:
+        return infeasibility(scenario, scenario.model_directives,
                              loaded.search.joint_margin)
 
 
