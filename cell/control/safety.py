@@ -236,14 +236,20 @@ _UNKNOWN = SsmResult(float("inf"), _NAN, {k: _NAN for k in TERMS}, -1, -1,
 @numba.njit(cache=True)
 def human_travel(start, growth, cap, horizon):
     """How far [m] a body point can move toward the robot in `horizon` [s]
-    when its speed starts at `start` and grows at `growth` [m/s^2] up to
-    `cap` [m/s] (a start above the cap is kept): the integral of
-    min(max(cap, start), start + growth tau)."""
-    top = max(cap, start)
-    reach = (top - start) / growth if growth > 0 else np.inf
+    when its speed starts at `start` and grows at `growth` [m/s^2], never
+    above `cap` [m/s]: the integral of min(cap, start + growth tau).
+
+    SaRA's two models of the human at once: the velocity model (the ISO
+    speed `cap`, whatever was measured) and the acceleration model (the
+    measured speed with its uncertainty, `start`, growing at the
+    acceleration bound) each bound the speed at every instant, so the
+    lesser of the two does; an unseen joint's growing velocity
+    uncertainty is thus bounded by the ISO speed."""
+    start = min(start, cap)
+    reach = (cap - start) / growth if growth > 0 else np.inf
     accelerating = min(reach, horizon)
     return start * accelerating + 0.5 * growth * accelerating ** 2 + \
-        top * (horizon - accelerating)
+        cap * (horizon - accelerating)
 
 
 @numba.njit(cache=True)
@@ -277,6 +283,8 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
     (0: contact not permitted) by the pair's class, clamping (h, m); the
     capsule's speeds are speed_measured and speed_command (m,) (at the
     unscaled command).
+    A robot capsule at rest at both motions (speed 0: the base) is
+    measured but does not limit the scale.
     Returns (S, h and m of the critical pair, [S_p, S_h, S_r, S_s, v_r,
     Z_d] of that pair, violation, speed scale, every pair's S_p less what
     the human could have moved in the data's `age` (the S_p that holds
@@ -323,6 +331,10 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
                 least_margin = separation - protective
                 critical_h, critical_m = h, m
                 critical[:] = (protective, S_h, S_r, S_s, v_measured, z)
+            if speed_measured[m] == 0.0 and speed_command[m] == 0.0:
+                # A capsule that cannot move (the base, welded to the
+                # table): no speed scale makes it safer or less safe.
+                continue
             v_h = min(cap[h], start + growth[h] * horizon)
             room = separation - (v_h + max(v_measured, v_command)) * \
                 ahead_time - margin
@@ -511,8 +523,8 @@ class SeparationMonitor:
         For each pair, at its closest points: S; the human's speed toward
         the robot (speed_policy "iso": the ISO constant, not growing;
         "measured": the directed speed plus velocity_sigmas of its
-        uncertainty, growing at max_acceleration; both capped at the ISO
-        speed unless already above it); v_r, the robot's speed toward the
+        uncertainty, growing at max_acceleration; both never above the
+        ISO speed, SaRA's velocity model); v_r, the robot's speed toward the
         human at the measured joint velocity; S_p with T_r and T_s =
         stop_delay + the speedj ramp's braking time. Its speed scale is
         the largest s that keeps S_p(s) <= A s^2 + B s + C0 within the

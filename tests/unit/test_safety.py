@@ -300,6 +300,50 @@ class TestClosedForms(unittest.TestCase):
         self.assertAlmostEqual(float(human_travel(0.5, 10.0, 2.0, 0.3)),
                                0.5 * 0.15 + 5 * 0.15 ** 2 + 2.0 * 0.15)
         self.assertAlmostEqual(float(human_travel(2.0, 0.0, 2.0, 0.2)), 0.4)
+        # A start above the cap (a joint unseen for long: its velocity
+        # uncertainty has grown) travels at the cap, SaRA's velocity model.
+        self.assertAlmostEqual(float(human_travel(30.0, 10.0, 2.0, 0.2)),
+                               0.4)
+
+    def test_an_unseen_joints_velocity_uncertainty_is_bounded(self):
+        # The measured policy with a hand whose velocity sigma is 20 m/s
+        # (long unseen): S_h as at ISO's 2 m/s, not 2 x 20 m/s.
+        config = SafetyConfig(mode="ssm", speed_policy="measured")
+        monitor = SeparationMonitor(config, [0.05], 3.0, PERIOD, LATENCY)
+        ends, jacobians = one_capsule_robot()
+        human = human_with_right_hand([0.5, 0, 0.05], [0.6, 0, 0.05],
+                                      [0.8, 0, 0.05])
+        human = dataclasses.replace(human, velocity_sigma=np.full(
+            len(UPPER_BODY), 20.0))
+        result = monitor.evaluate(0.05, human, ends, jacobians, np.zeros(6),
+                                  np.zeros(6))
+        H = LATENCY + PERIOD + config.stop_delay
+        self.assertAlmostEqual(result.terms["S_h"], config.hand_speed * H,
+                               places=9)
+
+
+class TestARobotPartAtRest(unittest.TestCase):
+    def test_a_capsule_that_cannot_move_does_not_stop_the_arm(self):
+        # Two capsules: one moving at qdot[0] along +x, one welded (zero
+        # Jacobian, as the base). The hand 0.2 m from the welded one, far
+        # from the moving one: S_p is violated there, yet no speed of
+        # the arm changes that pair, so the arm is not slowed by it; the
+        # same hand at the moving capsule stops it.
+        moving, moving_jacobian = one_capsule_robot()
+        welded = moving + np.array([0.0, 2.0, 0.0])
+        ends = np.concatenate([moving, welded])
+        jacobians = np.concatenate([moving_jacobian,
+                                    np.zeros_like(moving_jacobian)])
+        monitor = SeparationMonitor(SafetyConfig(mode="ssm"), [0.05, 0.05],
+                                    3.0, PERIOD, LATENCY)
+        command = np.array([0.3, 0, 0, 0, 0, 0])
+        for y, scale in ((2.0, 1.0), (0.0, 0.0)):
+            human = human_with_right_hand([0.2, y, 0.05], [0.3, y, 0.05],
+                                          [0.2, y, 3.0])
+            result = monitor.evaluate(0.05, human, ends, jacobians,
+                                      np.zeros(6), command)
+            self.assertTrue(result.violation)
+            self.assertEqual(result.speed_scale, scale, y)
 
 
 class TestSeparationGeometry(unittest.TestCase):
