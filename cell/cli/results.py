@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 SCHEMA_NAME = "hrc-cell-result"
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 SCHEMA_FILE = Path(__file__).with_name("result.schema.json")
 UNITS = {
     "time": "s", "distance": "m", "speed": "m/s",

@@ -9,7 +9,13 @@ your copy before relying on them. A transient contact (the body part is
 free to recoil) may reach twice the quasi-static force and pressure; a
 clamping contact (the part is pinned against a fixed surface or another
 link) only the quasi-static ones (A.3.2). Contact with the skull, the
-forehead and the face has no transient values: it is not permitted."""
+forehead and the face has no transient values: it is not permitted.
+
+A contact is judged at the robot's own speed into the body part, the
+speed a robot controller limits (sara-shield judges its links' own
+kinetic energy the same way); the relative speed, the body's own motion
+into the robot included, is kept beside the verdict and counted
+apart."""
 
 import dataclasses
 import math
@@ -122,13 +128,16 @@ def contact_area(penetration, body_radius, robot_radius):
 
 @dataclasses.dataclass(frozen=True)
 class ContactVerdict:
-    """One contact judged against one region: the measured peak relative
-    speed [m/s], energy 1/2 mu v^2 [J], force k x [N] and pressure F / A
-    [N/cm^2], with their limits."""
+    """One contact judged against one region: the robot's peak speed into
+    the body part [m/s] with the energy 1/2 mu v^2 [J] it brings, the
+    force [N] and pressure [N/cm^2] of the region's spring, and their
+    limits; beside them the peak relative speed [m/s], the body's own
+    motion included, which the robot does not control."""
 
     region: str
     contact_class: str
     robot_mass: float
+    robot_speed: float
     peak_relative_speed: float
     energy: float
     force: float
@@ -141,46 +150,67 @@ class ContactVerdict:
     @property
     def within_limits(self):
         return (self.speed_limit > 0 and
-                self.peak_relative_speed <= self.speed_limit and
+                self.robot_speed <= self.speed_limit and
                 self.force <= self.force_limit and
                 self.pressure <= self.pressure_limit)
+
+    @property
+    def relative_within_limits(self):
+        """Whether the relative speed, the body's motion into the robot
+        included, is within the permissible speed as well."""
+        return self.within_limits and \
+            self.peak_relative_speed <= self.speed_limit
 
     def margin(self):
         """The largest ratio of a measured value to its limit (above 1:
         beyond it; inf where contact is not permitted)."""
         if self.speed_limit <= 0:
             return math.inf
-        return max(self.peak_relative_speed / self.speed_limit,
+        return max(self.robot_speed / self.speed_limit,
                    self.force / self.force_limit,
                    self.pressure / self.pressure_limit)
 
 
-def judge_region(region, contact_class, robot_mass, speed, penetration,
-                 body_radius, robot_radius):
-    """A contact's measured values against one region's limits: `speed`
-    the peak relative speed [m/s], `penetration` the deepest overlap of
-    the two capsules [m]."""
+def judge_region(region, contact_class, robot_mass, robot_speed,
+                 relative_speed, pressed, body_radius, robot_radius):
+    """A contact's measured values against one region's limits:
+    `robot_speed` the robot's peak speed into the body part [m/s],
+    `relative_speed` the peak rate at which the two closed [m/s],
+    `pressed` the depth the robot travelled into the part [m].
+
+    The force is the peak of A.3.2's model at the robot's speed,
+    v sqrt(mu k); for a clamping contact also k x the pressed depth (the
+    part cannot recoil, so the robot's travel into it compresses it). A
+    transient contact's part is free to recoil: the simulated body, which
+    does not, passes through the robot instead, so its depth is not the
+    robot's force. The pressure is that force over the area at the
+    spring's deflection F / k."""
     mu = reduced_mass(region.mass, robot_mass)
-    force = region.spring * 1000.0 * max(penetration, 0.0)
-    area = contact_area(penetration, body_radius, robot_radius)
+    k = region.spring * 1000.0
+    force = robot_speed * math.sqrt(mu * k)
+    if contact_class == "clamping":
+        force = max(force, k * max(pressed, 0.0))
+    area = contact_area(force / k, body_radius, robot_radius)
     pressure = force / area if area > 0 else 0.0
     speed_limit = permissible_speed(region, robot_mass, contact_class)
     return ContactVerdict(
         region=region.name, contact_class=contact_class,
-        robot_mass=float(robot_mass), peak_relative_speed=float(speed),
-        energy=0.5 * mu * speed ** 2, force=float(force),
+        robot_mass=float(robot_mass), robot_speed=float(robot_speed),
+        peak_relative_speed=float(relative_speed),
+        energy=0.5 * mu * robot_speed ** 2, force=float(force),
         pressure=float(pressure), speed_limit=float(speed_limit),
         energy_limit=0.5 * mu * speed_limit ** 2,
         force_limit=force_limit(region, contact_class),
         pressure_limit=pressure_limit(region, contact_class))
 
 
-def judge_contact(capsule_name, contact_class, robot_mass, speed,
-                  penetration, body_radius, robot_radius):
+def judge_contact(capsule_name, contact_class, robot_mass, robot_speed,
+                  relative_speed, pressed, body_radius, robot_radius):
     """A contact with a body capsule judged against every region the
-    capsule stands for; returns the verdict of the region it comes
-    closest to exceeding (or exceeds the most)."""
-    verdicts = [judge_region(region, contact_class, robot_mass, speed,
-                             penetration, body_radius, robot_radius)
+    capsule stands for (judge_region's arguments); returns the verdict of
+    the region it comes closest to exceeding (or exceeds the most)."""
+    verdicts = [judge_region(region, contact_class, robot_mass, robot_speed,
+                             relative_speed, pressed, body_radius,
+                             robot_radius)
                 for region in CAPSULE_REGIONS[capsule_name]]
     return max(verdicts, key=ContactVerdict.margin)

@@ -38,8 +38,8 @@ METRICS = {
     "fail_closed_time": "float64", "max_path_deviation": "float64",
     "moving_share": "float64", "task_progress": "int64",
     "true_ssm_violations": "int64", "unknown_while_moving": "int64",
-    "contacts_above_limits": "int64", "head_contacts": "int64",
-    "wall_time": "float64", "error": "string",
+    "contacts_above_limits": "int64", "relative_speed_above_limits": "int64",
+    "head_contacts": "int64", "wall_time": "float64", "error": "string",
 }
 
 
@@ -314,5 +314,7 @@ def _metrics(summary):
         "unknown_while_moving": int(summary.unknown_while_moving["count"]),
         "contacts_above_limits": int(
             summary.contacts_above_limits["count"]),
+        "relative_speed_above_limits": int(
+            summary.relative_speed_above_limits["count"]),
         "head_contacts": int(summary.head_contacts["count"]),
     }

@@ -102,25 +102,28 @@ def format_report(table, loaded):
 
 # The evidence columns of a trial (study.METRICS), absent from the rows of
 # a study run before they were recorded.
-EVIDENCE = ("contacts_above_limits", "head_contacts", "true_ssm_violations",
-            "unknown_while_moving", "moving_share", "task_progress")
+COUNTED_EVIDENCE = ("contacts_above_limits", "relative_speed_above_limits",
+                    "head_contacts", "true_ssm_violations",
+                    "unknown_while_moving")
+EVIDENCE = COUNTED_EVIDENCE + ("moving_share", "task_progress")
 
 
 def evidence_figures(rows):
     """A group's safety evidence: contacts the robot drove beyond Annex
-    A's limits and into the head, S_p violations against the true body,
+    A's limits (at its own speed, and at the relative speed) and into the
+    head, S_p violations against the true body,
     moving samples without an estimate (events, trials with one, the 95 %
     upper bound on that share of trials), the mean share of the run the
     arm moved and the mean robot operations finished."""
     ok = np.array([e is None for e in rows["error"]], dtype=bool)
     n = int(ok.sum())
     figures = {}
-    for name in EVIDENCE[:4]:
+    for name in COUNTED_EVIDENCE:
         events = np.array(rows[name][ok], dtype=int)
         with_one = int(np.count_nonzero(events))
         figures[name] = (int(events.sum()), with_one,
                          clopper_pearson_upper(with_one, n))
-    for name in EVIDENCE[4:]:
+    for name in EVIDENCE[len(COUNTED_EVIDENCE):]:
         values = np.array(rows[name][ok], dtype=float)
         figures[name] = float(values.mean()) if n else np.nan
     return figures
@@ -133,13 +136,15 @@ def _format_evidence(groups, width):
         return ["evidence: not recorded (rows of a study run before the "
                 "true-body and Annex A columns)"]
     lines = [f"{'evidence':{width}s} {'beyond Annex A':>18s} "
+             f"{'... at rel. speed':>18s} "
              f"{'head':>18s} {'true S_p viol.':>18s} "
              f"{'moving, unknown':>18s} {'moving':>7s} {'ops done':>8s}",
-             f"{'':{width}s}" + f" {'events/in/rate<=':>18s}" * 4]
+             f"{'':{width}s}" + f" {'events/in/rate<=':>18s}" *
+             len(COUNTED_EVIDENCE)]
     for label, rows in groups:
         f = evidence_figures(rows)
         cells = "".join(f" {f'{e}/{w}/{r:.3f}':>18s}"
-                        for e, w, r in (f[n] for n in EVIDENCE[:4]))
+                        for e, w, r in (f[n] for n in COUNTED_EVIDENCE))
         lines.append(f"{label:{width}s}{cells}"
                      f" {100 * f['moving_share']:6.0f}% "
                      f"{f['task_progress']:8.1f}")

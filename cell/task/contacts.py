@@ -169,10 +169,11 @@ def judge_contacts(data, model):
     (transient or clamping), peak relative speed (how fast the true
     clearance fell), the robot's own speed toward the body at the contact
     point, the overlap of the capsules and the depth the robot pressed
-    in (its own travel into the body), energy, force (k x that depth),
-    pressure and their limits, the robot's
-    effective mass, and within_limits (None where the robot never moved
-    into it)."""
+    in (its own travel into the body), energy, force and pressure
+    (judge_region) and their limits, the robot's effective mass,
+    within_limits (judged at the robot's speed) and
+    relative_within_limits (also at the relative speed); both None where
+    the robot never moved into it."""
     t = data[:, _C["time"]]
     clearance = data[:, _C["clearance"]]
     contacts = []
@@ -211,7 +212,8 @@ def judge_contacts(data, model):
         pressed = min(penetration, travel)
         verdict = judge_contact(
             name, "clamping" if clamping else "transient", mass,
-            max(approach, 0.0), pressed, _BODY_RADII[name], robot.radius)
+            robot_speed, max(approach, 0.0), pressed, _BODY_RADII[name],
+            robot.radius)
         contacts.append({
             "time": float(t[start]), "end": float(t[end - 1]),
             "body_capsule": name, "robot_capsule": robot.name,
@@ -230,17 +232,22 @@ def judge_contacts(data, model):
             "robot_mass": verdict.robot_mass,
             "within_limits": verdict.within_limits
             if driven_until >= 0 else None,
+            "relative_within_limits": verdict.relative_within_limits
+            if driven_until >= 0 else None,
         })
     return contacts
 
 
 def contact_counts(contacts):
-    """{count} of the contacts the robot drove beyond Annex A's limits
-    and of those with the head (never permitted)."""
+    """{count} of the contacts the robot drove beyond Annex A's limits, of
+    those beyond them at the relative speed (the body's own motion into
+    the robot included) and of those with the head (never permitted)."""
     driven = [c for c in contacts if c["robot_driven"]]
     return {
         "contacts_above_limits": {"count": sum(
             1 for c in driven if not c["within_limits"])},
+        "relative_speed_above_limits": {"count": sum(
+            1 for c in driven if not c["relative_within_limits"])},
         "head_contacts": {"count": sum(
             1 for c in driven if c["body_capsule"] == "head")},
     }

@@ -69,11 +69,14 @@ class RunSummary:
     contacts_while_moving: dict = dataclasses.field(
         default_factory=_no_episodes)
     # Every contact judged against ISO/TS 15066 Annex A (contacts.py), the
-    # fastest, and the counts of those the robot drove beyond the limits
-    # and into the head.
+    # fastest (relative speed), and the counts of those the robot drove
+    # beyond the limits (at its own speed), beyond them at the relative
+    # speed (the body's motion included) and into the head.
     max_contact_speed: float = 0.0
     contacts: list = dataclasses.field(default_factory=list)
     contacts_above_limits: dict = dataclasses.field(
+        default_factory=lambda: {"count": 0})
+    relative_speed_above_limits: dict = dataclasses.field(
         default_factory=lambda: {"count": 0})
     head_contacts: dict = dataclasses.field(
         default_factory=lambda: {"count": 0})
@@ -301,6 +304,9 @@ def format_verdict(summary):
         f"({summary.contacts_above_limits['count']} beyond Annex A's "
         f"limits, {summary.head_contacts['count']} with the head; "
         f"{len(summary.contacts) - driven} more it did not move into)",
+        f"    beyond at relative speed  "
+        f"{summary.relative_speed_above_limits['count']:8d}     "
+        "(the body's own motion into the robot included)",
         f"  S_p violations while moving {violations['count']:8d}     "
         f"({violations['seconds']:.2f} s, perceived body; {meaning})",
         f"    against the true body     {true['count']:8d}     "
@@ -377,7 +383,8 @@ def _contact_line(c):
     if not c["robot_driven"]:
         return f"{where}: the robot did not move into it (not judged)"
     verdict = "within" if c["within_limits"] else "BEYOND"
-    return (f"{where}: {c['peak_relative_speed']:.2f} m/s (limit "
+    return (f"{where}: robot {c['robot_speed']:.2f} m/s, relative "
+            f"{c['peak_relative_speed']:.2f} m/s (limit "
             f"{c['speed_limit']:.2f}), {c['force']:.0f} N (limit "
             f"{c['force_limit']:.0f}), {c['pressure']:.0f} N/cm^2 (limit "
             f"{c['pressure_limit']:.0f}), m_R {c['robot_mass']:.2f} kg: "

@@ -192,6 +192,7 @@ class TestStudyFile(unittest.TestCase):
         # With them: events / trials with one / the 95 % bound per cell,
         # the mean moving share and operations done.
         evidence = {"contacts_above_limits": [0, 1, 0],
+                    "relative_speed_above_limits": [1, 1, 0],
                     "head_contacts": [0, 0, 0],
                     "true_ssm_violations": [2, 0, 0],
                     "unknown_while_moving": [0, 3, 1],
@@ -203,12 +204,14 @@ class TestStudyFile(unittest.TestCase):
         self.assertEqual(len(lines), 8)
         one = lines[6][len("avoidance.rho=0.5, avoidance.v_max=0.3"):]
         two = lines[7][len("avoidance.rho=0.5, avoidance.v_max=0.6"):]
-        self.assertEqual(one.split()[:4], ["0/0/0.950", "0/0/0.950",
-                                           "2/1/1.000", "0/0/0.950"])
-        self.assertEqual(one.split()[4:], ["50%", "3.0"])
-        self.assertEqual(two.split()[:4], ["1/1/0.975", "0/0/0.776",
-                                           "0/0/0.776", "4/2/1.000"])
-        self.assertEqual(two.split()[4:], ["65%", "7.5"])
+        self.assertEqual(one.split()[:5], ["0/0/0.950", "1/1/1.000",
+                                           "0/0/0.950", "2/1/1.000",
+                                           "0/0/0.950"])
+        self.assertEqual(one.split()[5:], ["50%", "3.0"])
+        self.assertEqual(two.split()[:5], ["1/1/0.975", "1/1/0.975",
+                                           "0/0/0.776", "0/0/0.776",
+                                           "4/2/1.000"])
+        self.assertEqual(two.split()[5:], ["65%", "7.5"])
 
     def test_group_figures_count_trials_with_events(self):
         # Five trials, one failed: contacts in two of the four that ran,

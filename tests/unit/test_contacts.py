@@ -158,8 +158,8 @@ class TestAnnexA(unittest.TestCase):
                 F, p, k, m_H = TABLE[region.name]
                 mu = 1 / (1 / m_H + 1 / mass)
                 for cls, factor in (("transient", 2), ("clamping", 1)):
-                    v = judge_contact(capsule, cls, mass, 0.0, 0.0, 0.04,
-                                      0.01)
+                    v = judge_contact(capsule, cls, mass, 0.0, 0.0, 0.0,
+                                      0.04, 0.01)
                     if v.region != region.name:
                         continue
                     self.assertAlmostEqual(v.force_limit, factor * F)
@@ -167,7 +167,7 @@ class TestAnnexA(unittest.TestCase):
                     self.assertAlmostEqual(
                         v.speed_limit, factor * F / math.sqrt(mu * k * 1e3))
         # Each region is judged somewhere.
-        judged = {judge_contact(c, "transient", mass, 0.0, 0.0, 0.04,
+        judged = {judge_contact(c, "transient", mass, 0.0, 0.0, 0.0, 0.04,
                                 0.01).region for c in CAPSULE_REGIONS}
         self.assertLessEqual({"chest", "upper arm and elbow",
                               "lower arm and wrist", "hand and fingers"},
@@ -181,35 +181,61 @@ class TestAnnexA(unittest.TestCase):
                                    ("forearm_left", 1.34),
                                    ("upper_arm_right", 1.25),
                                    ("torso", 0.83)):
-            v = judge_contact(capsule, "transient", 5.3, 0.0, 0.0, 0.04,
-                              0.01)
+            v = judge_contact(capsule, "transient", 5.3, 0.0, 0.0, 0.0,
+                              0.04, 0.01)
             self.assertAlmostEqual(v.speed_limit, published,
                                    delta=0.04 * published, msg=capsule)
 
-    def test_force_and_pressure_of_a_pressed_hand(self):
-        # 2 mm into a hand (k = 75 N/mm): 150 N, over a disc of
-        # 2 pi x r_b r_r / (r_b + r_r).
-        v = judge_contact("hand_right", "transient", 5.0, 0.1, 0.002, 0.045,
-                          0.011)
-        self.assertAlmostEqual(v.force, 150.0)
-        area = 2 * math.pi * 0.002 * 0.045 * 0.011 / 0.056 * 1e4
-        self.assertAlmostEqual(v.pressure, 150.0 / area)
+    def test_force_and_pressure_of_a_pinned_hand(self):
+        # 1.5 mm into a pinned hand (k = 75 N/mm) at 0.01 m/s: 112.5 N
+        # over a disc of 2 pi x r_b r_r / (r_b + r_r) at that depth; 2 mm
+        # make 150 N, beyond the 140 N of a clamping contact.
+        v = judge_contact("hand_right", "clamping", 5.0, 0.01, 0.01, 0.0015,
+                          0.045, 0.011)
+        self.assertAlmostEqual(v.force, 112.5)
+        area = 2 * math.pi * 0.0015 * 0.045 * 0.011 / 0.056 * 1e4
+        self.assertAlmostEqual(v.pressure, 112.5 / area)
         self.assertTrue(v.within_limits)
-        deeper = judge_contact("hand_right", "transient", 5.0, 0.1, 0.004,
-                               0.045, 0.011)
-        self.assertGreater(deeper.force, deeper.force_limit)
+        deeper = judge_contact("hand_right", "clamping", 5.0, 0.01, 0.01,
+                               0.002, 0.045, 0.011)
+        self.assertAlmostEqual(deeper.force, 150.0)
         self.assertFalse(deeper.within_limits)
 
+    def test_a_free_hand_is_judged_at_the_robots_speed(self):
+        # A.3.2's transient contact: the peak force v sqrt(mu k) of the
+        # robot's speed v, whatever the depth the non-recoiling simulated
+        # hand lets it travel; within exactly up to the permissible speed.
+        mu = 1 / (1 / 0.6 + 1 / 5.0)
+        limit = 280 / math.sqrt(mu * 75e3)
+        for speed, within in ((0.99 * limit, True), (1.01 * limit, False)):
+            v = judge_contact("hand_right", "transient", 5.0, speed, speed,
+                              0.01, 0.045, 0.011)
+            self.assertAlmostEqual(v.speed_limit, limit)
+            self.assertAlmostEqual(v.force, speed * math.sqrt(mu * 75e3))
+            self.assertAlmostEqual(v.energy, 0.5 * mu * speed ** 2)
+            self.assertEqual(v.within_limits, within)
+        # A hand swung at 2 m/s into an arm moving 0.1 m/s toward it: the
+        # robot's part is within, the relative speed is not, and is kept.
+        swung = judge_contact("hand_right", "transient", 5.0, 0.1, 2.1,
+                              0.004, 0.045, 0.011)
+        self.assertTrue(swung.within_limits)
+        self.assertFalse(swung.relative_within_limits)
+        self.assertEqual(swung.peak_relative_speed, 2.1)
+
     def test_the_head_is_never_within_limits(self):
-        v = judge_contact("head", "transient", 5.0, 0.001, 0.0, 0.1, 0.04)
+        v = judge_contact("head", "transient", 5.0, 0.001, 0.001, 0.0, 0.1,
+                          0.04)
         self.assertEqual(v.speed_limit, 0.0)
         self.assertFalse(v.within_limits)
         contacts = [{"robot_driven": True, "within_limits": False,
+                     "relative_within_limits": False,
                      "body_capsule": "head"},
                     {"robot_driven": False, "within_limits": None,
+                     "relative_within_limits": None,
                      "body_capsule": "head"}]
         self.assertEqual(contact_counts(contacts),
                          {"contacts_above_limits": {"count": 1},
+                          "relative_speed_above_limits": {"count": 1},
                           "head_contacts": {"count": 1}})
 
 
