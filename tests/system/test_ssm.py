@@ -15,7 +15,8 @@ import numpy as np
 
 from cell.assembly.scenario import load_scenario
 from cell.assembly.simulation import simulate
-from cell.control.safety import BODY_REGIONS, joint_bounds
+from cell.control.body_bounds import joint_bounds
+from cell.control.safety import BODY_REGIONS
 from cell.core.faults import Fault
 from cell.core.skeleton import UPPER_BODY, UPPER_BODY_INDICES, JointType
 from cell.robot.kinematics import STANDSTILL_SPEED
@@ -195,7 +196,7 @@ class TestPowerAndForceLimitingCell(unittest.TestCase):
 # a cube along the row (cell/human/operator.py, head_in), for 3 s.
 HEAD_IN = ("operator.intrusions=[{kind: head_in, time: 17.0, hold: 3.0, "
            "hand: right, peak_hand_speed: 1.5}]")
-HEAD_SEEDS = range(1, 21) if LONG else range(1, 4)
+HEAD_SEEDS = range(1, 21) if LONG else range(1, 2)
 
 
 class TestTheHeadUnderTheShield(unittest.TestCase):
