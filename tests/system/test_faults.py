@@ -384,9 +384,12 @@ class TestCampaign(unittest.TestCase):
 
     def test_the_blind_and_the_silent_cell_stop_in_time(self):
         # The default tier's campaign: three of the faults, each against
-        # what the full table asks of it.
+        # what the full table asks of it, injected when the robot first
+        # moves after 4 s (the full campaign's 15 s costs this test three
+        # times as long in fault-free prefixes).
         rows = campaign("responsive.yaml", "--fault", "blackout",
-                        "--fault", "command_loss", "--fault", "nan_joints")
+                        "--fault", "command_loss", "--fault", "nan_joints",
+                        "--time", "4")
         self.assertEqual(set(rows), {"blackout (both)", "command_loss (both)",
                                      "nan_joints (master)"})
         for name, row in rows.items():
