@@ -289,6 +289,10 @@ def validate(scenario, path="<scenario>"):
                  f"{intrusion.kind!r}")
         if intrusion.hand not in ("right", "left"):
             fail(f"{field}.hand", "must be right or left")
+        if intrusion.station not in ("", "A", "B", "C") or (
+                intrusion.station and intrusion.kind != "hand_rest"):
+            fail(f"{field}.station", "must be A, B or C, and only for a "
+                 "hand_rest")
         if not intrusion.peak_hand_speed > 0 or not intrusion.hold >= 0 \
                 or not np.isfinite(intrusion.time):
             fail(field, "needs a finite time, a positive peak_hand_speed "

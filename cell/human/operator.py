@@ -48,7 +48,8 @@ class Intrusion:
     at the path height, to the row's far side. reach_gripper: the hand
     goes to where the gripper is when the motion starts. lean_in: the
     operator leans over the table with both hands forward. hand_rest: a
-    hand rests on the table in the collaborative zone for `hold`.
+    hand rests on the table in the collaborative zone for `hold`, or on
+    `station`'s plate where the robot places its part.
     head_in: the operator bends over the stations to look closely, the
     torso leaning to 45 deg and the head coming down over the row at the
     height of the arm's wrists, the hands where the plan has them.
@@ -59,6 +60,7 @@ class Intrusion:
     peak_hand_speed: float = 2.0   # [m/s]
     hold: float = 0.3              # at the target [s]
     hand: str = "right"            # "right" or "left"
+    station: str = ""              # hand_rest only: "A", "B" or "C"
 
 
 @dataclasses.dataclass
@@ -299,10 +301,9 @@ class OperatorModel(LeafSystem):
     (used in sequential mode only: the operator then waits before a take);
     tcp_pose (RigidTransform, optional): where the gripper is, for the
     reach_gripper intrusion.
-    Outputs: skeleton (Skeleton, 25 joints in W), body (Capsules),
-    phase (4, a HumanPhase),
-    intrusion (9): [active (0/1), kind index, start, reach duration, hold,
-    target (3), hand (+1 right, -1 left)].
+    Outputs: skeleton (Skeleton, 25 joints in W), body (Capsules), phase
+    (4, a HumanPhase), intrusion (9): [active (0/1), kind index, start,
+    reach duration, hold, target (3), hand (+1 right, -1 left)].
     """
 
     PERIOD = CONTROL_PERIOD
@@ -429,6 +430,8 @@ class OperatorModel(LeafSystem):
         if intrusion.kind == "head_in":
             # Where the head goes: over the row at the wrists' height.
             return np.array([row_x, 0.0, 0.5]), side
+        if intrusion.station:      # on the plate, where the part goes
+            return self._row["ABC".index(intrusion.station)] + [0, 0, .05], side
         return np.array([row_x - 0.02, side * 0.06, 0.05]), side
 
     def _update_intrusion(self, context, discrete_state, phase_state, t):
@@ -543,9 +546,8 @@ class OperatorModel(LeafSystem):
         else:
             hand = minimum_jerk(target, work[side],
                                 (tau - reach - dwell) / reach)
-        other = "left" if side == "right" else "right"
-        hands = {side: hand, other: work[other]}
-        return hands["right"], hands["left"]
+        return (hand, work["left"]) if side == "right" else \
+            (work["right"], hand)
 
     @staticmethod
     def _busy(tau, duration, phase_shift):
@@ -570,8 +572,7 @@ class OperatorModel(LeafSystem):
                 - 0.03 * z
             knee = hip - body.thigh * z + 0.02 * forward
             ankle = knee - body.shank * z - 0.02 * forward
-            p[J[f"Hip{side}"]] = hip
-            p[J[f"Knee{side}"]] = knee
+            p[J[f"Hip{side}"]], p[J[f"Knee{side}"]] = hip, knee
             p[J[f"Ankle{side}"]] = ankle
             p[J[f"Foot{side}"]] = ankle + body.foot * forward - 0.02 * z
         return p
@@ -589,12 +590,9 @@ class OperatorModel(LeafSystem):
             p += walk_away(self._faults, time)
         return p
 
-    def _phase_state(self, context):
-        return context.get_discrete_state(self._state).value()
-
     def _CalcPose(self, context, value):
         t = context.get_time()
         skeleton = Skeleton(self.skeleton_at(
-            self._phase_state(context), t,
+            context.get_discrete_state(self._state).value(), t,
             context.get_discrete_state(self._intrusion).value()), t)
         value.set_value((skeleton, body_capsules(skeleton.positions)))

@@ -236,6 +236,41 @@ class TestTheHeadUnderTheShield(unittest.TestCase):
                 self.assertGreater(summary.moving_share, 0.5)
 
 
+# The right hand rests on station A's plate, where the robot is about to
+# put cube a down (it descends there from 20 s), with the paper's evasion
+# off (v_max and rho_min all but zero), so that only the shield can keep
+# the gripper off the hand.
+HAND_ON_A = ("operator.intrusions=[{kind: hand_rest, time: 17.0, hold: "
+             "12.0, hand: right, peak_hand_speed: 1.0, station: A}]",
+             "avoidance.v_max=0.001", "avoidance.rho_min=0.001")
+
+
+class TestAHandOnTheStation(unittest.TestCase):
+    def test_the_gripper_does_not_come_down_onto_a_resting_hand(self):
+        # Could be otherwise: under the paper's law the finger comes down
+        # onto the hand, a contact the robot drove.
+        unshielded, paper = window("responsive.yaml", 22.0, *HAND_ON_A)
+        hand = BODY_REGIONS.index("hand_right")
+        driven = [c for c in unshielded.contacts if c["robot_driven"]]
+        print(f"\n  hand on A, paper law without evasion: least clearance "
+              f"{paper[:, C['clearance']].min():.3f} m, {len(driven)} "
+              f"contact(s) driven")
+        self.assertTrue(any(c["body_capsule"] == "hand_right"
+                            for c in driven))
+        summary, data = window("responsive.yaml", 22.0, *HAND_ON_A, *PFL)
+        near = data[:, C["clearance_body"]] == hand
+        print(f"  under the shield: least hand clearance "
+              f"{data[near, C['clearance']].min():.3f} m, "
+              f"{summary.contacts_above_limits['count']} beyond Annex A, "
+              f"arm moving {summary.moving_share:.0%}")
+        # Held off (by the head's S_p: reaching A brings the head over the
+        # wrists), not merely elsewhere: the arm kept working.
+        self.assertEqual([c for c in summary.contacts if c["robot_driven"]],
+                         [])
+        self.assertGreater(data[near, C["clearance"]].min(), 0.0)
+        self.assertGreater(summary.moving_share, 0.3)
+
+
 class TestPaperModeCountsContacts(unittest.TestCase):
     def test_hand_driven_into_the_moving_robot_is_a_contact(self):
         summary, data = window("intrusions.yaml", 16.0)

@@ -70,6 +70,23 @@ class TestIntrusions(unittest.TestCase):
         self.assertLess(closest, 0.01)
         self.assertAlmostEqual(speed.max(), 2.0, delta=0.1)
 
+    def test_a_hand_rests_on_the_station_it_names(self):
+        # hand_rest on A: the right hand 5 cm above A's slot (lying on
+        # its plate) for the hold; without a station, in the collaborative
+        # zone between the stations.
+        slot = LAYOUT.slots["A"]
+        for station, expected in (("A", slot + [0, 0, 0.05]), ("", None)):
+            config = OperatorConfig(intrusions=[Intrusion(
+                "hand_rest", time=3.0, peak_hand_speed=1.0, hold=2.0,
+                station=station)])
+            rows = run_operator(config, 4.6)
+            hand = rows[-1][2][JointType.HandRight]
+            if expected is not None:
+                np.testing.assert_allclose(hand, expected, atol=1e-9)
+            else:
+                self.assertLess(abs(hand[1]), 0.07)
+                self.assertGreater(np.linalg.norm(hand[:2] - slot[:2]), 0.05)
+
     def test_random_intrusions_are_seeded(self):
         config = OperatorConfig(random_intrusions=RandomIntrusions(
             rate_per_minute=30.0))
