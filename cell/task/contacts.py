@@ -1,9 +1,9 @@
 """Every contact of a run judged as ISO/TS 15066 Annex A asks, from the
 monitor's records: where the true body capsules touch the robot's, how
-fast they met, how far the robot pressed in (the force of the region's
-spring over that depth), whether the body part was
-pinned (clamping) or free to recoil (transient), and the robot's
-effective mass there.
+fast the robot moved into the body (and how fast the two met), how far
+the robot pressed in, whether the body part was pinned (clamping) or
+free to recoil (transient), and the robot's effective mass there
+(contact_limits.judge_region turns these into the verdict).
 
 A contact is a run of samples with the true clearance at or below zero,
 whatever the arm's speed. It is judged over the samples up to the last
