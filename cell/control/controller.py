@@ -30,7 +30,7 @@ from cell.robot.kinematics import (
     ArmKinematics,
     ControlPoint,
 )
-from cell.robot.ur3_station import ramp_travel
+from cell.robot.speedj import ramp_travel
 
 NUM_CLUSTERS = 5
 # The status output: whether the robot is stopped (0/1), why (a

@@ -5,8 +5,6 @@ limited) and tracked by the plant's PD actuators with gravity feed-forward.
 
 import dataclasses
 import functools
-import logging
-import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -14,6 +12,9 @@ from pydrake.geometry import Box, Capsule
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
+from pydrake.symbolic import Variable
+from pydrake.symbolic import max as sym_max
+from pydrake.symbolic import min as sym_min
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import (
     Diagram,
@@ -21,20 +22,24 @@ from pydrake.systems.framework import (
     LeafSystem,
     ValueProducer,
 )
-from pydrake.systems.primitives import Demultiplexer, SharedPointerSystem
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    Multiplexer,
+    SharedPointerSystem,
+    SymbolicVectorSystem,
+)
 
+from cell.core.discrete import discrete_hold
 from cell.core.rates import CB3_SERVO_PERIOD, CONTROL_PERIOD
 from cell.core.skeleton import Capsules
 from cell.robot.kinematics import (
     JOINT_NAMES,
     NUM_JOINTS,
-    VELOCITY_LIMITS,
     ArmKinematics,
     RobotCapsule,
 )
 from cell.robot.models import add_cell_models
-
-_log = logging.getLogger(__name__)
+from cell.robot.speedj import SpeedjServo
 
 
 @dataclasses.dataclass
@@ -80,256 +85,37 @@ class RobotConfig:
     rtde_watchdog_frequency: float = 10.0
 
 
-def synchronized_ramp(v, goal, dv_max):
-    """One step of UR's speedj ramp from joint velocities v toward goal:
-    the leading axis changes by at most dv_max, the others in proportion,
-    so that all arrive together."""
-    dv = goal - v
-    lead = np.abs(dv).max()
-    if lead > dv_max:
-        dv = dv * (dv_max / lead)
-    return v + dv
-
-
-def ramp_travel(v, acceleration):
-    """How far each joint turns [rad] while UR's synchronized speedj ramp
-    brings joint velocities v to rest: the leading joint decelerating at
-    `acceleration`, the others in proportion."""
-    v = np.abs(v)
-    return v * (v.max() / (2 * acceleration))
-
-
-# Where the speedj servo keeps each part of its state.
-_Q, _V = slice(0, NUM_JOINTS), slice(NUM_JOINTS, 2 * NUM_JOINTS)
-(_REJECTED, _STAMP, _SEEN, _TRIPS, _STOPS, _STOPPING, _FORCE_STOPS,
- _FORCE_STOPPING, _CENTRES) = range(2 * NUM_JOINTS, 2 * NUM_JOINTS + 9)
-
-
-class SpeedjServo(LeafSystem):
-    """UR `speedj`: commanded joint velocities -> the desired state of the
-    joint servos, at the plant's rate.
-
-    The velocity reference moves toward the command with the leading axis
-    at the configured acceleration and the others scaled to arrive with it
-    (UR's semantics); the command is clipped to the joint velocity limits.
-    A command with a NaN or infinite entry is replaced by zero (the robot
-    stops), counted in the state and logged.
-
-    Watchdog (ur_rtde's RTDEControlInterface.setWatchdog): when the
-    optional command_stamp input (the sender's time of its latest command)
-    is connected and no new stamp has arrived for `command_timeout`, the
-    command is taken as zero, the arm ramps to a stop, and the trip is
-    counted and logged. `faults` (cell/core/faults.py): command_loss faults
-    hide the sender's new commands from the servo.
-
-    Joint limits (a UR's safety joint-position limits): a command under
-    which a joint could not stop, at the synchronized ramp, before its
-    limit (`lower`, `upper` [rad]) is replaced by zero, a protective stop
-    counted (output limit_stops) and logged; a command away from the
-    limit is obeyed. A joint_limit fault closes a joint's limits in to
-    `angle` either side of where the joint is when the fault starts.
-
-    Force limit: while the optional contact_force input (the force the
-    robot presses into the operator with [N]) is above `force_limit`,
-    the command is replaced by zero, a protective stop counted (output
-    force_stops) and logged.
-    """
-
-    def __init__(self, time_step, acceleration, q0=np.zeros(NUM_JOINTS),
-                 command_timeout=0.05, faults=(), lower=None, upper=None,
-                 force_limit=np.inf):
-        super().__init__()
-        if not acceleration > 0:
-            raise ValueError("speedj acceleration must be positive")
-        self._h = time_step
-        self._acceleration = acceleration
-        self._dv_max = acceleration * time_step
-        self._timeout = command_timeout
-        self._force_limit = force_limit
-        self._losses = [f for f in faults if f.kind == "command_loss"]
-        self._limit_faults = [f for f in faults if f.kind == "joint_limit"]
-        self._lower = np.full(NUM_JOINTS, -np.inf) if lower is None \
-            else np.asarray(lower, float)
-        self._upper = np.full(NUM_JOINTS, np.inf) if upper is None \
-            else np.asarray(upper, float)
-        self._command = self.DeclareVectorInputPort("qdot_command",
-                                                    NUM_JOINTS)
-        self._stamp = self.DeclareVectorInputPort("command_stamp", 1)
-        self._force = self.DeclareVectorInputPort("contact_force", 1)
-        # [q_d (6), v_d (6), the counters and stamps named by _SERVO (the
-        # rejected commands, the latest command stamp, when it arrived,
-        # watchdog trips, limit stops, whether the last step was one), then
-        # per joint_limit fault its joint's centre (NaN until it starts):
-        # a length that depends on the faults, so no namedview]
-        self._state = self.DeclareDiscreteState(self._initial(q0))
-        self.DeclareVectorOutputPort(
-            "desired_state", 2 * NUM_JOINTS, self._CalcDesiredState,
-            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
-        self.DeclareVectorOutputPort(
-            "rejected_commands", 1, self._CalcRejected,
-            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
-        self.DeclareVectorOutputPort(
-            "watchdog_trips", 1,
-            lambda context, output: output.SetFromVector(
-                context.get_discrete_state(self._state).value()[
-                    _TRIPS:_TRIPS + 1]),
-            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
-        for name, index in (("limit_stops", _STOPS),
-                            ("force_stops", _FORCE_STOPS)):
-            self.DeclareVectorOutputPort(
-                name, 1,
-                lambda context, output, index=index: output.SetFromVector(
-                    context.get_discrete_state(self._state).value()[
-                        index:index + 1]),
-                prerequisites_of_calc={
-                    self.discrete_state_ticket(self._state)})
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=time_step, offset_sec=0.0, update=self._Update)
-
-    def _initial(self, q):
-        return np.concatenate([q, np.zeros(NUM_JOINTS), [0.0, -np.inf, 0.0,
-                                                          0.0, 0.0, 0.0,
-                                                          0.0, 0.0],
-                               np.full(len(self._limit_faults), np.nan)])
-
-    def set_configuration(self, context, q):
-        """Resets the reference to rest at q."""
-        context.SetDiscreteState(self._state, self._initial(q))
-
-    def _watchdog(self, context, x):
-        """(command silent, latest stamp, when it arrived, trips)."""
-        t = context.get_time()
-        stamp, seen, trips = x[_STAMP], x[_SEEN], x[_TRIPS]
-        if not self._stamp.HasValue(context):
-            return False, stamp, seen, trips
-        lost = any(f.active(t) for f in self._losses)
-        new = self._stamp.Eval(context)[0]
-        if not lost and new != stamp:
-            return False, new, t, trips
-        silent = t - seen > self._timeout
-        if silent and t - self._h - seen <= self._timeout:
-            trips += 1
-            _log.warning("speedj: no new command for %.0f ms at t = %.3f s;"
-                         " stopping", (t - seen) * 1e3, t)
-        return silent, stamp, seen, trips
-
-    def _Update(self, context, discrete_state):
-        x = context.get_discrete_state(self._state).value()
-        command = self._command.Eval(context)
-        silent, stamp, seen, trips = self._watchdog(context, x)
-        if silent:
-            command = np.zeros(NUM_JOINTS)
-        if not all(map(math.isfinite, command)):
-            if x[_REJECTED] == 0:
-                _log.warning("speedj: non-finite command %s at t = %.3f s; "
-                             "commanding zero velocity", command,
-                             context.get_time())
-            command = np.zeros(NUM_JOINTS)
-            rejected = x[_REJECTED] + 1
-        else:
-            rejected = x[_REJECTED]
-        pressing, force_stops = self._force_stop(context, x)
-        if pressing:
-            command = np.zeros(NUM_JOINTS)
-        goal = np.minimum(np.maximum(command, -VELOCITY_LIMITS),
-                          VELOCITY_LIMITS)
-        centres, lower, upper = self._limits(context.get_time(), x)
-        v = self._ramp(x[_V], goal)
-        stops, was_stopping = x[_STOPS], x[_STOPPING]
-        # Stopping until the command no longer drives a joint past its
-        # limit (then a command away from it is obeyed).
-        stopping = not self._can_stop(x[_Q] + self._h * v, v, lower, upper) \
-            or (was_stopping and not self._can_stop(x[_Q], goal, lower,
-                                                    upper))
-        if stopping:
-            v = self._ramp(x[_V], np.zeros(NUM_JOINTS))
-            if not was_stopping:
-                stops += 1
-                _log.warning("speedj: a joint would pass its limit at t = "
-                             "%.3f s (q = %s); protective stop",
-                             context.get_time(), np.round(x[_Q], 3))
-        next_state = x.copy()
-        next_state[_V] = v
-        next_state[_Q] = x[_Q] + self._h * v
-        next_state[_REJECTED:_CENTRES] = (rejected, stamp, seen, trips, stops,
-                                          stopping, force_stops, pressing)
-        next_state[_CENTRES:] = centres
-        discrete_state.set_value(self._state, next_state)
-
-    def _force_stop(self, context, x):
-        """(pressing harder than the force limit, force stops so far)."""
-        if not self._force.HasValue(context):
-            return False, x[_FORCE_STOPS]
-        force = self._force.Eval(context)[0]
-        pressing = force > self._force_limit
-        stops = x[_FORCE_STOPS]
-        if pressing and not x[_FORCE_STOPPING]:
-            stops += 1
-            _log.warning("speedj: contact force %.0f N above the %.0f N "
-                         "limit at t = %.3f s; protective stop", force,
-                         self._force_limit, context.get_time())
-        return pressing, stops
-
-    def _ramp(self, v, goal):
-        return synchronized_ramp(v, goal, self._dv_max)
-
-    def _can_stop(self, q, v, lower, upper):
-        """Whether, from (q, v), the synchronized ramp to zero (the leading
-        joint at the speedj acceleration) stops every joint within its
-        limits (one more step of travel allowed for)."""
-        if not np.any(v):
-            return True
-        travel = ramp_travel(v, self._acceleration) + np.abs(v) * self._h
-        reach = q + np.sign(v) * travel
-        return bool(np.all((reach >= lower) & (reach <= upper)))
-
-    def _limits(self, time, x):
-        """(the joint_limit faults' centres, lower, upper) at `time`."""
-        centres = x[_CENTRES:].copy()
-        lower, upper = self._lower.copy(), self._upper.copy()
-        for k, fault in enumerate(self._limit_faults):
-            if not fault.active(time):
-                centres[k] = np.nan
-                continue
-            j = JOINT_NAMES.index(fault.robot_joint)
-            if np.isnan(centres[k]):
-                centres[k] = x[j]
-            margin = math.radians(fault.angle)
-            lower[j] = max(lower[j], centres[k] - margin)
-            upper[j] = min(upper[j], centres[k] + margin)
-        return centres, lower, upper
-
-    def _CalcDesiredState(self, context, output):
-        output.SetFromVector(context.get_discrete_state(self._state)
-                             .value()[:_REJECTED])
-
-    def _CalcRejected(self, context, output):
-        output.SetFromVector(context.get_discrete_state(self._state)
-                             .value()[_REJECTED:_REJECTED + 1])
-
-
-class Gripper(LeafSystem):
+class Gripper(Diagram):
     """The 2F-85's fingers: the opening [m] moves toward the commanded one
-    at the finger speed (62.5 Hz, the task's rate)."""
+    (clipped to [0, open_width]) at the finger speed, every control
+    period (62.5 Hz, the task's rate), in Drake's C++: a stateless
+    SymbolicVectorSystem for the step and a discrete_hold for the
+    opening. Input: command (1); output: opening (1)."""
 
     PERIOD = CONTROL_PERIOD
 
     def __init__(self, speed, open_width):
         super().__init__()
-        self._step = speed * self.PERIOD
-        self._open_width = open_width
-        self._command = self.DeclareVectorInputPort("command", 1)
-        self._opening = self.DeclareDiscreteState([open_width])
-        self.DeclareStateOutputPort("opening", self._opening)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self.PERIOD, offset_sec=0.0, update=self._Update)
-
-    def _Update(self, context, discrete_state):
-        opening = context.get_discrete_state(self._opening).value()[0]
-        goal = float(np.clip(self._command.Eval(context)[0], 0.0,
-                             self._open_width))
-        step = float(np.clip(goal - opening, -self._step, self._step))
-        discrete_state.set_value(self._opening, [opening + step])
+        opening, command = Variable("opening"), Variable("command")
+        step = speed * self.PERIOD
+        goal = sym_min(sym_max(command, 0.0), open_width)
+        move = sym_min(sym_max(goal - opening, -step), step)
+        builder = DiagramBuilder()
+        finger_step = builder.AddNamedSystem(
+            "gripper_step", SymbolicVectorSystem(
+                input=[opening, command], output=[opening + move]))
+        hold = builder.AddSystem(discrete_hold(self.PERIOD, [open_width],
+                                               "gripper_opening"))
+        inputs = builder.AddNamedSystem("gripper_inputs",
+                                        Multiplexer([1, 1]))
+        builder.Connect(hold.get_output_port(), inputs.get_input_port(0))
+        builder.Connect(inputs.get_output_port(),
+                        finger_step.get_input_port())
+        builder.Connect(finger_step.get_output_port(),
+                        hold.get_input_port())
+        builder.ExportInput(inputs.get_input_port(1), "command")
+        builder.ExportOutput(hold.get_output_port(), "opening")
+        builder.BuildInto(self)
 
 
 def robot_capsules(plant, scene_graph):

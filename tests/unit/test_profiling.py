@@ -6,6 +6,7 @@ import unittest
 
 from pydrake.systems.framework import LeafSystem
 
+from cell.core.rates import CONTROL_PERIOD
 from cell.experiments.profiling import SystemProfile, profiled_systems
 
 
@@ -72,12 +73,12 @@ class TestCellProfile(unittest.TestCase):
         self.assertAlmostEqual(sum(row[1] for row in rows.values()), 1.0,
                                places=9)
         # 62.5 Hz controller updates over 2 s (126 with the one at t = 0);
-        # the speedj servo: one update and one evaluation of its output
-        # per plant step.
+        # the speedj guard: its update, its decision and the contact
+        # force's pass-through once per command period (the ramp is C++).
         self.assertAlmostEqual(rows["PotentialFieldController"][3],
                                126 / 2.0, delta=0.6)
-        self.assertAlmostEqual(rows["SpeedjServo"][3],
-                               2 / scenario.robot.time_step, delta=1.5)
+        self.assertAlmostEqual(rows["SpeedjGuard"][3],
+                               3 / CONTROL_PERIOD, delta=1.5)
         for row in rows.values():
             self.assertGreaterEqual(row[1], 0.0)
 

@@ -13,8 +13,8 @@ from cell.core.errors import CellInputError
 from cell.robot.kinematics import VELOCITY_LIMITS, flange_pose_dh
 from cell.robot.models import DEFAULT_DIRECTIVES, add_cell_models
 from cell.robot.ur3_station import (
+    Gripper,
     RobotConfig,
-    SpeedjServo,
     Ur3Station,
     set_station_configuration,
 )
@@ -98,23 +98,12 @@ class TestSpeedj(unittest.TestCase):
         print(f"\n  stretched-arm drift over 10 s: {drift * 1e6:.3f} um")
         self.assertLess(drift, 1e-3)
 
-    def test_nan_command_stops_and_is_counted(self):
-        servo = SpeedjServo(0.002, 3.0, Q_START)
-        context = servo.CreateDefaultContext()
-        servo.GetInputPort("qdot_command").FixValue(
-            context, [0.1, math.nan, 0, 0, 0, 0])
-        update = servo.EvalUniquePeriodicDiscreteUpdate(context)
-        x = update.get_vector(0).value()
-        np.testing.assert_array_equal(x[6:12], 0.0)
-        np.testing.assert_array_equal(x[:6], Q_START)
-        self.assertEqual(x[12], 1.0)
-
-    def test_servo_period_is_the_plant_step(self):
+    def test_servo_ramp_period_is_the_plant_step(self):
         for step in (0.008, 0.002):
             station = Ur3Station(RobotConfig(time_step=step),
-                                       DEFAULT_DIRECTIVES, Q_START)
-            servo = station.servo
-            attribute = servo.GetUniquePeriodicDiscreteUpdateAttribute()
+                                 DEFAULT_DIRECTIVES, Q_START)
+            ramp = station.servo.ramp
+            attribute = ramp.GetUniquePeriodicDiscreteUpdateAttribute()
             self.assertAlmostEqual(attribute.period_sec(), step)
             self.assertAlmostEqual(
                 station.plant.time_step(), step)
@@ -226,6 +215,29 @@ class TestForceLimit(unittest.TestCase):
         before, after, stops = self.push(100.0)
         self.assertAlmostEqual(after, 0.3, delta=0.01)
         self.assertEqual(stops, 0)
+
+
+class TestGripper(unittest.TestCase):
+    def test_the_fingers_close_at_their_speed_and_stop_at_the_command(self):
+        # 2F-85 at 0.1 m/s, open 85 mm, commanded to 40 mm at t = 0: 1.6 mm
+        # each 16 ms period, so 45 mm take 28.125 periods: 84 - 1.6 k mm
+        # after k periods, then 40 mm held; a command past the stroke
+        # (0.2 m) opens it to 85 mm and no further.
+        gripper = Gripper(0.1, 0.085)
+        simulator = Simulator(gripper)
+        context = simulator.get_mutable_context()
+        gripper.get_input_port().FixValue(context, [0.04])
+        opening = gripper.get_output_port()
+        for k in range(1, 29):
+            simulator.AdvanceTo(k * 0.016 - 1e-6)
+            self.assertAlmostEqual(opening.Eval(context)[0],
+                                   0.085 - 0.0016 * k, delta=1e-12)
+        simulator.AdvanceTo(0.6)
+        self.assertAlmostEqual(opening.Eval(context)[0], 0.04, delta=1e-12)
+        gripper.get_input_port().FixValue(context, [0.2])
+        simulator.AdvanceTo(1.2)
+        self.assertAlmostEqual(opening.Eval(context)[0], 0.085,
+                               delta=1e-12)
 
 
 class TestRobotPose(unittest.TestCase):

@@ -13,9 +13,7 @@ from cell.robot.kinematics import (
     NUM_JOINTS,
     VELOCITY_LIMITS,
 )
-from cell.robot.ur3_station import (
-    synchronized_ramp,
-)
+from cell.robot.speedj import synchronized_ramp
 from cell.robot.ur_emulator.arm import (
     ARRIVED,
     MAX_ACCELERATION,
