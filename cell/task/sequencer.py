@@ -14,7 +14,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from cell.control.controller import ControllerStatus
-from cell.control.equations import REFERENCE_SIZE, make_reference
+from cell.control.equations import make_reference
 from cell.core.rates import CONTROL_PERIOD
 from cell.core.skeleton import HAND_JOINTS_UPPER, FusedSkeleton
 from cell.human.operator import TAKE_STATIONS, HumanPhase
@@ -222,20 +222,14 @@ class TaskSequencer(LeafSystem):
         initial.cubes_a = initial.cubes_b = initial.cubes_c = config.stock
         initial.cubes_A = initial.cubes_B = initial.cubes_C = 1
         self._state = self.DeclareDiscreteState(initial[:])
-        ticket = {self.discrete_state_ticket(self._state)}
-
-        def output(name, size, calc):
-            self.DeclareVectorOutputPort(name, size, calc,
-                                         prerequisites_of_calc=ticket)
-
-        output("reference", REFERENCE_SIZE, self._CalcReference)
-        output("gripper_command", 1, lambda c, o: o.SetAtIndex(
-            0, self._x(c).gripper))
-        output("robot_in_zone", 1, lambda c, o: o.SetAtIndex(
-            0, float(self._in_zone(self._x(c)))))
-        output("status", 7, self._CalcStatus)
-        output("inventory", 6, lambda c, o: o.SetFromVector(
-            self._x(c)[_INVENTORY]))
+        # What the outputs read is computed once per update, with the
+        # state it follows from, and kept in the state beside it: the
+        # outputs are then Drake's own state ports (no Python per read).
+        self._outputs = {
+            name: self.DeclareDiscreteState(calc(initial))
+            for name, calc in self._output_values().items()}
+        for name, group in self._outputs.items():
+            self.DeclareStateOutputPort(name, group)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=CONTROL_PERIOD, offset_sec=0.0, update=self._Update)
 
@@ -282,26 +276,38 @@ class TaskSequencer(LeafSystem):
         return bool(np.any(self._zone.contains(
             hands, self._config.hand_margin)))
 
-    def _CalcReference(self, context, output):
-        x = self._x(context)
+    def _output_values(self):
+        """Each output's value as a function of the state (a TaskState)."""
+        return {"reference": self._reference,
+                "gripper_command": lambda x: [x.gripper],
+                "robot_in_zone": lambda x: [float(self._in_zone(x))],
+                "status": self._status,
+                "inventory": lambda x: x[_INVENTORY]}
+
+    def _reference(self, x):
         segment = self._segment(x)
         velocity = np.zeros(6)
         if segment is not None and segment.length > 0 and x.running:
             velocity[:3] = x.speed * (segment.end - segment.start) / \
                 segment.length
-        output.SetFromVector(make_reference(
+        return make_reference(
             RigidTransform(self._rotation, self.reference_position(x)),
-            velocity))
+            velocity)
 
-    def _CalcStatus(self, context, output):
-        x = self._x(context)
+    def _status(self, x):
         status = RobotStatus(np.zeros(len(RobotStatus.get_fields())))
         status.cycle, status.operation, status.segment = (
             x.cycle, x.operation, x.segment)
         status.waiting, status.running, status.pending = (
             x.waiting, x.running, x.pending)
         status.in_zone = float(self._in_zone(x))
-        output.SetFromVector(status[:])
+        return status[:]
+
+    def _store(self, discrete_state, x):
+        """The next state, and what the outputs read from it."""
+        discrete_state.set_value(self._state, x[:])
+        for name, calc in self._output_values().items():
+            discrete_state.set_value(self._outputs[name], calc(x))
 
     def _Update(self, context, discrete_state):
         x = self._x(context)
@@ -321,14 +327,14 @@ class TaskSequencer(LeafSystem):
                 x.dwell = x.waiting = x.pending = 0
                 x.running = 1
                 self._begin_segment(x)
-            discrete_state.set_value(self._state, x[:])
+            self._store(discrete_state, x)
             return
         segment = self._segment(x)
         if segment.gate and x.progress == 0 and self._sequential and (
                 hand or not fused.valid):
             x.waiting = 1
             x.speed = 0
-            discrete_state.set_value(self._state, x[:])
+            self._store(discrete_state, x)
             return
         x.waiting = 0
         h = CONTROL_PERIOD
@@ -340,7 +346,7 @@ class TaskSequencer(LeafSystem):
             done = x.progress >= segment.length - 1e-9
         if done:
             self._next_segment(x)
-        discrete_state.set_value(self._state, x[:])
+        self._store(discrete_state, x)
 
     def _advance(self, x, segment, context, h):
         """The timing law: trapezoidal speed along the segment, slowed to a

@@ -101,7 +101,7 @@ class SequencerHarness:
         """n updates; with follow the TCP sits on the reference."""
         for _ in range(n):
             x = self.dut.EvalUniquePeriodicDiscreteUpdate(self.context)
-            self.context.SetDiscreteState(x.get_vector(0).value())
+            self.context.get_mutable_discrete_state().SetFrom(x)
             self.context.SetTime(self.context.get_time() + 0.016)
             if follow:
                 self.set(tcp=self.reference()[:3])
