@@ -457,9 +457,8 @@ def apply_override(scenario, override, path="<command line>"):
         parsed = safe_load(value)
     except Exception as e:
         raise CellInputError(path, f"override {override!r}: {e}") from None
-    nested = parsed
-    for part in reversed(key.strip().split(".")):
-        nested = {part: nested}
+    nested = _nested_override(scenario, key.strip().split("."), parsed,
+                              override, path)
     source = scenario.source
     try:
         result = yaml_load_typed(schema=Scenario, data=json.dumps(nested),
@@ -470,6 +469,37 @@ def apply_override(scenario, override, path="<command line>"):
                              f"{' '.join(problem.split())}") from None
     result.source = source
     return result
+
+
+def _nested_override(scenario, parts, value, override, path):
+    """The override as the nested data yaml_load_typed reads. A part that
+    is a number indexes a list (kinects.0.look_at=[...]): that list is
+    given whole, the scenario's own with the one element changed."""
+    index = next((k for k, part in enumerate(parts) if part.isdigit()),
+                 None)
+    if index is not None:
+        current = safe_load(dump_scenario(scenario))
+        for part in parts[:index]:
+            current = current.get(part) if isinstance(current, dict) \
+                else None
+        position = int(parts[index])
+        if not isinstance(current, list) or position >= len(current):
+            raise CellInputError(path, f"override {override!r}: "
+                                 f"{'.'.join(parts[:index])} has no "
+                                 f"element {position}")
+        element = current[position]
+        if index + 1 < len(parts):
+            target = element
+            for part in parts[index + 1:-1]:
+                target = target.setdefault(part, {})
+            target[parts[-1]] = value
+        else:
+            element = value
+        current[position] = element
+        value, parts = current, parts[:index]
+    for part in reversed(parts):
+        value = {part: value}
+    return value
 
 
 def dump_scenario(scenario):

@@ -129,6 +129,16 @@ class TestScenarioFiles(unittest.TestCase):
         self.assertEqual(scenario.avoidance.rho, 0.4)     # untouched
         with self.assertRaises(CellInputError):
             apply_override(scenario, "no equals sign")
+        # A number indexes a list: the one Kinect's gaze changes, the
+        # other Kinect and the rest of the first stay as they were.
+        raised = apply_override(scenario, "kinects.0.look_at=[0.5, 0, 0.4]")
+        self.assertEqual(raised.kinects[0].look_at, [0.5, 0.0, 0.4])
+        self.assertEqual(raised.kinects[0].position,
+                         scenario.kinects[0].position)
+        self.assertEqual(raised.kinects[1], scenario.kinects[1])
+        with self.assertRaises(CellInputError) as caught:
+            apply_override(scenario, "kinects.5.look_at=[0, 0, 0]")
+        self.assertIn("kinects has no element 5", str(caught.exception))
         # A wrong override names the field and what is wrong with it.
         for override, message in (
                 ("avoidance.nothing=1", "unknown field 'avoidance.nothing'"),
