@@ -187,8 +187,8 @@ class SpeedjGuard(LeafSystem):
                                                     NUM_JOINTS)
         self._stamp = self.DeclareVectorInputPort("command_stamp", 1)
         self._force = self.DeclareVectorInputPort("contact_force", 1)
-        self._ramp = self.DeclareVectorInputPort("ramp_state",
-                                                 2 * NUM_JOINTS)
+        self._ramp_next = self.DeclareVectorInputPort("ramp_next",
+                                                      2 * NUM_JOINTS)
         # [the named entries above, the goal in force, the ramp's state
         # one step after the update, lower and upper limits, then per
         # joint_limit fault its joint's centre (NaN until it starts)]
@@ -289,14 +289,10 @@ class SpeedjGuard(LeafSystem):
                          self._force_limit, t)
         x[_FORCE_STOPPING] = pressing
         x[_GOAL] = goal
-        # The ramp one step on (its update now is simultaneous with this
-        # one): at the next command instant, where the next decision
-        # starts from.
-        ramp = self._ramp.Eval(context)
-        v = synchronized_ramp(ramp[NUM_JOINTS:],
-                              np.zeros(NUM_JOINTS) if pressing else goal,
-                              self._dv_max)
-        x[_RAMP] = np.concatenate([ramp[:NUM_JOINTS] + self._h * v, v])
+        # The ramp one step on, as its C++ step computes it now (the hold
+        # takes it at this instant): at the next command instant, where
+        # the next decision starts from.
+        x[_RAMP] = self._ramp_next.Eval(context)
         self._limits(t, x)
         discrete_state.set_value(self._state, x)
 
@@ -373,8 +369,8 @@ class SpeedjServo(Diagram):
                         inputs.get_input_port(2))
         builder.Connect(inputs.get_output_port(), step.get_input_port())
         builder.Connect(step.get_output_port(), self.ramp.get_input_port())
-        builder.Connect(self.ramp.get_output_port(),
-                        self.guard.GetInputPort("ramp_state"))
+        builder.Connect(step.get_output_port(),
+                        self.guard.GetInputPort("ramp_next"))
         for name in ("qdot_command", "command_stamp", "contact_force"):
             builder.ExportInput(self.guard.GetInputPort(name), name)
         builder.ExportOutput(self.ramp.get_output_port(), "desired_state")
