@@ -120,15 +120,14 @@ def must_stop(q, v, goal, stopping, lower, upper, acceleration, time_step,
 # Where the guard keeps each part of its state.
 (_STAMP, _SEEN, _SILENT, _LOST, _TRIPS, _REJECTED, _STOPS, _STOPPING,
  _FORCE_STOPS, _FORCE_STOPPING) = range(10)
-_GOAL = slice(10, 10 + NUM_JOINTS)                  # the goal in force
-_RAMP = slice(_GOAL.stop, _GOAL.stop + 2 * NUM_JOINTS)  # ramp, predicted
+_RAMP = slice(10, 10 + 2 * NUM_JOINTS)     # the ramp, one step on
 _LOWER = slice(_RAMP.stop, _RAMP.stop + NUM_JOINTS)
 _UPPER = slice(_LOWER.stop, _LOWER.stop + NUM_JOINTS)
 _CENTRES = _UPPER.stop
 # Where the guard's decision keeps its parts.
 _DECISION_GOAL = slice(0, NUM_JOINTS)
-_DECISION_SILENT, _DECISION_NONFINITE, _DECISION_STOPPING = range(
-    NUM_JOINTS, NUM_JOINTS + 3)
+_DECISION_NONFINITE, _DECISION_STOPPING = range(NUM_JOINTS,
+                                                NUM_JOINTS + 2)
 
 
 class SpeedjGuard(LeafSystem):
@@ -189,13 +188,13 @@ class SpeedjGuard(LeafSystem):
         self._force = self.DeclareVectorInputPort("contact_force", 1)
         self._ramp_next = self.DeclareVectorInputPort("ramp_next",
                                                       2 * NUM_JOINTS)
-        # [the named entries above, the goal in force, the ramp's state
+        # [the named entries above, the ramp's state
         # one step after the update, lower and upper limits, then per
         # joint_limit fault its joint's centre (NaN until it starts)]
         self._state = self.DeclareDiscreteState(self._initial(q0))
         self._decision = self.DeclareCacheEntry(
             "decision", ValueProducer(
-                allocate=AbstractValue.Make(np.zeros(NUM_JOINTS + 3)).Clone,
+                allocate=AbstractValue.Make(np.zeros(NUM_JOINTS + 2)).Clone,
                 calc=self._CalcDecision),
             {self.input_port_ticket(self._command.get_index()),
              self.input_port_ticket(self._stamp.get_index()),
@@ -257,14 +256,12 @@ class SpeedjGuard(LeafSystem):
             self._h, self._steps_ahead)
         if stopping:
             goal = np.zeros(NUM_JOINTS)
-        decision.set_value(np.concatenate([goal, [silent, nonfinite,
-                                                  stopping]]))
+        decision.set_value(np.concatenate([goal, [nonfinite, stopping]]))
 
     def _Update(self, context, discrete_state):
         t = context.get_time()
         x = context.get_discrete_state(self._state).value().copy()
         decision = self._decision.Eval(context)
-        goal = decision[_DECISION_GOAL]
         self._watch(context, t, x)
         if decision[_DECISION_NONFINITE]:
             if x[_REJECTED] == 0:
@@ -288,7 +285,6 @@ class SpeedjGuard(LeafSystem):
                          "limit at t = %.3f s; protective stop", force,
                          self._force_limit, t)
         x[_FORCE_STOPPING] = pressing
-        x[_GOAL] = goal
         # The ramp one step on, as its C++ step computes it now (the hold
         # takes it at this instant): at the next command instant, where
         # the next decision starts from.
