@@ -132,7 +132,8 @@ def add_controller(*, builder, scenario, control_plant, station, fusion,
         "avoidance", PotentialFieldController(
             scenario.avoidance, control_plant, scenario.safety,
             station.capsules, scenario.robot.speedj_acceleration,
-            sensor_latency, scenario.faults, station.fixed_boxes))
+            sensor_latency, scenario.faults, station.fixed_boxes,
+            scenario.robot.force_limit))
     builder.Connect(human.GetOutputPort("human"),
                     controller.GetInputPort("human"))
     builder.Connect(fusion.GetOutputPort("fused"),

@@ -92,6 +92,29 @@ def capsule_speed_limits(capsule_names, robot_mass):
              for contact_class in CONTACT_CLASSES] for name in capsule_names]
 
 
+def stiffest_spring(capsule_name):
+    """k [N/m] of the stiffest region a body capsule stands for: the
+    force a depth into the capsule makes, never underestimated."""
+    return max(r.spring for r in CAPSULE_REGIONS[capsule_name]) * 1e3
+
+
+def clamping_travel(capsule_name, robot_force_limit):
+    """How far [m] the robot may go on pressing into a pinned body part
+    once the force it senses has reached its own force limit
+    `robot_force_limit` [N] (the protective stop's reaction and braking):
+    the least over the capsule's regions of the depth at the region's
+    clamping force, F / k, less the depth at which the robot senses its
+    limit (it reads the capsule's stiffest region, as ContactForce in
+    cell/task/contacts.py does). Negative where the robot's limit lies
+    above a region's clamping force: no clamping contact is permitted
+    there, however slow; -inf for a region contact with which is never
+    permitted."""
+    sensed = robot_force_limit / stiffest_spring(capsule_name)
+    return min((force_limit(r, "clamping") / (r.spring * 1e3) if
+                r.permitted else -math.inf)
+               for r in CAPSULE_REGIONS[capsule_name]) - sensed
+
+
 def force_limit(region, contact_class):
     """The largest permissible contact force [N]."""
     factor = TRANSIENT_FACTOR if contact_class == "transient" else 1.0

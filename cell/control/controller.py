@@ -157,7 +157,8 @@ class PotentialFieldController(LeafSystem):
     zero (reason SEPARATION) while the scale is below
     safety.min_speed_scale. robot_capsules: the robot's RobotCapsules
     (from the station); fixed_boxes: the cell's fixed surfaces (pfl: where
-    a body part could be pinned);
+    a body part could be pinned) and force_limit [N], the robot's own
+    (pfl: it ends a pinned part's push);
     speedj_acceleration [rad/s^2] and sensor_latency [s] enter T_s and T_r.
     Output command_stamp (1): the time of the update that made the command
     (the station's speedj watchdog reads it); data_stamp (1): the sample
@@ -168,7 +169,8 @@ class PotentialFieldController(LeafSystem):
 
     def __init__(self, config, control_plant, safety=None,
                  robot_capsules=(), speedj_acceleration=3.0,
-                 sensor_latency=0.0, faults=(), fixed_boxes=()):
+                 sensor_latency=0.0, faults=(), fixed_boxes=(),
+                 force_limit=np.inf):
         super().__init__()
         self._overruns = [f for f in faults if f.kind == "controller_overrun"]
         self._tilts = [f for f in faults if f.kind == "wrist_singularity"]
@@ -188,7 +190,7 @@ class PotentialFieldController(LeafSystem):
             self._safety, self._kinematics.capsule_radii,
             speedj_acceleration, CONTROL_PERIOD, sensor_latency,
             ts_robot_mass(arm, tool + self._safety.part_mass),
-            fixed_boxes) if robot_capsules else None
+            fixed_boxes, force_limit) if robot_capsules else None
         clusters = self._kinematics.clusters
         self._counts = self._kinematics.joint_counts
         self._K = np.array([config.gain_position] * 3 +

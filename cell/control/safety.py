@@ -19,6 +19,7 @@ from cell.control.contact_limits import (
     CLAMPING_TOLERANCE,
     ROBOT_MASS_MODELS,
     capsule_speed_limits,
+    clamping_travel,
 )
 from cell.core.geometry import (
     closest_pair,
@@ -50,6 +51,9 @@ _TORSO = np.array([name == "torso" for name in BODY_REGIONS])
 # the pairs whose ends' uncertainties differ only by noise); above it,
 # Z_d is linear between them.
 TAPER_TOLERANCE = 0.003
+# The step [s] over which a robot capsule's closing on a fixed box is
+# taken (its gap is piecewise smooth in the capsule's pose).
+CLOSING_STEP = 1e-3
 @dataclasses.dataclass
 class SafetyConfig:
     """Speed and separation monitoring (the `safety:` block of a
@@ -234,7 +238,8 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
                       measured, growth, cap, z_a, z_b, starts, ends,
                       robot_radii, end_velocity, constant, T_r, delay, lead,
                       lead_command, horizon, ahead_time, margin, age,
-                      pfl_limits, clamping, speed_measured, speed_command):
+                      pfl_limits, clamping, closing, pressing_room,
+                      force_delay, speed_measured, speed_command):
     """SeparationMonitor.evaluate's work for every pair (body capsule h,
     robot capsule m), in one compiled loop. end_velocity (m, 2, 2, 3):
     the velocities of each robot capsule's two ends at the measured
@@ -246,7 +251,11 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
     permissible contact speed, pfl_limits (h, 2) [transient, clamping]
     (0: contact not permitted) by the pair's class, clamping (h, m); the
     capsule's speeds are speed_measured and speed_command (m,) (at the
-    unscaled command).
+    unscaled command). A clamping pair's capsule, closing on the surface
+    behind the part at closing (m,) [m/s] at the unscaled command, must
+    also be able to stop within pressing_room (h,) [m] of further closing
+    once the robot's force limit trips: force_delay [s] of reaction, then
+    the ramp's braking (lead_command [s] at the unscaled command).
     A robot capsule at rest at both motions (speed 0: the base) is
     measured but does not limit the scale.
     Returns (S, h and m of the critical pair, [S_p, S_h, S_r, S_s, v_r,
@@ -316,6 +325,18 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
             if limit > 0.0 and speed_measured[m] <= limit:
                 by_contact = 1.0 if speed_command[m] <= limit else \
                     limit / speed_command[m]
+            if by_contact > 0.0 and clamping[h, m]:
+                # Pinned, the part cannot recoil: the robot's closing on
+                # the surface behind it after its force limit trips (the
+                # reaction and the braking) must stay within
+                # pressing_room. (Closing faster now, the arm brakes
+                # toward that scale as fast as it would toward a stop.)
+                pressing = largest_scale(
+                    closing[m] * lead_command / 2, closing[m] * force_delay,
+                    pressing_room[h])
+                if pressing < by_contact:
+                    by_contact = pressing
+                    limit = pressing * speed_command[m]
             if by_contact > pair_scale:
                 pair_scale = by_contact
             else:
@@ -336,7 +357,8 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma,
              capsule_jacobians, robot_radii, qdot, command, measured,
              velocity_sigmas, growth, uncertainty_sigmas,
              hand_speed, constant, T_r, delay, acceleration, ahead_time,
-             margin, age, pfl_limits, clamping):
+             margin, age, pfl_limits, clamping, closing, pressing_room,
+             force_delay):
     """SeparationMonitor.evaluate from the human state's arrays and the
     robot's capsule ends and Jacobians: the per-capsule inputs of
     _separation_pairs (the joints where joint_uncertainty places them,
@@ -383,8 +405,8 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma,
             growth, iso_speed, z_a, z_b,
             capsule_ends[:, 0], capsule_ends[:, 1], robot_radii,
             end_velocity, constant, T_r, delay, lead, lead_command, horizon,
-            ahead_time, margin, age, pfl_limits, clamping, speed_measured,
-            speed_command)
+            ahead_time, margin, age, pfl_limits, clamping, closing,
+            pressing_room, force_delay, speed_measured, speed_command)
     return separation, i, j, critical, violation, scale, lead, pairs, \
         limiting
 
@@ -397,21 +419,31 @@ class SeparationMonitor:
     of the leading joint [rad/s^2]; control_period [s]; sensor_latency:
     the scenario's sampling-to-delivery time of a skeleton [s] (the least
     data age T_r assumes); pfl mode: robot_mass, the robot's effective
-    mass [kg] (ISO/TS 15066 A.3.2), and fixed_boxes, the cell's surfaces
-    a body part could be pinned against.
+    mass [kg] (ISO/TS 15066 A.3.2), fixed_boxes, the cell's surfaces a
+    body part could be pinned against, and force_limit, the robot's own
+    force limit [N] (its safety configuration's protective stop, which
+    ends a pinned part's quasi-static push; ContactForce reports the
+    force to it at most one control period late).
     """
 
     def __init__(self, config, robot_radii, acceleration, control_period,
-                 sensor_latency, robot_mass=None, fixed_boxes=()):
+                 sensor_latency, robot_mass=None, fixed_boxes=(),
+                 force_limit=math.inf):
         self._config = config
         n = len(BODY_REGIONS)
         # pfl mode: each body capsule's permissible contact speeds for the
-        # robot's effective mass (transient, clamping).
+        # robot's effective mass (transient, clamping), and how far the
+        # robot may press on into it, pinned, once its force limit trips
+        # (no clamping contact where that is not above 0).
         if config.mode == "pfl" and robot_mass is None:
             raise ValueError("pfl mode needs the robot's effective mass")
         self._pfl_limits = np.array(
             capsule_speed_limits(BODY_REGIONS, robot_mass), dtype=float) \
             if config.mode == "pfl" else np.zeros((n, 2))
+        self._pressing_room = np.array(
+            [clamping_travel(name, force_limit) for name in BODY_REGIONS])
+        self._pfl_limits[self._pressing_room <= 0, 1] = 0.0
+        self._force_delay = control_period + config.stop_delay
         self._boxes = tuple(fixed_boxes)
         # Only contact-limited pairs have a class to tell.
         self._classify = bool(self._boxes) and np.any(self._pfl_limits > 0)
@@ -461,8 +493,13 @@ class SeparationMonitor:
         age = human.age(time)
         T_r = self.reaction_time(age)
         delay = config.stop_delay
-        clamping = self.clamping(capsule_ends) if self._classify else \
-            np.zeros((len(BODY_REGIONS), capsule_ends.shape[0]), dtype=bool)
+        m = capsule_ends.shape[0]
+        if self._classify:
+            clamping, closing = self.clamping(
+                capsule_ends, capsule_jacobians, command)
+        else:
+            clamping = np.zeros((len(BODY_REGIONS), m), dtype=bool)
+            closing = np.zeros(m)
         separation, i, j, critical, violation, scale, lead, pairs, \
             limiting = _monitor(
                 human.positions, human.velocities, human.position_sigma,
@@ -474,7 +511,8 @@ class SeparationMonitor:
                 self._growth, config.uncertainty_sigmas,
                 config.hand_speed, self._constant, T_r, delay,
                 self._acceleration, self._period * config.lookahead_periods,
-                margin, age, self._pfl_limits, clamping)
+                margin, age, self._pfl_limits, clamping, closing,
+                self._pressing_room, self._force_delay)
         protective, S_h, S_r, S_s, v_r, z_d = critical
         h, m, clamped, permissible, _ = limiting
         T_s = delay + lead
@@ -492,18 +530,28 @@ class SeparationMonitor:
                 0 if permissible <= 0 else 2 if clamped else 1],
             permissible_speed=float(permissible))
 
-    def clamping(self, capsule_ends):
-        """(body capsules, robot capsules): whether a body part could be
-        pinned between the robot capsule and a fixed box (their gap
-        within the part's thickness)."""
-        n, m = len(BODY_REGIONS), capsule_ends.shape[0]
-        gaps = np.full(m, np.inf)
+    def gaps(self, capsule_ends):
+        """Each robot capsule's surface distance [m] to the nearest fixed
+        box."""
+        gaps = np.full(capsule_ends.shape[0], np.inf)
         for box in self._boxes:
             gaps = np.minimum(gaps, segments_box_distances(
                 capsule_ends[:, 0], capsule_ends[:, 1], box.R_WB, box.p_WB,
                 box.half_size) - self._robot_radii)
-        return gaps[None, :] <= self._thickness[:, None] if n else \
-            np.zeros((0, m), dtype=bool)
+        return gaps
+
+    def clamping(self, capsule_ends, capsule_jacobians, command):
+        """(body capsules, robot capsules): whether a body part could be
+        pinned between the robot capsule and a fixed box (their gap
+        within the part's thickness); and (robot capsules,) the rate
+        [m/s] at which each capsule closes its gap at the unscaled
+        commanded joint velocities (0 where it opens it): a pinned part
+        is pressed only by the gap's closing (a finite difference over
+        CLOSING_STEP)."""
+        gaps = self.gaps(capsule_ends)
+        moved = capsule_ends + CLOSING_STEP * (capsule_jacobians @ command)
+        closing = np.maximum(gaps - self.gaps(moved), 0.0) / CLOSING_STEP
+        return gaps[None, :] <= self._thickness[:, None], closing
 
 
 def validate_safety(config, fail):

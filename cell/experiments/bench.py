@@ -188,7 +188,8 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
             scenario.avoidance, control_plant,
             dataclasses.replace(scenario.safety, mode=mode), capsules,
             scenario.robot.speedj_acceleration,
-            fixed_boxes=cell.station.fixed_boxes)
+            fixed_boxes=cell.station.fixed_boxes,
+            force_limit=scenario.robot.force_limit)
         rows.append(dict(name=name, budget_us=CONTROL_PERIOD * 1e6, **dict(
             zip(("median_us", "p99_us"), _time_calls(
                 lambda i, monitored=monitored: monitored.compute(

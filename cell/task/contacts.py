@@ -21,9 +21,9 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cell.control.contact_limits import (
-    CAPSULE_REGIONS,
     CLAMPING_TOLERANCE,
     judge_contact,
+    stiffest_spring,
     ts_robot_mass,
 )
 from cell.control.safety import BODY_REGIONS
@@ -255,8 +255,7 @@ def contact_counts(contacts):
 
 # Each body capsule's stiffest region [N/m]: the force a depth makes is
 # not underestimated where a capsule stands for several regions.
-_SPRINGS = np.array([max(r.spring for r in CAPSULE_REGIONS[name]) * 1e3
-                     for name in BODY_REGIONS])
+_SPRINGS = np.array([stiffest_spring(name) for name in BODY_REGIONS])
 
 
 class ContactForce(LeafSystem):

@@ -8,7 +8,11 @@ import unittest
 
 import numpy as np
 
-from cell.control.contact_limits import CAPSULE_REGIONS, permissible_speed
+from cell.control.contact_limits import (
+    CAPSULE_REGIONS,
+    clamping_travel,
+    permissible_speed,
+)
 from cell.control.safety import (
     BODY_REGIONS,
     SafetyConfig,
@@ -207,12 +211,17 @@ class TestPowerAndForceLimiting(unittest.TestCase):
 
     MASS = 5.3
 
-    def monitor(self, boxes=()):
+    def monitor(self, boxes=(), force_limit=np.inf):
         return SeparationMonitor(SafetyConfig(mode="pfl"), [0.05], 3.0,
-                                 PERIOD, LATENCY, self.MASS, boxes)
+                                 PERIOD, LATENCY, self.MASS, boxes,
+                                 force_limit)
 
-    def scale(self, monitor, human, speed):
+    def scale(self, monitor, human, speed, down=False):
+        """The monitor's result for the capsule moving at `speed` along
+        +x (down: along -z instead)."""
         ends, jacobians = one_capsule_robot()
+        if down:
+            jacobians = jacobians[:, :, [2, 1, 0]] * -1.0
         command = np.array([speed, 0, 0, 0, 0, 0])
         return monitor.evaluate(0.05, human, ends, jacobians, np.zeros(6),
                                 command)
@@ -254,21 +263,73 @@ class TestPowerAndForceLimiting(unittest.TestCase):
         self.assertEqual(BODY_REGIONS[result.limiting_body],
                          "forearm_right")
 
-    def test_a_hand_that_could_be_pinned_gets_the_clamping_speed(self):
+    def pressed_on(self, speed, force_limit, step=1e-5):
+        """How far [m] the capsule, at `speed` along +x (joint 0 at
+        `speed` rad/s), travels on once the robot's force limit trips:
+        one control period until the station reads the force, the stop
+        delay, then joint 0 ramped down at 3 rad/s^2, time-stepped."""
+        travel = speed * (PERIOD + SafetyConfig().stop_delay)
+        while speed > 0:
+            speed = max(speed - 3.0 * step, 0.0)
+            travel += speed * step
+        return travel
+
+    def table(self, depth=0.28):
+        """A table top `depth` - 0.2 m below the capsule's lowest point
+        (3 cm: within a hand's thickness, 2 x 0.045 m + 1 cm)."""
+        return FixedBox("table", np.eye(3), np.array([0.0, 0.0, -depth]),
+                        np.array([1.0, 1.0, 0.2]))
+
+    def test_a_pinned_hand_is_pressed_no_further_than_its_force(self):
+        # The capsule comes down onto the table, the hand within reach.
+        # The hand's clamping force is 140 N at k = 75 N/mm: with the
+        # robot's force limit at 50 N, it senses the hand at 0.67 mm and
+        # may go 1.2 mm further before the hand's 140 N.
         human = self.near_hand()
-        # A table top 3 cm below the capsule's lowest point: within a
-        # hand's thickness (2 x 0.045 m + 1 cm).
-        table = FixedBox("table", np.eye(3), np.array([0.0, 0.0, -0.28]),
-                         np.array([1.0, 1.0, 0.2]))
-        result = self.scale(self.monitor((table,)), human, 3.0)
-        expected, limit = self.brute_force("clamping", 3.0)
+        room = (140.0 - 50.0) / 75e3
+        for speed in (0.02, 0.1, 3.0):
+            with self.subTest(speed=speed):
+                result = self.scale(self.monitor((self.table(),), 50.0),
+                                    human, speed, down=True)
+                grid = np.linspace(0.0, 1.0, 2001)
+                fits = [s for s in grid if s * speed <= self.brute_force(
+                    "clamping", 1.0)[1] and self.pressed_on(
+                        s * speed, 50.0, 1e-4) <= room]
+                expected = max(fits)
+                self.assertEqual(result.limiting_class, "clamping"
+                                 if expected < 1 else "ssm")
+                self.assertAlmostEqual(result.speed_scale, expected,
+                                       delta=1e-3)
+                self.assertLessEqual(self.pressed_on(
+                    result.speed_scale * speed, 50.0), room + 1e-6)
+        # Along the table top the capsule does not close on it: only the
+        # clamping speed limits (the energy a pinned hand takes).
+        result = self.scale(self.monitor((self.table(),), 50.0), human, 3.0)
+        expected, _ = self.brute_force("clamping", 3.0)
         self.assertEqual(result.limiting_class, "clamping")
         self.assertAlmostEqual(result.speed_scale, expected, places=4)
-        # The same table 0.5 m down: transient again, twice the speed.
-        far = dataclasses.replace(table, p_WB=np.array([0.0, 0.0, -0.75]))
-        result = self.scale(self.monitor((far,)), human, 3.0)
+        # The pinned hand under a force limit above its 140 N (UR's
+        # default 150 N): no clamping contact at any speed; S_p holds it.
+        result = self.scale(self.monitor((self.table(),), 150.0), human,
+                            0.02)
+        self.assertEqual((result.limiting_class, result.speed_scale),
+                         ("ssm", 0.0))
+        # The same table 0.5 m down: free to recoil, the transient speed.
+        result = self.scale(self.monitor((self.table(0.75),), 150.0),
+                            human, 3.0)
+        expected, limit = self.brute_force("transient", 3.0)
         self.assertEqual(result.limiting_class, "transient")
-        self.assertAlmostEqual(result.permissible_speed, 2 * limit)
+        self.assertAlmostEqual(result.speed_scale, expected, places=4)
+
+    def test_clamping_travel_of_each_capsule(self):
+        # Hand 140 N at 75 N/mm; torso: abdomen 110 N at 10 N/mm, chest
+        # 140 N at 25 N/mm, sensed at the chest's k; head never.
+        self.assertAlmostEqual(clamping_travel("hand_left", 50.0),
+                               90.0 / 75e3)
+        self.assertAlmostEqual(clamping_travel("torso", 50.0),
+                               min(110.0 / 10e3, 140.0 / 25e3) - 50.0 / 25e3)
+        self.assertLess(clamping_travel("hand_right", 150.0), 0.0)
+        self.assertEqual(clamping_travel("head", 50.0), -np.inf)
 
     def test_the_head_is_never_offered_contact(self):
         human = human_with_right_hand([10.0, 0, 0.05], [10.1, 0, 0.05],

@@ -8,8 +8,11 @@ import unittest
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
+from cell.control.safety import SafetyConfig
 from cell.core.errors import CellInputError
+from cell.core.rates import CONTROL_PERIOD
 from cell.robot.kinematics import VELOCITY_LIMITS, flange_pose_dh
 from cell.robot.models import DEFAULT_DIRECTIVES, add_cell_models
 from cell.robot.ur3_station import (
@@ -215,6 +218,84 @@ class TestForceLimit(unittest.TestCase):
         before, after, stops = self.push(100.0)
         self.assertAlmostEqual(after, 0.3, delta=0.01)
         self.assertEqual(stops, 0)
+
+
+class PinnedHand(LeafSystem):
+    """A hand pinned `lever` [m] out from the base axis, `gap` [rad] of
+    the base joint ahead: the force k x depth (75 N/mm) it feels, sampled
+    at the control period as ContactForce samples it; the peak kept."""
+
+    def __init__(self, q_contact, lever):
+        super().__init__()
+        self._q = self.DeclareVectorInputPort("q", 6)
+        self._state = self.DeclareDiscreteState(2)      # [force, peak]
+        self.DeclareVectorOutputPort(
+            "force", 1, lambda context, out: out.SetAtIndex(
+                0, context.get_discrete_state(self._state).value()[0]),
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+        self.DeclarePeriodicDiscreteUpdateEvent(CONTROL_PERIOD, 0.0,
+                                                self._update)
+        self._contact, self._lever = q_contact, lever
+
+    def _update(self, context, state):
+        depth = self._lever * (self._q.Eval(context)[0] - self._contact)
+        force = 75e3 * max(depth, 0.0)
+        peak = context.get_discrete_state(self._state).value()[1]
+        state.set_value(self._state, [force, max(peak, force)])
+
+    def peak(self, context):
+        return context.get_discrete_state(self._state).value()[1]
+
+
+class TestPinnedHand(unittest.TestCase):
+    """The shield's model of the force limit's stop (cell/control/
+    safety.py: the force reaches the station one control period late, the
+    arm goes on for the stop delay, then brakes on the ramp) against the
+    simulated station pressing a pinned hand."""
+
+    LEVER = 0.3
+
+    def peak_force(self, speed):
+        """The base joint driven at `speed` [rad/s] into the hand, force
+        limit 50 N, speedj at 6 rad/s^2: the peak force [N]."""
+        config = RobotConfig(speedj_acceleration=6.0, force_limit=50.0)
+        builder = DiagramBuilder()
+        station = builder.AddSystem(Ur3Station(config, DEFAULT_DIRECTIVES,
+                                               Q_START))
+        # Contact after 0.3 s at full speed.
+        hand = builder.AddSystem(PinnedHand(
+            Q_START[0] + speed * (speed / 6.0 / 2 + 0.3), self.LEVER))
+        builder.Connect(station.GetOutputPort("q"), hand.get_input_port())
+        builder.Connect(hand.get_output_port(),
+                        station.GetInputPort("contact_force"))
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        set_station_configuration(station, context, Q_START)
+        mine = station.GetMyMutableContextFromRoot(context)
+        station.GetInputPort("qdot_command").FixValue(mine, [speed, 0, 0, 0,
+                                                             0, 0])
+        station.GetInputPort("gripper_command").FixValue(mine, [0.085])
+        simulator.AdvanceTo(speed / 6.0 + 0.3 + 0.5)
+        return hand.peak(hand.GetMyContextFromRoot(context))
+
+    def test_the_shields_closing_speed_keeps_a_pinned_hand_within_140_n(
+            self):
+        # The hand takes (140 - 50) N / 75 N/mm = 1.2 mm past the limit:
+        # the shield's largest closing speed v for it solves
+        # v (T + d) + v^2 / (2 r a) = 1.2 mm.
+        room = (140.0 - 50.0) / 75e3
+        delay = CONTROL_PERIOD + SafetyConfig().stop_delay
+        a = 1.0 / (2 * self.LEVER * 6.0)
+        v = (-delay + math.sqrt(delay ** 2 + 4 * a * room)) / (2 * a)
+        allowed = self.peak_force(v / self.LEVER)
+        faster = self.peak_force(2 * v / self.LEVER)
+        print(f"\n  pinned hand, force limit 50 N: at the shield's "
+              f"{v * 1e3:.0f} mm/s {allowed:.0f} N, at twice it "
+              f"{faster:.0f} N")
+        self.assertLessEqual(allowed, 140.0)
+        self.assertGreater(allowed, 50.0)       # it was pressed
+        self.assertGreater(faster, 140.0)
 
 
 class TestGripper(unittest.TestCase):
