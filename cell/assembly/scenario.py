@@ -82,6 +82,8 @@ class Scenario:
 # open interval (low, high) a value must lie in; None leaves a side open.
 # Every number of a scenario must be finite besides.
 _POSITIVE = (0.0, None)
+# The fields of _RANGES whose two ends are themselves allowed.
+_CLOSED = {"robot.force_limit"}
 _RANGES = {
     "max_cycle_time": (0.0, 86400.0),
     # From 0.1 ms (finer costs hours per cycle) to the 16 ms control period.
@@ -91,7 +93,8 @@ _RANGES = {
     "robot.speedj_acceleration": _POSITIVE,
     # More than two control periods, or the watchdog trips in normal use.
     "robot.command_timeout": (0.032, 10.0),
-    # A UR's safety configuration allows force limits of 50-250 N.
+    # A UR's safety configuration allows force limits of 50-250 N (both
+    # ends included, _CLOSED).
     "robot.force_limit": (50.0, 250.0),
     "robot.gripper_speed": _POSITIVE,
     "robot.gripper_open_width": _POSITIVE,
@@ -208,6 +211,8 @@ def _check_physical_sense(scenario, fail):
                 abs(value) > _LARGEST:
             fail(field, f"must be within +/-{_LARGEST:g}, not {value:g}")
         low, high = _RANGES.get(pattern, (None, None))
+        if pattern in _CLOSED and low <= value <= high:
+            continue
         if high is not None and not low < value < high:
             fail(field, f"must be between {low:g} and {high:g}, not "
                  f"{value:g}")

@@ -114,6 +114,20 @@ class TestScenarioFiles(unittest.TestCase):
             self.assertIn(path, str(caught.exception))
             self.assertIn(field, str(caught.exception))
 
+    def test_the_force_limit_takes_both_ends_of_urs_range(self):
+        for value, accepted in ((49.9, False), (50, True), (250, True),
+                                (250.1, False)):
+            with self.subTest(value=value):
+                path = write(f"robot:\n  force_limit: {value}\n")
+                if accepted:
+                    self.assertEqual(load_scenario(path).robot.force_limit,
+                                     value)
+                    continue
+                with self.assertRaises(CellInputError) as caught:
+                    load_scenario(path)
+                self.assertIn("robot.force_limit: must be between 50 and "
+                              "250", str(caught.exception))
+
     def test_missing_file(self):
         with self.assertRaises(CellInputError) as caught:
             load_scenario("/no/such/scenario.yaml")
