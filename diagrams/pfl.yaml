@@ -1,5 +1,5 @@
-# The paper's responsive cell (diagrams/responsive.yaml, unchanged) under
-# the shield: speed and separation monitoring far from the operator, power
+# The paper's responsive cell (diagrams/responsive.yaml) under the shield,
+# with two settings of the robot and the Kinects changed for it (below): speed and separation monitoring far from the operator, power
 # and force limiting near them (ISO/TS 15066 5.5.4 and 5.5.5, Annex A).
 # The paper's potential field is scaled down so that every pair of a body
 # capsule and a robot capsule either keeps S >= S_p or moves no faster
@@ -21,6 +21,13 @@ robot:
   # allows up to 40, and `hrc-cell stopping diagrams/pfl.yaml` shows the
   # stopping model still bounding the simulated stop at 6.
   speedj_acceleration: 6.0
+  # The safety configuration's force limit at its lowest, 50 N (UR's
+  # default is 150 N): a hand pinned under the gripper (140 N at 75 N/mm)
+  # is then sensed at 0.7 mm and may take 1.2 mm more while the arm
+  # stops, so the shield lets the arm close on a surface a hand could be
+  # pinned against at about 30 mm/s (under 150 N no pinned contact is
+  # permitted at all).
+  force_limit: 50.0
   kp: [2000, 2000, 1000, 200, 200, 100]
   kd: [100, 100, 50, 10, 10, 5]
 
@@ -55,16 +62,19 @@ operator:
 # side of the robot, 40 deg off the operator's line of sight and 0.55 m
 # above the chest, so that each sees the whole bench from its own angle
 # (paper §2) and the robot hides the hands from one of them at a time.
+# Their gaze is 0.2 m higher than the paper cell's (26 deg down to 18):
+# the shield holds the arm while the head is unseen, and at 26 deg the
+# head of an operator of 1.90 m and more is above the view.
 kinects:
 - name: master
   position: [-0.25, 0.9, 0.8]
-  look_at: [0.55, 0.0, 0.2]
+  look_at: [0.55, 0.0, 0.4]
   sync: free_running          # no sync input; phase drawn from the seed
   latency_frames: 2           # 67 ms, within the 50-100 ms measured
   drop_probability: 0.02
 - name: slave
   position: [-0.25, -0.9, 0.8]
-  look_at: [0.55, 0.0, 0.2]
+  look_at: [0.55, 0.0, 0.4]
   sync: free_running          # hands over its newest frame on request
   clock_drift_ppm: 100        # its clock against the master's
   trigger_delay: 0.001        # the master's request over Ethernet

@@ -16,7 +16,7 @@ import numpy as np
 from cell.assembly.scenario import load_scenario
 from cell.assembly.simulation import simulate
 from cell.control.body_bounds import joint_bounds
-from cell.control.safety import BODY_REGIONS
+from cell.control.safety import BODY_REGIONS, LIMITING_CLASSES
 from cell.core.faults import Fault
 from cell.core.skeleton import UPPER_BODY, UPPER_BODY_INDICES, JointType
 from cell.robot.kinematics import STANDSTILL_SPEED
@@ -160,7 +160,9 @@ class TestGuessedIsNotSeen(unittest.TestCase):
 
 # The paper's cell under the shield, as diagrams/pfl.yaml sets it.
 PFL = ("safety.mode=pfl", "safety.speed_policy=measured",
-       "robot.speedj_acceleration=6")
+       "robot.speedj_acceleration=6", "robot.force_limit=50",
+       "kinects.0.look_at=[0.55, 0.0, 0.4]",
+       "kinects.1.look_at=[0.55, 0.0, 0.4]")
 
 
 class TestPowerAndForceLimitingCell(unittest.TestCase):
@@ -169,8 +171,9 @@ class TestPowerAndForceLimitingCell(unittest.TestCase):
         # 2.0 m/s. Under pfl the arm keeps working where ssm stands
         # still, and every contact it drove stays within Annex A's limits
         # (judged from the true bodies, cell/task/contacts.py), none with
-        # the head. (What slows it is the head's S_p: contact with the
-        # head is never permitted.)
+        # the head. (What slows it is the head's S_p, contact with the
+        # head never being permitted, and the parts that could be pinned
+        # against the table, which it closes on slowly.)
         summary, data = window("intrusions.yaml", 20.0, *PFL)
         ssm, _ = window("intrusions.yaml", 20.0, "safety.mode=ssm",
                         "safety.speed_policy=measured",
@@ -187,9 +190,14 @@ class TestPowerAndForceLimitingCell(unittest.TestCase):
         self.assertGreater(summary.moving_share, 0.5)
         self.assertGreater(summary.moving_share, ssm.moving_share + 0.3)
         limited = data[:, C["speed_scale"]] < 0.999
-        head = BODY_REGIONS.index("head")
-        self.assertGreater(np.mean(data[limited, C["limiting_body"]] ==
-                                   head), 0.9)
+        head = data[limited, C["limiting_body"]] == BODY_REGIONS.index(
+            "head")
+        pinned = data[limited, C["limiting_class"]] == \
+            LIMITING_CLASSES.index("clamping")
+        print(f"  slowed {np.mean(limited):.0%} of the time: by the head "
+              f"{np.mean(head):.0%}, by a part that could be pinned "
+              f"{np.mean(pinned):.0%}")
+        self.assertGreater(np.mean(head | pinned), 0.9)
 
 
 # The operator bends over the stations at 17 s, while the robot carries
