@@ -42,7 +42,7 @@ def command_study(args):
     store, ran, wall = run_study(
         loaded, out, args.trials, args.workers, args.scheduler, args.force,
         progress=lambda total: StudyProgress(total, args.quiet),
-        check=not args.no_check)
+        check=not args.no_check, cells=args.cell)
     if store.checked:
         print(f"re-ran the stored trials {store.checked}: their rows are "
               "unchanged, so the new trials belong to the same study")
@@ -295,6 +295,11 @@ def add_parsers(commands):
     p.add_argument("study", help="study YAML, e.g. studies/paper.yaml")
     p.add_argument("--trials", type=options.count(1), metavar="N",
                    help="run trials 0 .. N-1 (default: the study's)")
+    p.add_argument("--cell", action="append", default=[],
+                   metavar="FIELD=VALUE",
+                   help="run only the trials of the grid cells with this "
+                        "value, e.g. safety.mode=pfl (repeatable; the "
+                        "report covers every stored trial)")
     options.engine_options(p)
     p.add_argument("--out", metavar="DIR", help="results folder (default: "
                    "the study file's name without .yaml)")

@@ -100,12 +100,48 @@ class LoadedStudy:
     scenario_source: str
     fingerprint: str
     path: str
+    # A digest of the scenario's and its models' files alone.
+    sources: str = ""
+
+    def cell_fingerprints(self):
+        """A fingerprint of each grid cell's trials: what they are made of
+        (the scenario and its models, the study's seed, cycles, duration
+        and draws, the grid's shape, the cell's values and what they
+        imply), so that a change to one cell leaves the others' results
+        standing."""
+        study = self.study
+        shared = repr((self.sources, self.scenario_yaml, study.seed,
+                       study.cycles, study.duration, study.randomize,
+                       [(axis.field, axis.values) for axis in study.grid]))
+        return [hashlib.sha256((shared + repr((cell, self.implied(cell))))
+                               .encode()).hexdigest()
+                for cell in self.cells()]
 
     def cells(self):
         """The grid's cells: tuples of (field, value text)."""
         axes = [[(axis.field, v) for v in axis.values]
                 for axis in self.study.grid]
         return list(itertools.product(*axes)) or [()]
+
+    def select_cells(self, selection):
+        """The indices of the grid cells that match every "field=value" of
+        `selection` (all cells for none); raises CellInputError for a
+        field that is not a grid axis or a value that is not one of its
+        values."""
+        axes = {axis.field: axis.values for axis in self.study.grid}
+        wanted = {}
+        for text in selection:
+            field, _, value = text.partition("=")
+            if field not in axes:
+                raise CellInputError(self.path, f"--cell {text}: "
+                                     f"{field!r} is not a grid field ("
+                                     f"{', '.join(axes) or 'no grid'})")
+            if value not in axes[field]:
+                raise CellInputError(self.path, f"--cell {text}: {value!r} "
+                                     f"is not one of {axes[field]}")
+            wanted[field] = value
+        return [i for i, cell in enumerate(self.cells())
+                if all(dict(cell)[f] == v for f, v in wanted.items())]
 
     def implied(self, cell):
         """The overrides a grid cell's values bring with them."""
@@ -201,9 +237,11 @@ def load_study(path):
     # scenario's models. What the code makes of them (the defaults, the
     # cell) is checked when a study resumes (study_runner.run_study).
     directives = resolve_path(scenario.resolve(scenario.model_directives))
-    digest = hashlib.sha256(path.read_bytes() + scenario_path.read_bytes() +
-                            Path(directives).read_bytes()).hexdigest()
-    return dataclasses.replace(loaded, fingerprint=digest)
+    sources = scenario_path.read_bytes() + Path(directives).read_bytes()
+    return dataclasses.replace(
+        loaded, fingerprint=hashlib.sha256(
+            path.read_bytes() + sources).hexdigest(),
+        sources=hashlib.sha256(sources).hexdigest())
 
 
 def _first_values(loaded):

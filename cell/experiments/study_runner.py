@@ -45,23 +45,51 @@ class ResultStore:
         self.out = Path(out)
         self._loaded = loaded
         self._schema = result_schema(loaded)
+        # The grid cells whose stored trials were dropped because the cell
+        # changed: {cell index: trials dropped}.
+        self.dropped = {}
         manifest = self.out / _MANIFEST
+        cells = loaded.cell_fingerprints()
         if manifest.is_file():
-            old = json.loads(manifest.read_text()).get("fingerprint")
-            if old != loaded.fingerprint:
-                if not force:
-                    raise CellInputError(
-                        self.out, "holds the results of a different study "
-                        "(or of this one before it changed); use another "
-                        "--out, or --force to start over")
-                shutil.rmtree(self.out / _TRIALS, ignore_errors=True)
+            old = json.loads(manifest.read_text())
+            if old.get("fingerprint") != loaded.fingerprint:
+                self._study_changed(old.get("cells"), cells, force)
         (self.out / _TRIALS).mkdir(parents=True, exist_ok=True)
         manifest.write_text(json.dumps(
-            {"fingerprint": loaded.fingerprint, "study": loaded.path,
-             "scenario": loaded.scenario_source}, indent=2))
+            {"fingerprint": loaded.fingerprint, "cells": cells,
+             "study": loaded.path, "scenario": loaded.scenario_source},
+            indent=2))
         shutil.copyfile(loaded.path, self.out / "study.yaml")
         # The finished trials a resumed run re-ran and found unchanged.
         self.checked = []
+
+    def _study_changed(self, old_cells, cells, force):
+        """The study file changed since the folder's trials ran: where
+        only some grid cells changed, their trials are dropped (to run
+        again) and the others' kept; otherwise it is another study, which
+        only --force starts over."""
+        changed = [i for i, (a, b) in enumerate(zip(old_cells or [], cells))
+                   if a != b]
+        if force or not old_cells or len(old_cells) != len(cells) or \
+                len(changed) == len(cells):
+            if not force:
+                raise CellInputError(
+                    self.out, "holds the results of a different study (or "
+                    "of this one before it changed); use another --out, "
+                    "or --force to start over")
+            shutil.rmtree(self.out / _TRIALS, ignore_errors=True)
+            return
+        for trial in sorted(self.finished()):
+            if trial % len(cells) in changed:
+                self._file(trial).unlink()
+                self.dropped[trial % len(cells)] = \
+                    self.dropped.get(trial % len(cells), 0) + 1
+        grid = self._loaded.cells()
+        for i, count in self.dropped.items():
+            logging.getLogger(__name__).warning(
+                "%s: the grid cell %s changed; its %d stored trials are "
+                "dropped and run again, the other cells' kept", self.out,
+                " ".join(f"{f}={v}" for f, v in grid[i]), count)
 
     def _file(self, trial):
         return self.out / _TRIALS / f"trial-{trial:06d}.parquet"
@@ -135,25 +163,28 @@ def row_differences(old, new):
             if k != "wall_time" and not same(old[k], new.get(k))}
 
 
-def _check_trials(loaded, finished):
+def _check_trials(loaded, finished, cells):
     """The finished trials a resumed study re-runs first: the first of
-    each grid cell (a change of the code that alters one cell's results
-    shows in its first trial as in any)."""
-    cells = len(loaded.cells())
+    each grid cell in `cells` (a change of the code that alters one cell's
+    results shows in its first trial as in any)."""
+    count = len(loaded.cells())
     chosen = {}
     for trial in sorted(finished):
-        chosen.setdefault(trial % cells, trial)
+        if trial % count in cells:
+            chosen.setdefault(trial % count, trial)
     return sorted(chosen.values())
 
 
 def run_study(loaded, out, trials=None, workers=None, scheduler=None,
-              force=False, progress=None, check=True):
+              force=False, progress=None, check=True, cells=()):
     """Runs the study's unfinished trials (all of 0 .. trials-1 that have
-    no result in `out`). workers: processes of the default LocalCluster
-    (default: one per core); scheduler: the address of a running Dask
-    scheduler instead; progress(total) makes a callable that is handed
-    each finished trial's row. check: when `out` already holds trials,
-    re-run the first finished trial of each grid cell beside the new ones
+    no result in `out`; with `cells`, "field=value" texts, only those of
+    the grid cells that match them). workers: processes of the default
+    LocalCluster (default: one per core); scheduler: the address of a
+    running Dask scheduler instead; progress(total) makes a callable that
+    is handed each finished trial's row. check: when `out` already holds
+    trials, re-run the first finished trial of each grid cell that runs
+    beside the new ones
     and refuse to go on (CellInputError) if its row is not the stored one
     (the code changed what a trial measures: the folder's trials and the
     new ones would be two different studies); the trials re-run are kept
@@ -162,10 +193,13 @@ def run_study(loaded, out, trials=None, workers=None, scheduler=None,
     store = ResultStore(out, loaded, force)
     wanted = trials or loaded.study.trials
     finished = store.finished()
-    todo = sorted(set(range(wanted)) - finished)
+    chosen = set(loaded.select_cells(cells))
+    count = len(loaded.cells())
+    todo = sorted(t for t in set(range(wanted)) - finished
+                  if t % count in chosen)
     if not todo:
         return store, 0, 0.0
-    checks = _check_trials(loaded, finished) if check else []
+    checks = _check_trials(loaded, finished, chosen) if check else []
     report = progress(len(todo)) if progress else None
     start = time.perf_counter()
     key = f"trial-{loaded.fingerprint[:12]}"

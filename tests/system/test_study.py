@@ -110,19 +110,22 @@ class TestStudyFile(unittest.TestCase):
     def test_a_grid_value_brings_what_it_implies(self):
         # The committed study's pfl cell runs the shield as
         # diagrams/pfl.yaml sets it; the other cells keep the base
-        # scenario's braking and speed policy.
+        # scenario's braking, speed policy, force limit and gaze.
         loaded = load_study(ROOT / "studies" / "paper.yaml")
+
+        def settings(scenario):
+            return (scenario.robot.speedj_acceleration,
+                    scenario.safety.speed_policy, scenario.robot.force_limit,
+                    [list(k.look_at) for k in scenario.kinects])
         modes = {}
         for trial in range(3):
             scenario = trial_scenario(loaded, trial)
-            modes[scenario.safety.mode] = (
-                scenario.robot.speedj_acceleration,
-                scenario.safety.speed_policy)
-        pfl = load_scenario(ROOT / "diagrams" / "pfl.yaml")
+            modes[scenario.safety.mode] = settings(scenario)
+        paper = settings(load_scenario(ROOT / "diagrams" / "responsive.yaml"))
         self.assertEqual(modes, {
-            "paper": (3.0, "iso"), "ssm": (3.0, "iso"),
-            "pfl": (pfl.robot.speedj_acceleration,
-                    pfl.safety.speed_policy)})
+            "paper": paper, "ssm": paper,
+            "pfl": settings(load_scenario(ROOT / "diagrams" / "pfl.yaml"))})
+        self.assertNotEqual(modes["pfl"], paper)
 
     def test_trials_are_pure_functions_of_the_study_and_their_number(self):
         loaded = load_study(SMALL)
@@ -361,7 +364,10 @@ class TestStudyOnDask(unittest.TestCase):
                                   workers=1)
         self.assertEqual(ran, 0)
         self.assertEqual([os.stat(f).st_mtime_ns for f in files], stamps)
-        changed = dataclasses.replace(self.loaded, fingerprint="other")
+        # Another seed changes every trial: another study.
+        changed = dataclasses.replace(
+            self.loaded, fingerprint="other",
+            study=dataclasses.replace(self.loaded.study, seed=6))
         with self.assertRaises(CellInputError) as caught:
             run_study(changed, self.out / "local", workers=1)
         self.assertIn("--force", str(caught.exception))
@@ -393,6 +399,43 @@ class TestStudyOnDask(unittest.TestCase):
         self.assertIn("trial 0 re-run gives another row", str(caught.exception))
         self.assertIn("min_clearance", str(caught.exception))
         self.assertFalse((out / "trials" / "trial-000003.parquet").exists())
+
+    def test_a_changed_grid_cell_runs_again_alone(self):
+        out = self.out / "one-cell"
+        shutil.copytree(self.out / "local", out)
+        files = sorted((out / "trials").glob("*.parquet"))
+        stamps = [os.stat(f).st_mtime_ns for f in files]
+        # The rho = 0.3 cell (trials 1 and 3) now brings another v_max.
+        changed = dataclasses.replace(
+            self.loaded, fingerprint="other",
+            study=dataclasses.replace(self.loaded.study, grid=[GridAxis(
+                "avoidance.rho", ["0.4", "0.3"],
+                {"0.3": ["avoidance.v_max=0.2"]})]))
+        with self.assertLogs("cell.experiments.study_runner", "WARNING"):
+            store, ran, _ = run_study(changed, out, workers=1)
+        self.assertEqual((store.dropped, ran, store.checked), ({1: 2}, 2,
+                                                                 [0]))
+        now = [os.stat(f).st_mtime_ns for f in files]
+        self.assertEqual([now[0], now[2]], [stamps[0], stamps[2]])
+        self.assertNotEqual([now[1], now[3]], [stamps[1], stamps[3]])
+        self.assertEqual(store.table().num_rows, 4)
+
+    def test_one_grid_cell_runs_alone(self):
+        out = self.out / "cell"
+        store, ran, _ = run_study(self.loaded, out, workers=1,
+                                  cells=["avoidance.rho=0.3"])
+        self.assertEqual((ran, sorted(store.finished())), (2, [1, 3]))
+        for i, row in enumerate(rows(store.table())):
+            self.assertEqual(row["avoidance.rho"], "0.3")
+            for key, value in row.items():
+                if key != "wall_time":
+                    self.assertTrue(same(value, rows(self.local_table)[
+                        2 * i + 1][key]), key)
+        for bad, problem in (("avoidance.v_max=0.3", "not a grid field"),
+                             ("avoidance.rho=0.5", "not one of")):
+            with self.assertRaises(CellInputError) as caught:
+                run_study(self.loaded, out, workers=1, cells=[bad])
+            self.assertIn(problem, str(caught.exception))
 
     def test_the_bench_measures_the_study_throughput(self):
         from cell.experiments.bench import study_rows
