@@ -105,13 +105,13 @@ class LoadedStudy:
 
     def cell_fingerprints(self):
         """A fingerprint of each grid cell's trials: what they are made of
-        (the scenario and its models, the study's seed, cycles, duration
-        and draws, the grid's shape, the cell's values and what they
-        imply), so that a change to one cell leaves the others' results
-        standing."""
+        (the scenario's and its models' files, the study's seed, cycles,
+        duration and draws, the grid's shape, the cell's values and what
+        they imply; not where the files are), so that a change to one
+        cell leaves the others' results standing."""
         study = self.study
-        shared = repr((self.sources, self.scenario_yaml, study.seed,
-                       study.cycles, study.duration, study.randomize,
+        shared = repr((self.sources, study.seed, study.cycles,
+                       study.duration, study.randomize,
                        [(axis.field, axis.values) for axis in study.grid]))
         return [hashlib.sha256((shared + repr((cell, self.implied(cell))))
                                .encode()).hexdigest()
