@@ -543,9 +543,11 @@ class TestMalformedPackets(unittest.TestCase):
 
     def exchange(self, packets):
         """Sends raw packets; returns the replies until the emulator
-        closes the connection or 1 s passes (None: it stayed open)."""
-        with socket.create_connection((HOST, RTDE_PORT), 2) as s:
-            s.settimeout(1.0)
+        closes the connection or 10 s pass (None: it stayed open; a
+        loaded machine can hold the emulator's reply back for over a
+        second, a closed connection returns at once)."""
+        with socket.create_connection((HOST, RTDE_PORT), 10) as s:
+            s.settimeout(10.0)
             for packet in packets:
                 s.sendall(packet)
             replies = []
