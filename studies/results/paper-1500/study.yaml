@@ -31,6 +31,9 @@ randomize:
 grid:
 - field: safety.mode
   values: [paper, ssm, pfl]
-  # The shield as diagrams/pfl.yaml runs it (docs/safety.md).
+  # The shield as diagrams/pfl.yaml runs it (docs/safety.md): its
+  # braking, speed policy, force limit and the Kinects' gaze.
   implies:
-    pfl: [robot.speedj_acceleration=6, safety.speed_policy=measured]
+    pfl: [robot.speedj_acceleration=6, safety.speed_policy=measured,
+          robot.force_limit=50, "kinects.0.look_at=[0.55, 0.0, 0.4]",
+          "kinects.1.look_at=[0.55, 0.0, 0.4]"]
