@@ -10,7 +10,11 @@ whatever the arm's speed. It is judged over the samples up to the last
 one in which the robot's contact point still moved toward the body
 (faster than ROBOT_APPROACH_SPEED): what the body does to a robot that
 has stopped is not the robot's doing. A contact the robot never moved
-into is listed with `robot_driven` false and not judged.
+into is listed with `robot_driven` false and not judged. Whether the
+part is pinned is read only from the samples where the overlap is the
+robot's own travel into it (within CLAMPING_TOLERANCE): deeper, the
+simulated body has passed into the robot where a real one would have
+stopped at its surface, and what lies behind it there says nothing.
 
 ContactForce estimates the same force while the cell runs, as a robot's
 joint-torque sensing would feel it, for the station's force limit."""
@@ -189,7 +193,9 @@ def judge_contacts(data, model):
                 robot_speed = max(robot_speed, toward)
                 travel += toward * (t[k] - t[k - 1] if k > 0 else 0.0)
             name = BODY_REGIONS[int(row[_C["clearance_body"]])]
-            clamping |= _clamped(model, row, point, ends, _BODY_RADII[name])
+            if -row[_C["clearance"]] <= travel + CLAMPING_TOLERANCE:
+                clamping |= _clamped(model, row, point, ends,
+                                     _BODY_RADII[name])
         judged = slice(start, (driven_until if driven_until >= 0 else
                                end - 1) + 1)
         # The peak rate at which the clearance fell, from the sample

@@ -83,7 +83,9 @@ def hand(height, x=0.30, y=0.0):
 def records(model, body, tcp_heights, operation="place_a_A"):
     """Record rows of the gripper, tool down above (0.30, 0), at the TCP
     heights given per control period, with joint velocities by finite
-    difference and the true clearance to `body` by geometry."""
+    difference and the true clearance to `body` (Capsules, or a list of
+    them, one per period) by geometry."""
+    bodies = body if isinstance(body, list) else [body] * len(tcp_heights)
     kinematics = model.kinematics
     qs, q = [], None
     for z in tcp_heights:
@@ -97,7 +99,7 @@ def records(model, body, tcp_heights, operation="place_a_A"):
     for k, (q, qdot) in enumerate(zip(qs, qdots)):
         ends = kinematics.evaluate(q).capsule_ends
         robot = Capsules(ends[:, 0], ends[:, 1], radii)
-        clearance, (i, j), t, normal = capsule_witness(body, robot)
+        clearance, (i, j), t, normal = capsule_witness(bodies[k], robot)
         row = rows[k]
         row[C["time"]] = k * PERIOD
         row[C["robot_operation"]] = ROBOT_OPERATIONS.index(operation)
@@ -273,6 +275,32 @@ class TestWholeContacts(unittest.TestCase):
         self.assertEqual(len(contacts), 1, contacts)
         self.assertEqual(contacts[0]["class"], "transient")
         self.assertEqual(contacts[0]["force_limit"], 280.0)
+
+    def test_a_hand_passing_under_the_fingers_is_not_pinned(self):
+        # The hand sweeps along y at 0.68 m/s, 3 cm above the table, under
+        # the fingertips of a gripper that creeps down at 6 mm/s. The
+        # simulated hand passes 3.6 cm into the fingers, deeper than its
+        # 3 cm gap to the table; a real hand would have met the fingers'
+        # side. The robot's own 1 mm of travel pins nothing.
+        radius = dict((c[0], c[3]) for c in BODY_CAPSULES)["hand_right"]
+        height = radius + 0.03
+        bodies = [hand(height, y=y) for y in np.linspace(-0.12, 0.0, 12)]
+        rows = records(self.model, bodies, np.linspace(0.106, 0.105, 12))
+        contacts = judge_contacts(rows, self.model)
+        self.assertEqual(len(contacts), 1, contacts)
+        contact = contacts[0]
+        self.assertTrue(contact["robot_driven"])
+        self.assertGreater(contact["penetration"], 0.03)
+        self.assertLess(contact["pressed"], 0.002)
+        self.assertEqual(contact["class"], "transient")
+        # An overlap of the robot's own doing, deep enough to reach the
+        # table (2 cm + CLAMPING_TOLERANCE), is a pinch: the same hand held
+        # still and the gripper coming down onto it.
+        pinned = records(self.model, hand(height),
+                         np.linspace(0.14, 0.10, 30))
+        contact = judge_contacts(pinned, self.model)[0]
+        self.assertGreater(contact["pressed"], 0.02)
+        self.assertEqual(contact["class"], "clamping")
 
     def test_an_arm_speeding_up_in_contact_is_judged_at_its_peak(self):
         # The TCP descends at 0.1 m/s into the hand (contact from z = 0.2
