@@ -91,6 +91,7 @@ _RANGES = {
     "robot.kp[*]": _POSITIVE,
     "robot.kd[*]": _POSITIVE,
     "robot.speedj_acceleration": _POSITIVE,
+    "robot.max_tracking_lead": _POSITIVE,
     # More than two control periods, or the watchdog trips in normal use.
     "robot.command_timeout": (0.032, 10.0),
     # A UR's safety configuration allows force limits of 50-250 N (both

@@ -22,6 +22,9 @@ from pydrake.symbolic import (
 from pydrake.symbolic import (
     max as sym_max,
 )
+from pydrake.symbolic import (
+    min as sym_min,
+)
 from pydrake.systems.framework import (
     Diagram,
     DiagramBuilder,
@@ -58,14 +61,20 @@ def ramp_travel(v, acceleration):
     return v * (v.max() / (2 * acceleration))
 
 
-def make_ramp_step(time_step, acceleration, force_limit):
+def make_ramp_step(time_step, acceleration, force_limit, max_lead=None):
     """One step of the ramp as a Drake SymbolicVectorSystem without state:
     input [q_d (6), v_d (6), goal (6), contact force (1)], output the
     next [q_d, v_d]: one synchronized_ramp step and its integration over
     `time_step`, toward rest instead while the force is above
     `force_limit` [N] (UR's protective stop). Its arithmetic is
     synchronized_ramp's, operation for operation (tests/unit/
-    test_speedj.py compares the two bit for bit)."""
+    test_speedj.py compares the two bit for bit).
+
+    max_lead [rad]: a further input, the measured joint positions (6),
+    and q_d is kept within max_lead of them, so that a joint something
+    holds back (the arm pressed onto the table) does not wind its
+    reference up and whip when it is let go; within it the arithmetic is
+    unchanged."""
     q = MakeVectorVariable(NUM_JOINTS, "q")
     v = MakeVectorVariable(NUM_JOINTS, "v")
     goal = MakeVectorVariable(NUM_JOINTS, "goal")
@@ -80,9 +89,15 @@ def make_ramp_step(time_step, acceleration, force_limit):
     scale = if_then_else(lead > dv_max, dv_max / lead, 1.0)
     v_next = [v[i] + dv[i] * scale for i in range(NUM_JOINTS)]
     q_next = [q[i] + time_step * v_next[i] for i in range(NUM_JOINTS)]
-    step = SymbolicVectorSystem(
-        input=np.concatenate([q, v, goal, [force]]),
-        output=np.array(q_next + v_next))
+    inputs = [q, v, goal, [force]]
+    if max_lead is not None:
+        measured = MakeVectorVariable(NUM_JOINTS, "measured")
+        q_next = [sym_min(sym_max(q_next[i], measured[i] - max_lead),
+                          measured[i] + max_lead)
+                  for i in range(NUM_JOINTS)]
+        inputs.append(measured)
+    step = SymbolicVectorSystem(input=np.concatenate(inputs),
+                                output=np.array(q_next + v_next))
     step.set_name("speedj_ramp_step")
     return step
 
@@ -119,8 +134,8 @@ def must_stop(q, v, goal, stopping, lower, upper, acceleration, time_step,
 
 # Where the guard keeps each part of its state.
 (_STAMP, _SEEN, _SILENT, _LOST, _TRIPS, _REJECTED, _STOPS, _STOPPING,
- _FORCE_STOPS, _FORCE_STOPPING) = range(10)
-_RAMP = slice(10, 10 + 2 * NUM_JOINTS)     # the ramp, one step on
+ _FORCE_STOPS, _FORCE_STOPPING, _HOLDS, _HELD) = range(12)
+_RAMP = slice(12, 12 + 2 * NUM_JOINTS)     # the ramp, one step on
 _LOWER = slice(_RAMP.stop, _RAMP.stop + NUM_JOINTS)
 _UPPER = slice(_LOWER.stop, _LOWER.stop + NUM_JOINTS)
 _CENTRES = _UPPER.stop
@@ -160,12 +175,17 @@ class SpeedjGuard(LeafSystem):
     contact_force (optional, [N]): passed through to the ramp (output
     `force`, 0 when unconnected); each push above `force_limit` counted
     and logged.
+
+    measured_position (optional): with `max_lead`, each time the ramp's
+    reference reaches max_lead from a measured joint (the arm held back)
+    is counted (output `held_back`) and logged.
     """
 
     def __init__(self, time_step, acceleration, q0, command_timeout=0.05,
                  faults=(), lower=None, upper=None, force_limit=np.inf,
-                 period=CONTROL_PERIOD):
+                 period=CONTROL_PERIOD, max_lead=None):
         super().__init__()
+        self._max_lead = max_lead
         self._h = time_step
         self._acceleration = acceleration
         self._dv_max = acceleration * time_step
@@ -188,6 +208,8 @@ class SpeedjGuard(LeafSystem):
         self._force = self.DeclareVectorInputPort("contact_force", 1)
         self._ramp_next = self.DeclareVectorInputPort("ramp_next",
                                                       2 * NUM_JOINTS)
+        self._measured = self.DeclareVectorInputPort("measured_position",
+                                                     NUM_JOINTS)
         # [the named entries above, the ramp's state
         # one step after the update, lower and upper limits, then per
         # joint_limit fault its joint's centre (NaN until it starts)]
@@ -210,7 +232,8 @@ class SpeedjGuard(LeafSystem):
         for name, index in (("rejected_commands", _REJECTED),
                             ("watchdog_trips", _TRIPS),
                             ("limit_stops", _STOPS),
-                            ("force_stops", _FORCE_STOPS)):
+                            ("force_stops", _FORCE_STOPS),
+                            ("held_back", _HOLDS)):
             self.DeclareVectorOutputPort(
                 name, 1,
                 lambda context, output, index=index: output.SetAtIndex(
@@ -289,6 +312,7 @@ class SpeedjGuard(LeafSystem):
         # takes it at this instant): at the next command instant, where
         # the next decision starts from.
         x[_RAMP] = self._ramp_next.Eval(context)
+        self._held(t, x, context)
         self._limits(t, x)
         discrete_state.set_value(self._state, x)
 
@@ -310,6 +334,23 @@ class SpeedjGuard(LeafSystem):
                          " stopping", (next_instant - x[_SEEN]) * 1e3,
                          next_instant)
         x[_SILENT] = silent
+
+    def _held(self, t, x, context):
+        """Whether the ramp's reference is max_lead from a measured joint:
+        something holds the arm back; counted and logged as it begins."""
+        if self._max_lead is None or not self._measured.HasValue(context):
+            return
+        lead = np.abs(x[_RAMP][:NUM_JOINTS] - self._measured.Eval(context))
+        held = bool(lead.max() >= self._max_lead * (1 - 1e-9))
+        if held and not x[_HELD]:
+            x[_HOLDS] += 1
+            _log.warning("speedj: joint %s %.0f mrad behind its "
+                         "reference at t = %.3f s (held back, or asked "
+                         "for more than its servo follows); the "
+                         "reference waits for it",
+                         JOINT_NAMES[int(np.argmax(lead))],
+                         lead.max() * 1e3, t)
+        x[_HELD] = held
 
     def _limits(self, time, x):
         """The joint_limit faults' centres and the limits at `time`."""
@@ -337,27 +378,31 @@ class SpeedjServo(Diagram):
     (SpeedjGuard) where it changes.
 
     Inputs: qdot_command (6), command_stamp (1, optional), contact_force
-    (1, optional). Outputs: desired_state (12), rejected_commands,
-    watchdog_trips, limit_stops, force_stops (1 each).
+    (1, optional), measured_position (6, with max_lead: the reference
+    is kept within max_lead [rad] of it, make_ramp_step). Outputs:
+    desired_state (12), rejected_commands, watchdog_trips, limit_stops,
+    force_stops, held_back (1 each).
     """
 
     def __init__(self, time_step, acceleration, q0=np.zeros(NUM_JOINTS),
                  command_timeout=0.05, faults=(), lower=None, upper=None,
-                 force_limit=np.inf):
+                 force_limit=np.inf, max_lead=None):
         super().__init__()
         if not acceleration > 0:
             raise ValueError("speedj acceleration must be positive")
         builder = DiagramBuilder()
         self.guard = builder.AddNamedSystem("speedj_guard", SpeedjGuard(
             time_step, acceleration, q0, command_timeout, faults, lower,
-            upper, force_limit))
+            upper, force_limit, max_lead=max_lead))
         step = builder.AddSystem(make_ramp_step(time_step, acceleration,
-                                                force_limit))
+                                                force_limit, max_lead))
         self.ramp = builder.AddSystem(discrete_hold(
             time_step, np.concatenate([q0, np.zeros(NUM_JOINTS)]),
             "speedj_ramp"))
-        inputs = builder.AddNamedSystem(
-            "speedj_inputs", Multiplexer([2 * NUM_JOINTS, NUM_JOINTS, 1]))
+        sizes = [2 * NUM_JOINTS, NUM_JOINTS, 1]
+        if max_lead is not None:
+            sizes.append(NUM_JOINTS)
+        inputs = builder.AddNamedSystem("speedj_inputs", Multiplexer(sizes))
         builder.Connect(self.ramp.get_output_port(), inputs.get_input_port(0))
         builder.Connect(self.guard.GetOutputPort("goal"),
                         inputs.get_input_port(1))
@@ -369,9 +414,13 @@ class SpeedjServo(Diagram):
                         self.guard.GetInputPort("ramp_next"))
         for name in ("qdot_command", "command_stamp", "contact_force"):
             builder.ExportInput(self.guard.GetInputPort(name), name)
+        if max_lead is not None:
+            builder.ExportInput(inputs.get_input_port(3), "measured_position")
+            builder.ConnectInput("measured_position",
+                                 self.guard.GetInputPort("measured_position"))
         builder.ExportOutput(self.ramp.get_output_port(), "desired_state")
         for name in ("rejected_commands", "watchdog_trips", "limit_stops",
-                     "force_stops"):
+                     "force_stops", "held_back"):
             builder.ExportOutput(self.guard.GetOutputPort(name), name)
         builder.BuildInto(self)
 

@@ -60,6 +60,12 @@ class RobotConfig:
     # speedj acceleration of the leading axis [rad/s^2]. UR allows up to
     # 40; 3 rad/s^2 stops a joint moving at 0.3 rad/s within 0.1 s.
     speedj_acceleration: float = 3.0
+    # How far the speedj reference may lead a joint that something holds
+    # back [rad] (the arm pressed onto the table or a part): the
+    # reference waits there instead of winding up, so the joint does not
+    # whip when it is let go (at 4 rad of lead, a wrist freed from the
+    # table spun at 30 rad/s). Free motion tracks within a milliradian.
+    max_tracking_lead: float = 0.05
     # The speedj watchdog: no new command for this long [s] (three 16 ms
     # control periods) and the arm ramps to a stop.
     command_timeout: float = 0.05
@@ -238,6 +244,7 @@ class Ur3Station(Diagram):
     Outputs: q, qdot, state (measured), tcp_pose (RigidTransform),
     gripper_opening, desired_state (the servo reference),
     rejected_commands, watchdog_trips, limit_stops, force_stops,
+    held_back (the times a joint held the reference back),
     robot_geometry (Capsules in W), query_object (the SceneGraph's).
     Subsystems a caller may need: `plant` (its scene graph is named
     "scene_graph"), `servo` (the speedj servo), `capsules` (the robot's
@@ -265,7 +272,8 @@ class Ur3Station(Diagram):
                                   q0, config.command_timeout, faults,
                                   control_plant.GetPositionLowerLimits(),
                                   control_plant.GetPositionUpperLimits(),
-                                  config.force_limit))
+                                  config.force_limit,
+                                  max_lead=config.max_tracking_lead))
         builder.Connect(servo.GetOutputPort("desired_state"),
                         plant.get_desired_state_input_port(models.ur3))
         gravity = builder.AddNamedSystem(
@@ -280,6 +288,8 @@ class Ur3Station(Diagram):
         split = builder.AddNamedSystem("state_split",
                                        Demultiplexer([NUM_JOINTS, NUM_JOINTS]))
         builder.Connect(state, split.get_input_port())
+        builder.Connect(split.get_output_port(0),
+                        servo.GetInputPort("measured_position"))
         pose = builder.AddNamedSystem(
             "robot_pose", RobotPose(control_plant,
                                     robot_capsules(plant, scene_graph)))
@@ -289,7 +299,8 @@ class Ur3Station(Diagram):
 
         for name in ("qdot_command", "command_stamp", "contact_force"):
             builder.ExportInput(servo.GetInputPort(name), name)
-        for name in ("watchdog_trips", "limit_stops", "force_stops"):
+        for name in ("watchdog_trips", "limit_stops", "force_stops",
+                     "held_back"):
             builder.ExportOutput(servo.GetOutputPort(name), name)
         builder.ExportInput(gripper.get_input_port(), "gripper_command")
         builder.ExportOutput(split.get_output_port(0), "q")

@@ -78,6 +78,41 @@ class TestRampStep(unittest.TestCase):
                 synchronized_ramp(v, target, dv_max), v_next)
 
 
+    def test_the_reference_waits_within_max_lead_of_the_measured_joint(
+            self):
+        # With max_lead, the next reference is the plain step's clipped
+        # to the measured joints +- max_lead (bit for bit), and unchanged
+        # where it is within them (so the figures of a free arm stay).
+        h, acceleration, limit, lead = 0.008, 3.0, 150.0, 0.05
+        plain = make_ramp_step(h, acceleration, limit)
+        held = make_ramp_step(h, acceleration, limit, max_lead=lead)
+        plain_context = plain.CreateDefaultContext()
+        held_context = held.CreateDefaultContext()
+        rng = np.random.default_rng(11)
+        clipped = 0
+        for _ in range(2000):
+            q, v = rng.normal(size=NUM_JOINTS), rng.normal(size=NUM_JOINTS)
+            goal = v + rng.normal(size=NUM_JOINTS)
+            measured = q + rng.choice([1e-4, 0.03, 0.2]) * rng.normal(
+                size=NUM_JOINTS)
+            x = np.concatenate([q, v, goal, [0.0]])
+            plain.get_input_port().FixValue(plain_context, x)
+            held.get_input_port().FixValue(held_context,
+                                           np.concatenate([x, measured]))
+            free = plain.get_output_port().Eval(plain_context)
+            got = held.get_output_port().Eval(held_context)
+            expected = free.copy()
+            expected[:NUM_JOINTS] = np.minimum(np.maximum(
+                free[:NUM_JOINTS], measured - lead), measured + lead)
+            np.testing.assert_array_equal(got, expected)
+            inside = np.abs(free[:NUM_JOINTS] - measured) <= lead
+            np.testing.assert_array_equal(got[:NUM_JOINTS][inside],
+                                          free[:NUM_JOINTS][inside])
+            clipped += int(not inside.all())
+        self.assertGreater(clipped, 500)
+        self.assertLess(clipped, 1900)
+
+
 class TestGuard(unittest.TestCase):
     def test_a_new_command_moves_the_reference_at_the_next_servo_step(self):
         # The guard decides when the command changes, so the ramp follows

@@ -47,6 +47,18 @@ def run_station(command, duration, q0=Q_START, config=None, sample=0.004):
             np.array([r[3] for r in rows]), context)
 
 
+def started_station(config=None, faults=()):
+    """The station at rest at Q_START with the gripper open, simulated:
+    (station, simulator, context, its qdot_command port)."""
+    station = Ur3Station(config or RobotConfig(), DEFAULT_DIRECTIVES,
+                         Q_START, faults)
+    simulator = Simulator(station)
+    context = simulator.get_mutable_context()
+    set_station_configuration(station, context, Q_START)
+    station.GetInputPort("gripper_command").FixValue(context, [0.085])
+    return station, simulator, context, station.GetInputPort("qdot_command")
+
+
 class TestSpeedj(unittest.TestCase):
     def test_step_reached_at_configured_acceleration_then_tracked(self):
         # Both generations: the CB3's 8 ms servo (the default, the paper's
@@ -120,21 +132,15 @@ class TestJointLimits(unittest.TestCase):
         # within one ramp's braking distance of it, one stop counted; a
         # command back, away from the limit, is obeyed.
         from cell.core.faults import Fault
-        config = RobotConfig()
         fault = Fault("joint_limit", "both", time=0.0, duration=10.0,
                       robot_joint="shoulder_pan_joint", angle=10.0)
-        station = Ur3Station(config, DEFAULT_DIRECTIVES, Q_START,
-                                   [fault])
-        simulator = Simulator(station)
-        context = simulator.get_mutable_context()
-        set_station_configuration(station, context, Q_START)
-        station.GetInputPort("gripper_command").FixValue(context, [0.085])
-        command = station.GetInputPort("qdot_command")
+        station, simulator, context, command = started_station(
+            faults=[fault])
         command.FixValue(context, [0.8, 0, 0, 0, 0, 0])
         simulator.AdvanceTo(2.0)
         q = station.GetOutputPort("q").Eval(context)
         limit = Q_START[0] + math.radians(10.0)
-        braking = 0.8 ** 2 / (2 * config.speedj_acceleration)
+        braking = 0.8 ** 2 / (2 * RobotConfig().speedj_acceleration)
         self.assertLessEqual(q[0], limit + 1e-3)
         self.assertGreater(q[0], limit - braking - 0.02)
         self.assertLess(abs(station.GetOutputPort("qdot").Eval(context)[0]),
@@ -218,6 +224,39 @@ class TestForceLimit(unittest.TestCase):
         before, after, stops = self.push(100.0)
         self.assertAlmostEqual(after, 0.3, delta=0.01)
         self.assertEqual(stops, 0)
+
+
+class TestHeldArm(unittest.TestCase):
+    def test_an_arm_pressed_onto_the_table_lifts_off_when_told(self):
+        # The shoulder driven down at 0.5 rad/s for 4 s: the gripper
+        # meets the table after about 3 s and the arm is held there while
+        # the command goes on. Reversed, a UR lifts off at once and no
+        # faster than told; a reference wound up behind the table (0.47
+        # rad of it at 4 s) kept the arm pressed for 1.2 s and then let
+        # it go at 0.78 rad/s.
+        station, simulator, context, command = started_station()
+        command.FixValue(context, [0, 0.5, 0, 0, 0, 0])
+        simulator.AdvanceTo(4.0)
+        q_held = station.GetOutputPort("q").Eval(context)[1]
+        # Held: the free arm would be at -1.65 + 0.5 * 4 = 0.35 rad.
+        self.assertLess(q_held, 0.35 - 0.3)
+        self.assertEqual(station.GetOutputPort("held_back").Eval(context),
+                         [1.0])
+        command.FixValue(context, [0, -0.5, 0, 0, 0, 0])
+        lift_off, fastest = None, 0.0
+        for t in np.arange(4.008, 6.0, 0.008):
+            simulator.AdvanceTo(t)
+            qdot = station.GetOutputPort("qdot").Eval(context)
+            fastest = max(fastest, np.abs(qdot).max())
+            if lift_off is None and qdot[1] < -0.25:
+                lift_off = t - 4.0
+        print(f"\n  held arm: lifts off {lift_off * 1e3:.0f} ms after the "
+              f"reversed command, fastest joint {fastest:.3f} rad/s")
+        # The speedj ramp alone takes 0.5 / 3 = 0.17 s to reverse to
+        # -0.25 rad/s from rest, and the reference's 0.05 rad of lead
+        # another 0.1 s at 0.5 rad/s.
+        self.assertLess(lift_off, 0.45)
+        self.assertLess(fastest, 0.5 * 1.01)
 
 
 class PinnedHand(LeafSystem):
