@@ -40,14 +40,15 @@ OBJECTIVES = {
                         "mean cycle time [s]"),
     "contacts_above_limits_rate": ("the share of trials with a contact "
                                    "above the Annex A limits", "minimize",
-                                   "trials with a contact above Annex A"),
+                                   "share of trials with a contact above\n"
+                                   "Annex A"),
     "head_contact_rate": ("the share of trials with a head contact",
-                          "minimize", "trials with a head contact"),
+                          "minimize", "share of trials with a head contact"),
     "clearance_p5": ("the 5th percentile of the trials' least true "
                      "clearance [m]", "maximize",
                      "5th percentile of the least true clearance [m]"),
     "unfinished_share": ("the share of trials that finished no cycle",
-                         "minimize", "trials that finished no cycle"),
+                         "minimize", "share of trials that finished no cycle"),
     "moving_share": ("the mean share of the time the arm moved",
                      "maximize", "share of the time the arm moved"),
 }
@@ -242,7 +243,9 @@ def load_layout(path):
     values = base_values(scenario, directives_yaml)
     _check(search, path, scenario, values)
     text = dump_scenario(scenario)
-    digest = hashlib.sha256(path.read_bytes() + text.encode() +
+    # What the scenario says, not where the checkout holding it is.
+    located = dump_scenario(dataclasses.replace(scenario, source=""))
+    digest = hashlib.sha256(path.read_bytes() + located.encode() +
                             directives_yaml.encode()).hexdigest()
     return LoadedLayout(search, text, str(scenario_path), directives_yaml,
                         values, digest, str(path))

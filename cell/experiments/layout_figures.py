@@ -26,6 +26,11 @@ def _label(metric):
     return OBJECTIVES[metric][2]
 
 
+def _is_share(metric):
+    """Whether a metric is a share of trials or of time (0 to 1)."""
+    return metric.endswith(("_rate", "_share"))
+
+
 def _matplotlib():
     import matplotlib
     matplotlib.use("Agg")
@@ -60,6 +65,11 @@ def write_pareto(loaded, rows, out):
               label="base layout (the scenario's own)")
     axes.set_xlabel("candidate" if len(metrics) == 1 else _label(metrics[0]))
     axes.set_ylabel(_label(metrics[-1]))
+    if _is_share(metrics[-1]):
+        top = max([r[metrics[-1]] for r in done] + [0.1])
+        axes.set_ylim(-0.02 * top, 1.05 * top)
+    if len(metrics) > 1 and _is_share(metrics[0]):
+        axes.set_xlim(left=-0.02)
     axes.set_title(f"layout search {Path(loaded.path).name}: "
                    f"{len(done)} candidates evaluated")
     axes.legend(fontsize=7)

@@ -110,6 +110,23 @@ class TestLayoutFile(LayoutCase):
                 self.assertGreaterEqual(loaded.search.operators.trials, 6)
                 self.assertIsNone(candidate_infeasibility(loaded, {}))
 
+    def test_the_fingerprint_is_the_files_not_where_they_are(self):
+        # The committed search copied into two folders: one fingerprint
+        # (a search resumes from another checkout); a changed value of
+        # its scenario, another.
+        def copy(folder, edit=lambda text: text):
+            root = Path(self.folder.name) / folder
+            (root / "studies").mkdir(parents=True)
+            (root / "diagrams").mkdir()
+            for name in ("studies/layout-pfl.yaml", "diagrams/pfl.yaml"):
+                (root / name).write_text(edit((ROOT / name).read_text()))
+            return load_layout(root / "studies" / "layout-pfl.yaml")
+        first, second = copy("one"), copy("two")
+        self.assertEqual(first.fingerprint, second.fingerprint)
+        changed = copy("three", lambda text: text.replace(
+            "force_limit: 50.0", "force_limit: 60.0"))
+        self.assertNotEqual(changed.fingerprint, first.fingerprint)
+
     def test_missing_file(self):
         with self.assertRaises(CellInputError):
             load_layout(Path(self.folder.name) / "absent.yaml")
