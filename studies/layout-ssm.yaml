@@ -25,8 +25,13 @@ variables:
 # Each Kinect along the bench.
 - {name: kinect.master.y, low: 0.6, high: 1.2}
 - {name: kinect.slave.y, low: -1.2, high: -0.6}
+# Under SSM the arm stops rather than touch, so the contact rate is 0 for
+# nearly every layout and a cycle unfinished counts as the duration: the
+# share of the time the arm moved tells such layouts apart (else they
+# would all tie on the front).
 objectives:
 - metric: mean_cycle_time
+- metric: moving_share
 - metric: contacts_above_limits_rate
 # The operators of studies/paper.yaml, 6 per candidate (the same six for
 # every candidate).

@@ -64,9 +64,10 @@ def write_pareto(loaded, rows, out):
     axes.plot(*xy(base), "*", color="black", markersize=14,
               label="base layout (the scenario's own)")
     axes.set_xlabel("candidate" if len(metrics) == 1 else _label(metrics[0]))
-    axes.set_ylabel(_label(metrics[-1]))
-    if _is_share(metrics[-1]):
-        top = max([r[metrics[-1]] for r in done] + [0.1])
+    y_metric = metrics[min(1, len(metrics) - 1)]
+    axes.set_ylabel(_label(y_metric))
+    if _is_share(y_metric):
+        top = max([r[y_metric] for r in done] + [0.1])
         axes.set_ylim(-0.02 * top, 1.05 * top)
     if len(metrics) > 1 and _is_share(metrics[0]):
         axes.set_xlim(left=-0.02)
