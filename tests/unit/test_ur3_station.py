@@ -197,13 +197,8 @@ class TestForceLimit(unittest.TestCase):
         """The base joint commanded at 0.3 rad/s; from t = 0.5 s the
         contact_force input reads `force` [N]. Returns (the base joint's
         speed before the push, after 0.3 s of it, the force stops)."""
-        station = Ur3Station(RobotConfig(), DEFAULT_DIRECTIVES, Q_START)
-        simulator = Simulator(station)
-        context = simulator.get_mutable_context()
-        set_station_configuration(station, context, Q_START)
-        station.GetInputPort("qdot_command").FixValue(context, [0.3, 0, 0,
-                                                                0, 0, 0])
-        station.GetInputPort("gripper_command").FixValue(context, [0.085])
+        station, simulator, context, command = started_station()
+        command.FixValue(context, [0.3, 0, 0, 0, 0, 0])
         contact = station.GetInputPort("contact_force")
         contact.FixValue(context, [0.0])
         simulator.AdvanceTo(0.5)
