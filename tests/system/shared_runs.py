@@ -2,7 +2,11 @@
 the randomized sweeps, and whole-cell runs made once per process.
 
 HRC_CELL_LONG=1 runs the long tier: 20 seeds in the sweeps (6 by
-default) and the campaigns that are skipped otherwise."""
+default) and the campaigns that are skipped otherwise.
+HRC_CELL_SEED_SHARE=K/N runs the K-th of N shares of the sweeps' seeds
+(every N-th from the K-th): tools/test deals them between the two Drake
+flavours it runs side by side, so that the two together cover every seed
+once and each binding runs half the seeds' simulations."""
 
 import functools
 import os
@@ -16,8 +20,25 @@ from cell.assembly.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 LONG = os.environ.get("HRC_CELL_LONG") == "1"
-SEEDS = range(1, 21) if LONG else range(1, 7)
 LONG_ONLY = "the long tier (HRC_CELL_LONG=1)"
+
+
+def seed_share(text):
+    """(K, N) of HRC_CELL_SEED_SHARE's 'K/N', 0 <= K < N, or a ValueError
+    that names the variable."""
+    try:
+        share, shares = (int(part) for part in text.split("/"))
+    except ValueError:
+        share = shares = None
+    if shares is None or not 0 <= share < shares:
+        raise ValueError(f"HRC_CELL_SEED_SHARE={text!r}: expected K/N with "
+                         f"0 <= K < N, e.g. 0/2")
+    return share, shares
+
+
+ALL_SEEDS = range(1, 21) if LONG else range(1, 7)
+SHARE, SHARES = seed_share(os.environ.get("HRC_CELL_SEED_SHARE", "0/1"))
+SEEDS = ALL_SEEDS[SHARE::SHARES]
 
 
 def run_window(path, seconds, *overrides):

@@ -22,9 +22,11 @@ from cell.core.skeleton import UPPER_BODY, UPPER_BODY_INDICES, JointType
 from cell.robot.kinematics import STANDSTILL_SPEED
 from cell.task.monitor import COLUMNS
 from tests.system.shared_runs import (
+    ALL_SEEDS,
     LONG,
     SEEDS,
     run_window,
+    seed_share,
     started_cell,
     window,
 )
@@ -64,7 +66,8 @@ class TestSsmHolds(unittest.TestCase):
             closest.append(summary.min_clearance)
             moving_share.append(np.mean(data[:, C["max_joint_speed"]] >
                                         0.01))
-        print(f"\n  {path} {' '.join(overrides)}: {len(SEEDS)} seeds x "
+        print(f"\n  {path} {' '.join(overrides)}: seeds "
+              f"{', '.join(map(str, SEEDS))} of {len(ALL_SEEDS)} x "
               f"{seconds} s, "
               f"0 violations, 0 contacts while moving; closest true "
               f"clearance {min(closest):.3f} m (median "
@@ -318,11 +321,24 @@ class TestPaperModeCountsContacts(unittest.TestCase):
         self.assertTrue(contact["robot_driven"])
 
 
+class TestSeedShares(unittest.TestCase):
+    def test_the_shares_cover_every_seed_once(self):
+        for shares in (1, 2, 3):
+            dealt = [seed for share in range(shares) for seed in
+                     ALL_SEEDS[seed_share(f"{share}/{shares}")[0]::shares]]
+            self.assertEqual(sorted(dealt), list(ALL_SEEDS))
+        for bad in ("2/2", "-1/2", "1", "a/b", "0/0"):
+            with self.assertRaises(ValueError) as caught:
+                seed_share(bad)
+            self.assertIn("HRC_CELL_SEED_SHARE", str(caught.exception))
+
+
 class TestSsmDeterminism(unittest.TestCase):
     def test_same_seed_same_records(self):
         # A run of its own against the sweep's shared run of the same seed.
-        a = run_window("ssm-spaced.yaml", 6.0, "seed=1")[1]
-        b = window("ssm-spaced.yaml", 6.0, "seed=1")[1]
+        seed = f"seed={SEEDS[0]}"
+        a = run_window("ssm-spaced.yaml", 6.0, seed)[1]
+        b = window("ssm-spaced.yaml", 6.0, seed)[1]
         np.testing.assert_array_equal(a, b)
 
 

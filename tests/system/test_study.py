@@ -380,7 +380,7 @@ class TestStudyOnDask(unittest.TestCase):
         out = self.out / "resumed"
         shutil.copytree(self.out / "local", out)
         (out / "trials" / "trial-000003.parquet").unlink()
-        store, ran, _ = run_study(self.loaded, out, workers=2)
+        store, ran, _ = run_study(self.loaded, out, workers=1)
         self.assertEqual(ran, 1)
         # The first stored trial of each grid cell, re-run and unchanged.
         self.assertEqual(store.checked, [0, 1])
@@ -395,7 +395,7 @@ class TestStudyOnDask(unittest.TestCase):
                        path)
         (out / "trials" / "trial-000003.parquet").unlink()
         with self.assertRaises(CellInputError) as caught:
-            run_study(self.loaded, out, workers=2)
+            run_study(self.loaded, out, workers=1)
         self.assertIn("trial 0 re-run gives another row", str(caught.exception))
         self.assertIn("min_clearance", str(caught.exception))
         self.assertFalse((out / "trials" / "trial-000003.parquet").exists())

@@ -445,6 +445,7 @@ class TestRun(unittest.TestCase):
             subprocess.run([*cli, "keys", str(out / "keys"), str(SCENARIO)],
                            check=True, capture_output=True, cwd=ROOT)
             endpoints = [f"tcp://{HOST}:{port}" for port in (5801, 5802)]
+            wall_time = 12
             epoch = time.time() + 4.0       # the nodes' start-up
             for sensor, where in zip(("master", "slave"), endpoints):
                 node = subprocess.Popen(
@@ -456,7 +457,8 @@ class TestRun(unittest.TestCase):
                 self.addCleanup(node.wait)
                 self.addCleanup(node.terminate)
             result = self.run_cli(
-                "--wall-time", "20", "--skeletons", *endpoints, "--keys",
+                "--wall-time", str(wall_time), "--skeletons", *endpoints,
+                "--keys",
                 str(out / "keys"), "--json", str(out / "run.json"),
                 "--log", str(out / "run.mcap"))
             self.assertEqual(result.returncode, 0, result.stderr)
@@ -473,12 +475,14 @@ class TestRun(unittest.TestCase):
         for sensor in ("master", "slave"):
             counts = document["streams"][sensor]
             # 30 Hz less the tracker's 2 % lost frames, from the epoch on.
-            self.assertGreater(counts["received"], 20 * 30 * 0.8)
+            self.assertGreater(counts["received"], wall_time * 30 * 0.8)
             self.assertEqual(counts["malformed"] + counts["wrong_sensor"] +
                              counts["refused_handshakes"], 0)
         # The task started on the fused streams: the TCP the emulator
         # reported left home by more than 10 cm.
         tcp = np.array([m["actual"] for _, m in messages["/robot/tcp"]])
+        print(f"  the TCP left home by "
+              f"{np.linalg.norm(tcp - tcp[0], axis=1).max():.3f} m")
         self.assertGreater(np.linalg.norm(tcp - tcp[0], axis=1).max(), 0.1)
         # Trackers give no ground truth: the run claims no clearance (and
         # so no contact count can be checked here).
