@@ -7,7 +7,7 @@ directives:
     file: package://hrc_cell/cell.dmd.yaml
 - add_model:
     name: bench_extension
-    file: package://hrc_cell/bench_extension.sdf
+    file: package://hrc_cell/bench_extension.urdf
 - add_weld:
     parent: world
     child: bench_extension::top

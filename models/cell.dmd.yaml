@@ -13,7 +13,7 @@
 directives:
 - add_model:
     name: table
-    file: package://hrc_cell/table.sdf
+    file: package://hrc_cell/table.urdf
 - add_weld:
     parent: world
     child: table::top
@@ -25,51 +25,51 @@ directives:
     child: ur3::base_link
 - add_model:
     name: gripper
-    file: package://hrc_cell/robotiq_2f85.sdf
+    file: package://hrc_cell/robotiq_2f85.urdf
 - add_weld:
     parent: ur3::tool0
     child: gripper::gripper_base
-- add_model: {name: station_a, file: package://hrc_cell/station.sdf}
+- add_model: {name: station_a, file: package://hrc_cell/station.urdf}
 - add_weld:
     parent: world
     child: station_a::plate
     X_PC: {translation: [0.02, -0.27, 0.0]}
-- add_model: {name: station_b, file: package://hrc_cell/station.sdf}
+- add_model: {name: station_b, file: package://hrc_cell/station.urdf}
 - add_weld:
     parent: world
     child: station_b::plate
     X_PC: {translation: [-0.1, -0.25, 0.0]}
-- add_model: {name: station_c, file: package://hrc_cell/station.sdf}
+- add_model: {name: station_c, file: package://hrc_cell/station.urdf}
 - add_weld:
     parent: world
     child: station_c::plate
     X_PC: {translation: [-0.2, -0.17, 0.0]}
-- add_model: {name: station_A, file: package://hrc_cell/station.sdf}
+- add_model: {name: station_A, file: package://hrc_cell/station.urdf}
 - add_weld:
     parent: world
     child: station_A::plate
     X_PC: {translation: [0.3, 0.12, 0.0]}
-- add_model: {name: station_B, file: package://hrc_cell/station.sdf}
+- add_model: {name: station_B, file: package://hrc_cell/station.urdf}
 - add_weld:
     parent: world
     child: station_B::plate
     X_PC: {translation: [0.3, 0.0, 0.0]}
-- add_model: {name: station_C, file: package://hrc_cell/station.sdf}
+- add_model: {name: station_C, file: package://hrc_cell/station.urdf}
 - add_weld:
     parent: world
     child: station_C::plate
     X_PC: {translation: [0.3, -0.12, 0.0]}
 # The tower's cubes, largest at A. Drawn at their collaborative stations;
 # the task sequencer keeps the inventory of which station holds a cube.
-- add_model: {name: cube_A, file: package://hrc_cell/cube_large.sdf}
+- add_model: {name: cube_A, file: package://hrc_cell/cube_large.urdf}
 - add_weld:
     parent: station_A::slot
     child: cube_A::body
-- add_model: {name: cube_B, file: package://hrc_cell/cube_medium.sdf}
+- add_model: {name: cube_B, file: package://hrc_cell/cube_medium.urdf}
 - add_weld:
     parent: station_B::slot
     child: cube_B::body
-- add_model: {name: cube_C, file: package://hrc_cell/cube_small.sdf}
+- add_model: {name: cube_C, file: package://hrc_cell/cube_small.urdf}
 - add_weld:
     parent: station_C::slot
     child: cube_C::body

@@ -48,8 +48,9 @@ def model_masses():
                 for link in urdf.iter("link")
                 if link.find("inertial") is not None and
                 link.get("name") != "base_link")
-    sdf = ElementTree.parse(ROOT / "models" / "robotiq_2f85.sdf").getroot()
-    gripper = sum(float(m.text) for m in sdf.iter("mass"))
+    gripper_urdf = ElementTree.parse(
+        ROOT / "models" / "robotiq_2f85.urdf").getroot()
+    gripper = sum(float(m.get("value")) for m in gripper_urdf.iter("mass"))
     return links, gripper
 
 

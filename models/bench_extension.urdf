@@ -4,14 +4,12 @@
      farther from the robot (models/cell-spaced.dmd.yaml). Visual only: the
      UR3's 0.5 m reach ends short of it, so a collision shape would only add
      contact work. -->
-<sdf version="1.9">
-  <model name="bench_extension">
-    <link name="top">
-      <visual name="top_visual">
-        <pose>0.15 0 -0.02 0 0 0</pose>
-        <geometry><box><size>0.3 1.2 0.04</size></box></geometry>
-        <material><diffuse>0.70 0.58 0.43 1</diffuse></material>
-      </visual>
-    </link>
-  </model>
-</sdf>
+<robot name="bench_extension">
+  <link name="top">
+    <visual name="top_visual">
+      <origin xyz="0.15 0 -0.02"/>
+      <geometry><box size="0.3 1.2 0.04"/></geometry>
+      <material><color rgba="0.70 0.58 0.43 1"/></material>
+    </visual>
+  </link>
+</robot>
