@@ -41,7 +41,10 @@ from cell.robot.ur3_station import (
 
 
 def _time_calls(function, repeats):
-    """Median and p99 of one call [us]."""
+    """Median and p99 of one call [us], after one untimed call (a first
+    call loads the compiled kernels it uses: 0.3-0.9 s, which would be the
+    p99 of a short run)."""
+    function(0)
     samples = np.empty(repeats)
     for i in range(repeats):
         start = time.perf_counter()
