@@ -458,8 +458,7 @@ class TestRun(unittest.TestCase):
                 self.addCleanup(node.terminate)
             result = self.run_cli(
                 "--wall-time", str(wall_time), "--skeletons", *endpoints,
-                "--keys",
-                str(out / "keys"), "--json", str(out / "run.json"),
+                "--keys", str(out / "keys"), "--json", str(out / "run.json"),
                 "--log", str(out / "run.mcap"))
             self.assertEqual(result.returncode, 0, result.stderr)
             print("\n" + result.stdout)
