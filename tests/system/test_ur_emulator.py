@@ -445,7 +445,7 @@ class TestRun(unittest.TestCase):
             subprocess.run([*cli, "keys", str(out / "keys"), str(SCENARIO)],
                            check=True, capture_output=True, cwd=ROOT)
             endpoints = [f"tcp://{HOST}:{port}" for port in (5801, 5802)]
-            wall_time = 14
+            wall_time = 20
             epoch = time.time() + 4.0       # the nodes' start-up
             for sensor, where in zip(("master", "slave"), endpoints):
                 node = subprocess.Popen(
