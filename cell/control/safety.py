@@ -444,9 +444,14 @@ class SeparationMonitor:
             [clamping_travel(name, force_limit) for name in BODY_REGIONS])
         self._pfl_limits[self._pressing_room <= 0, 1] = 0.0
         self._force_delay = control_period + config.stop_delay
-        self._boxes = tuple(fixed_boxes)
+        boxes = tuple(fixed_boxes)
+        self._box_rotations = np.array([b.R_WB for b in boxes]).reshape(
+            -1, 3, 3)
+        self._box_centers = np.array([b.p_WB for b in boxes]).reshape(-1, 3)
+        self._box_halves = np.array([b.half_size for b in boxes]).reshape(
+            -1, 3)
         # Only contact-limited pairs have a class to tell.
-        self._classify = bool(self._boxes) and np.any(self._pfl_limits > 0)
+        self._classify = bool(boxes) and np.any(self._pfl_limits > 0)
         self._thickness = 2 * _CAPSULE_RADII + CLAMPING_TOLERANCE
         self._robot_radii = np.asarray(robot_radii, dtype=float)
         self._acceleration = float(acceleration)
@@ -530,16 +535,6 @@ class SeparationMonitor:
                 0 if permissible <= 0 else 2 if clamped else 1],
             permissible_speed=float(permissible))
 
-    def gaps(self, capsule_ends):
-        """Each robot capsule's surface distance [m] to the nearest fixed
-        box."""
-        gaps = np.full(capsule_ends.shape[0], np.inf)
-        for box in self._boxes:
-            gaps = np.minimum(gaps, segments_box_distances(
-                capsule_ends[:, 0], capsule_ends[:, 1], box.R_WB, box.p_WB,
-                box.half_size) - self._robot_radii)
-        return gaps
-
     def clamping(self, capsule_ends, capsule_jacobians, command):
         """(body capsules, robot capsules): whether a body part could be
         pinned between the robot capsule and a fixed box (their gap
@@ -548,10 +543,33 @@ class SeparationMonitor:
         commanded joint velocities (0 where it opens it): a pinned part
         is pressed only by the gap's closing (a finite difference over
         CLOSING_STEP)."""
-        gaps = self.gaps(capsule_ends)
         moved = capsule_ends + CLOSING_STEP * (capsule_jacobians @ command)
-        closing = np.maximum(gaps - self.gaps(moved), 0.0) / CLOSING_STEP
+        gaps, closing = _gaps_and_closing(
+            capsule_ends, moved, self._box_rotations, self._box_centers,
+            self._box_halves, self._robot_radii, CLOSING_STEP)
         return gaps[None, :] <= self._thickness[:, None], closing
+
+
+@numba.njit(cache=True)
+def _gaps_and_closing(ends, moved, rotations, centers, halves, radii, step):
+    """Each robot capsule's surface gap [m] to the nearest fixed box, its
+    capsule at `ends` (m, 2, 3), and the rate [m/s] at which the gap
+    closes when the capsule moves to `moved` in `step` [s] (0 where it
+    opens); one compiled pass over the boxes for both poses."""
+    gaps = np.full(ends.shape[0], np.inf)
+    later = np.full(ends.shape[0], np.inf)
+    for b in range(rotations.shape[0]):
+        now = segments_box_distances(ends[:, 0], ends[:, 1], rotations[b],
+                                     centers[b], halves[b])
+        then = segments_box_distances(moved[:, 0], moved[:, 1],
+                                      rotations[b], centers[b], halves[b])
+        for j in range(ends.shape[0]):
+            gaps[j] = min(gaps[j], now[j] - radii[j])
+            later[j] = min(later[j], then[j] - radii[j])
+    closing = np.empty(ends.shape[0])
+    for j in range(ends.shape[0]):
+        closing[j] = max(gaps[j] - later[j], 0.0) / step
+    return gaps, closing
 
 
 def validate_safety(config, fail):
