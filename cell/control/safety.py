@@ -22,8 +22,8 @@ from cell.control.contact_limits import (
     clamping_travel,
 )
 from cell.core.geometry import (
+    box_gaps_and_closing,
     closest_pair,
-    segments_box_distances,
     tapered_closest_pair,
 )
 from cell.core.skeleton import BODY_CAPSULES, UPPER_BODY, ImmutableValue
@@ -544,32 +544,10 @@ class SeparationMonitor:
         is pressed only by the gap's closing (a finite difference over
         CLOSING_STEP)."""
         moved = capsule_ends + CLOSING_STEP * (capsule_jacobians @ command)
-        gaps, closing = _gaps_and_closing(
+        gaps, closing = box_gaps_and_closing(
             capsule_ends, moved, self._box_rotations, self._box_centers,
             self._box_halves, self._robot_radii, CLOSING_STEP)
         return gaps[None, :] <= self._thickness[:, None], closing
-
-
-@numba.njit(cache=True)
-def _gaps_and_closing(ends, moved, rotations, centers, halves, radii, step):
-    """Each robot capsule's surface gap [m] to the nearest fixed box, its
-    capsule at `ends` (m, 2, 3), and the rate [m/s] at which the gap
-    closes when the capsule moves to `moved` in `step` [s] (0 where it
-    opens); one compiled pass over the boxes for both poses."""
-    gaps = np.full(ends.shape[0], np.inf)
-    later = np.full(ends.shape[0], np.inf)
-    for b in range(rotations.shape[0]):
-        now = segments_box_distances(ends[:, 0], ends[:, 1], rotations[b],
-                                     centers[b], halves[b])
-        then = segments_box_distances(moved[:, 0], moved[:, 1],
-                                      rotations[b], centers[b], halves[b])
-        for j in range(ends.shape[0]):
-            gaps[j] = min(gaps[j], now[j] - radii[j])
-            later[j] = min(later[j], then[j] - radii[j])
-    closing = np.empty(ends.shape[0])
-    for j in range(ends.shape[0]):
-        closing[j] = max(gaps[j] - later[j], 0.0) / step
-    return gaps, closing
 
 
 def validate_safety(config, fail):

@@ -249,6 +249,28 @@ def segments_box_distances(starts, ends, R, center, half):
 
 
 @numba.njit(cache=True)
+def box_gaps_and_closing(ends, moved, rotations, centers, halves, radii, step):
+    """Each robot capsule's surface gap [m] to the nearest fixed box, its
+    capsule at `ends` (m, 2, 3), and the rate [m/s] at which the gap
+    closes when the capsule moves to `moved` in `step` [s] (0 where it
+    opens); one compiled pass over the boxes for both poses."""
+    gaps = np.full(ends.shape[0], np.inf)
+    later = np.full(ends.shape[0], np.inf)
+    for b in range(rotations.shape[0]):
+        now = segments_box_distances(ends[:, 0], ends[:, 1], rotations[b],
+                                     centers[b], halves[b])
+        then = segments_box_distances(moved[:, 0], moved[:, 1],
+                                      rotations[b], centers[b], halves[b])
+        for j in range(ends.shape[0]):
+            gaps[j] = min(gaps[j], now[j] - radii[j])
+            later[j] = min(later[j], then[j] - radii[j])
+    closing = np.empty(ends.shape[0])
+    for j in range(ends.shape[0]):
+        closing[j] = max(gaps[j] - later[j], 0.0) / step
+    return gaps, closing
+
+
+@numba.njit(cache=True)
 def sight_hits(eye, target, starts, ends, radii, skip):
     """Whether the segment from `eye` to `target` passes through one of the
     capsules (starts, ends, radii) not marked in `skip` (m,) bool."""
