@@ -249,21 +249,27 @@ def segments_box_distances(starts, ends, R, center, half):
 
 
 @numba.njit(cache=True)
-def box_gaps_and_closing(ends, moved, rotations, centers, halves, radii, step):
-    """Each robot capsule's surface gap [m] to the nearest fixed box, its
-    capsule at `ends` (m, 2, 3), and the rate [m/s] at which the gap
-    closes when the capsule moves to `moved` in `step` [s] (0 where it
-    opens); one compiled pass over the boxes for both poses."""
+def capsule_box_gaps(ends, rotations, centers, halves, radii):
+    """Each capsule's (ends (m, 2, 3), radii (m,)) surface gap [m] to the
+    nearest of the boxes (rotations (n, 3, 3), centers and half sizes
+    (n, 3))."""
     gaps = np.full(ends.shape[0], np.inf)
-    later = np.full(ends.shape[0], np.inf)
     for b in range(rotations.shape[0]):
-        now = segments_box_distances(ends[:, 0], ends[:, 1], rotations[b],
-                                     centers[b], halves[b])
-        then = segments_box_distances(moved[:, 0], moved[:, 1],
-                                      rotations[b], centers[b], halves[b])
+        distances = segments_box_distances(ends[:, 0], ends[:, 1],
+                                           rotations[b], centers[b],
+                                           halves[b])
         for j in range(ends.shape[0]):
-            gaps[j] = min(gaps[j], now[j] - radii[j])
-            later[j] = min(later[j], then[j] - radii[j])
+            gaps[j] = min(gaps[j], distances[j] - radii[j])
+    return gaps
+
+
+@numba.njit(cache=True)
+def box_gaps_and_closing(ends, moved, rotations, centers, halves, radii, step):
+    """capsule_box_gaps at `ends`, and the rate [m/s] at which each gap
+    closes when its capsule moves to `moved` in `step` [s] (0 where it
+    opens)."""
+    gaps = capsule_box_gaps(ends, rotations, centers, halves, radii)
+    later = capsule_box_gaps(moved, rotations, centers, halves, radii)
     closing = np.empty(ends.shape[0])
     for j in range(ends.shape[0]):
         closing[j] = max(gaps[j] - later[j], 0.0) / step
