@@ -59,6 +59,11 @@ def command_run(args):
                                go_home=args.go_home, skeletons=receivers,
                                live=live, stop_requested=stop,
                                chunk=REAL_TIME_CHUNK)
+    except CellInputError:
+        # A signal that lands while the robot connects interrupts its
+        # socket read: that is the stop asked for, not a missing robot.
+        if not stop():
+            raise
     finally:
         stop_robots()
         for receiver in receivers or ():
