@@ -104,6 +104,7 @@ _RANGES = {
     # The tallest operator the safety layer's bone bound admits.
     "safety.max_stature": (1.0, 2.5),
     "operator.peak_hand_speed": _POSITIVE,
+    "operator.heading_deg": (-180.0, 180.0),
     "kinects[*].horizontal_fov_deg": (0.0, 180.0),
     "kinects[*].vertical_fov_deg": (0.0, 180.0),
     "kinects[*].max_range": _POSITIVE,

@@ -14,7 +14,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from cell.assembly.checks import solve_task_points
 from cell.core.errors import CellInputError
-from cell.human.operator import reachable
+from cell.human.body import reachable
 from cell.robot.kinematics import ArmKinematics
 from cell.robot.models import (
     STATION_NAMES,
@@ -113,7 +113,7 @@ def _check_operator(scenario, layout):
     for s in "ABC":
         target = layout.cube_top(s) + [0.0, 0.0, GRASP_HEIGHT]
         if not reachable(SMALL_OPERATOR_STATURE, operator.position,
-                         operator.floor_z, target):
+                         operator.floor_z, target, operator.heading_deg):
             return f"an operator of {SMALL_OPERATOR_STATURE} m at " \
                    f"{np.round(operator.position, 3).tolist()} cannot " \
                    f"reach station {s}"

@@ -1,12 +1,12 @@
 """The simulated operator: a kinematic human at the table doing the human
-half of the paper's assembly cycle (Figure 3), with minimum-jerk reaches,
-two-link arm inverse kinematics with a natural elbow, and torso lean."""
+half of the paper's assembly cycle (Figure 3), with minimum-jerk reaches
+and unplanned intrusions; the body's kinematics (arm inverse kinematics,
+torso lean) are in body.py."""
 
 import dataclasses
 import functools
 import math
 
-import numba
 import numpy as np
 from pydrake.common.containers import namedview
 from pydrake.common.value import AbstractValue
@@ -22,6 +22,7 @@ from cell.core.skeleton import (
     Skeleton,
     body_capsules,
 )
+from cell.human.body import LATERAL, Body, heading_rotation, upper_body
 
 J = JointType
 HUMAN_PHASES = ("take_A", "glue_A", "take_B", "prepare_AB", "take_C",
@@ -100,9 +101,15 @@ class OperatorConfig:
     # Stature [m]; segment lengths are fractions of it (Winter, after
     # Drillis & Contini).
     stature: float = 1.75
-    # Pelvis position on the floor plan, W [m]; the operator faces -x.
+    # Pelvis position on the floor plan, W [m].
     position: list[float] = dataclasses.field(
         default_factory=lambda: [0.82, 0.0])
+    # Which way the operator faces: the paper's operator (0) faces -x of
+    # W, toward the robot; a heading turns the body about the vertical
+    # through W's origin by that angle [deg], counter-clockwise seen from
+    # above (a layout that turns the table under the robot turns its
+    # operator with it).
+    heading_deg: float = 0.0
     # Floor height in W [m] (the table top is z = 0, 0.9 m above it).
     floor_z: float = -0.9
     durations: HumanPhaseDurations = dataclasses.field(
@@ -135,159 +142,6 @@ def minimum_jerk(start, end, s):
     return start + (end - start) * (s**3 * (10 - 15 * s + 6 * s * s))
 
 
-# The arm joints skeleton_at computes, per side, in the order it fills them.
-_ARM_JOINTS = ("Shoulder", "Elbow", "Wrist", "Hand", "HandTip", "Thumb")
-_RIGHT_ARM = np.array([J[f"{name}Right"] for name in _ARM_JOINTS])
-_LEFT_ARM = np.array([J[f"{name}Left"] for name in _ARM_JOINTS])
-_SPINE_MID, _SPINE_SHOULDER = int(J.SpineMid), int(J.SpineShoulder)
-_NECK_JOINT, _HEAD_JOINT = int(J.Neck), int(J.Head)
-_LATERAL = np.array([0.0, 1.0, 0.0])       # the operator's right
-# The order of _Body's lengths in the array _upper_body takes.
-(_TRUNK, _NECK, _HEAD, _SHOULDER_HALF_WIDTH, _SHOULDER_DROP, _UPPER_ARM,
- _FOREARM, _WRIST_TO_HAND, _HAND_TO_TIP) = range(9)
-
-
-@numba.njit(cache=True)
-def _lean_for(pelvis, right_hand, left_hand, lengths):
-    """The smallest forward lean (up to 45 deg) that brings both hands
-    within 92 % of arm reach (bisection)."""
-    reach = lengths[_UPPER_ARM] + lengths[_FOREARM] + lengths[_WRIST_TO_HAND]
-    limit2 = (0.92 * reach) ** 2
-    rise = lengths[_TRUNK] - lengths[_SHOULDER_DROP]
-    half_width = lengths[_SHOULDER_HALF_WIDTH]
-    # Each hand relative to the pelvis and, sideways, to its shoulder (the
-    # right one at +y).
-    hands = np.empty((2, 3))
-    hands[0] = right_hand - pelvis
-    hands[1] = left_hand - pelvis
-    hands[0, 1] -= half_width
-    hands[1, 1] += half_width
-    if _fits(hands, 0.0, rise, limit2):
-        return 0.0
-    low, high = 0.0, math.radians(45)
-    for _ in range(12):
-        middle = (low + high) / 2
-        if _fits(hands, middle, rise, limit2):
-            high = middle
-        else:
-            low = middle
-    return high
-
-
-@numba.njit(cache=True)
-def _fits(hands, lean, rise, limit2):
-    """Whether both hands are within reach (limit2: its square) at a lean."""
-    ux, uz = -math.sin(lean) * rise, math.cos(lean) * rise
-    for i in range(2):
-        x, y, z = hands[i]
-        if not (x - ux) ** 2 + y * y + (z - uz) ** 2 <= limit2:
-            return False
-    return True
-
-
-def reachable(stature, position, floor_z, target):
-    """Whether an operator of `stature` standing at `position` (the
-    pelvis on the floor plan, W) can put a hand on `target` (W) in front
-    of their shoulders: within the model's own envelope (_lean_for: 92 %
-    of arm reach, leaning forward up to 45 deg), with either hand."""
-    body = _Body(stature)
-    pelvis = np.array([*position[:2], floor_z + body.pelvis_height])
-    reach = body.upper_arm + body.forearm + body.wrist_to_hand
-    if not target[0] < pelvis[0]:       # behind the shoulders
-        return False
-    hands = [np.asarray(target, dtype=float) - pelvis - [0.0, side, 0.0]
-             for side in (body.shoulder_half_width, -body.shoulder_half_width)]
-    return any(_fits(np.array([hand, hand]), lean,
-                     body.trunk - body.shoulder_drop, (0.92 * reach) ** 2)
-               for hand in hands
-               for lean in np.linspace(0.0, math.radians(45), 10))
-
-
-@numba.njit(cache=True)
-def _unit(x, y, z):
-    """The unit vector along (x, y, z), as three floats."""
-    norm = math.sqrt(x * x + y * y + z * z)
-    return x / norm, y / norm, z / norm
-
-
-@numba.njit(cache=True)
-def _arm(p, joints, shoulder, hand, outward, lengths):
-    """Fills one arm's joints (indices `joints`, in _ARM_JOINTS' order) of
-    p for a hand target: two-link IK, the elbow hanging down and slightly
-    outward, as people hold it."""
-    sx, sy, sz = shoulder
-    rx, ry, rz = _unit(hand[0] - sx, hand[1] - sy, hand[2] - sz)
-    hx, hy, hz = _unit(rx, ry, rz - 0.5)               # hand direction
-    w = lengths[_WRIST_TO_HAND]
-    ax, ay, az = hand[0] - w * hx - sx, hand[1] - w * hy - sy, \
-        hand[2] - w * hz - sz
-    distance = math.sqrt(ax * ax + ay * ay + az * az)
-    ax, ay, az = ax / distance, ay / distance, az / distance
-    l1, l2 = lengths[_UPPER_ARM], lengths[_FOREARM]
-    distance = min(distance, 0.999 * (l1 + l2))
-    along = (l1**2 + distance**2 - l2**2) / (2 * distance)
-    radius = math.sqrt(max(l1**2 - along**2, 0.0))
-    # The pole: down and outward, orthogonal to the shoulder-wrist axis.
-    px, py, pz = 0.0, 0.35 * outward, -1.0
-    dot = py * ay + pz * az
-    px, py, pz = _unit(px - dot * ax, py - dot * ay, pz - dot * az)
-    wrist = np.array([sx + distance * ax, sy + distance * ay,
-                      sz + distance * az])
-    hand_dir = np.array([hx, hy, hz])
-    p[joints[0]] = shoulder
-    p[joints[1]] = (sx + along * ax + radius * px,
-                    sy + along * ay + radius * py,
-                    sz + along * az + radius * pz)
-    p[joints[2]] = wrist
-    p[joints[3]] = wrist + w * hand_dir
-    p[joints[4]] = p[joints[3]] + lengths[_HAND_TO_TIP] * hand_dir
-    p[joints[5]] = wrist + 0.6 * w * hand_dir - 0.03 * outward * _LATERAL
-
-
-@numba.njit(cache=True)
-def _upper_body(p, pelvis, right_hand, left_hand, lengths, min_lean):
-    """Fills the torso, head and arms of p (25, 3) for the hand targets:
-    the torso leans forward (_lean_for) until both hands are in reach, or
-    at least min_lean [rad]; the spine top and the shoulders follow the
-    lean."""
-    lean = max(_lean_for(pelvis, right_hand, left_hand, lengths), min_lean)
-    up = np.array([-math.sin(lean), 0.0, math.cos(lean)])
-    spine_top = pelvis + lengths[_TRUNK] * up
-    drop = lengths[_SHOULDER_DROP] * up
-    half_width = lengths[_SHOULDER_HALF_WIDTH] * _LATERAL
-    p[_SPINE_MID] = pelvis + 0.5 * lengths[_TRUNK] * up
-    p[_SPINE_SHOULDER] = spine_top
-    p[_NECK_JOINT] = spine_top + lengths[_NECK] * up
-    # The head sits a little ahead of the neck, leaning with the torso.
-    chest_forward = np.array([-math.cos(lean), 0.0, -math.sin(lean)])
-    p[_HEAD_JOINT] = p[_NECK_JOINT] + lengths[_HEAD] * up + \
-        0.01 * chest_forward
-    _arm(p, _RIGHT_ARM, spine_top + half_width - drop, right_hand, 1.0,
-         lengths)
-    _arm(p, _LEFT_ARM, spine_top - half_width - drop, left_hand, -1.0,
-         lengths)
-
-
-class _Body:
-    """Segment lengths of a human of stature H (fractions of H)."""
-
-    def __init__(self, H):
-        self.pelvis_height = 0.53 * H
-        self.trunk = 0.288 * H
-        self.neck = 0.04 * H
-        self.head = 0.075 * H
-        self.shoulder_half_width = 0.13 * H
-        self.shoulder_drop = 0.02 * H
-        self.upper_arm = 0.186 * H
-        self.forearm = 0.146 * H
-        self.wrist_to_hand = 0.045 * H
-        self.hand_to_tip = 0.055 * H
-        self.hip_half_width = 0.095 * H
-        self.thigh = 0.245 * H
-        self.shank = 0.22 * H
-        self.foot = 0.1 * H
-
-
 # The operator's phase output: the cycle, the phase index into
 # HUMAN_PHASES (-1 before the first cycle), the start time of the phase or
 # of the wait, and whether the operator waits (0/1).
@@ -303,7 +157,8 @@ class OperatorModel(LeafSystem):
     reach_gripper intrusion.
     Outputs: skeleton (Skeleton, 25 joints in W), body (Capsules), phase
     (4, a HumanPhase), intrusion (9): [active (0/1), kind index, start,
-    reach duration, hold, target (3), hand (+1 right, -1 left)].
+    reach duration, hold, target (3, in the operator's frame: W turned
+    by the heading), hand (+1 right, -1 left)].
     """
 
     PERIOD = CONTROL_PERIOD
@@ -321,24 +176,29 @@ class OperatorModel(LeafSystem):
         rng = np.random.default_rng([self._seed, 100])
         stature = config.stature * (
             1 + config.stature_jitter * rng.uniform(-1, 1))
-        self.body = _Body(stature)
-        self._pelvis = np.array([config.position[0], config.position[1],
-                                 config.floor_z + self.body.pelvis_height])
+        self.body = Body(stature)
+        # The body is computed in the operator's own frame O (facing -x)
+        # and turned into W at the end; what it reaches for is turned
+        # from W into O here.
+        self._R_WO = heading_rotation(config.heading_deg)
+        R_OW = self._R_WO.T
+        self._pelvis = R_OW @ [config.position[0], config.position[1],
+                               config.floor_z + self.body.pelvis_height]
         self._standing = self._standing_joints()
         body = self.body
         self._lengths = np.array([
             body.trunk, body.neck, body.head, body.shoulder_half_width,
             body.shoulder_drop, body.upper_arm, body.forearm,
             body.wrist_to_hand, body.hand_to_tip])
-        self._work = {"right": np.array(config.work_right, dtype=float),
-                      "left": np.array(config.work_left, dtype=float)}
+        self._work = {"right": R_OW @ np.array(config.work_right, float),
+                      "left": R_OW @ np.array(config.work_left, float)}
         # Hand targets: just above the cube, where the fingers close on it.
         self._targets = {
-            s: layout.cube_top(s) + [0.0, 0.0, 0.03] for s in "ABC"}
+            s: R_OW @ (layout.cube_top(s) + [0.0, 0.0, 0.03]) for s in "ABC"}
         self._durations = config.durations.as_array()
         if np.any(self._durations <= 0):
             raise ValueError("every human phase needs a positive duration")
-        self._row = np.array([layout.slots[s] for s in "ABC"])
+        self._row = np.array([layout.slots[s] for s in "ABC"]) @ R_OW.T
         self._path_height = 0.3
         self._zone = self.DeclareVectorInputPort("robot_in_zone", 1)
         self._tcp = self.DeclareAbstractInputPort(
@@ -416,13 +276,14 @@ class OperatorModel(LeafSystem):
         return None
 
     def _intrusion_target(self, intrusion, context):
-        """Where the moving hand goes (W) and which hand (+1 right)."""
+        """Where the moving hand goes (in the operator's frame) and which
+        hand (+1 right)."""
         side = 1.0 if intrusion.hand == "right" else -1.0
         row_x = float(np.mean(self._row[:, 0]))
         if intrusion.kind == "reach_across":
             return np.array([row_x, -side * 0.15, self._path_height]), side
         if intrusion.kind == "reach_gripper":
-            tcp = self._tcp.Eval(context).translation() \
+            tcp = self._R_WO.T @ self._tcp.Eval(context).translation() \
                 if self._tcp.HasValue(context) else self._row[1]
             return np.array(tcp), (1.0 if tcp[1] >= 0 else -1.0)
         if intrusion.kind == "lean_in":
@@ -568,7 +429,7 @@ class OperatorModel(LeafSystem):
         p = np.zeros((NUM_KINECT_JOINTS, 3))
         p[J.SpineBase] = self._pelvis
         for side, sign in (("Right", 1.0), ("Left", -1.0)):
-            hip = self._pelvis + sign * body.hip_half_width * _LATERAL \
+            hip = self._pelvis + sign * body.hip_half_width * LATERAL \
                 - 0.03 * z
             knee = hip - body.thigh * z + 0.02 * forward
             ankle = knee - body.shank * z - 0.02 * forward
@@ -584,8 +445,9 @@ class OperatorModel(LeafSystem):
             intrusion, time,
             *self._hand_targets(*self._plan_args(phase_state, time)))
         p = self._standing.copy()
-        _upper_body(p, self._pelvis, np.asarray(right_hand, dtype=float),
+        upper_body(p, self._pelvis, np.asarray(right_hand, dtype=float),
                     np.asarray(left_hand, dtype=float), self._lengths, lean)
+        p = p @ self._R_WO.T
         if self._faults:
             p += walk_away(self._faults, time)
         return p

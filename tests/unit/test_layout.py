@@ -19,7 +19,7 @@ from cell.experiments.layout_search import (
     candidate_infeasibility,
     objective_values,
 )
-from cell.human.operator import _Body, reachable
+from cell.human.body import Body, reachable
 from cell.robot.models import station_layout
 from cell.robot.ur3_station import make_control_plant
 
@@ -211,7 +211,7 @@ class TestOperatorReach(unittest.TestCase):
         beyond it no lean reaches it (the shoulder moves on a circle of
         radius rise around the pelvis)."""
         H, position, floor = 1.6, [0.8, 0.0], -0.9
-        body = _Body(H)
+        body = Body(H)
         pelvis = np.array([0.8, 0.0, floor + body.pelvis_height])
         rise = body.trunk - body.shoulder_drop
         reach = 0.92 * (body.upper_arm + body.forearm + body.wrist_to_hand)

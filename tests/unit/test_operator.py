@@ -29,11 +29,16 @@ HANDS = [JointType.HandLeft, JointType.HandTipLeft, JointType.HandRight,
 
 
 def run_operator(config, duration, collaboration="responsive",
-                 occupied=lambda t: False, seed=0, step=1 / 60):
-    """Samples (t, phase vector, skeleton) of an operator alone."""
-    operator = OperatorModel(config, LAYOUT, collaboration, seed)
+                 occupied=lambda t: False, seed=0, step=1 / 60,
+                 layout=LAYOUT, tcp=None):
+    """Samples (t, phase vector, skeleton) of an operator alone (the
+    gripper held at `tcp`, if given)."""
+    operator = OperatorModel(config, layout, collaboration, seed)
     simulator = Simulator(operator)
     context = simulator.get_mutable_context()
+    if tcp is not None:
+        operator.GetInputPort("tcp_pose").FixValue(context,
+                                                   RigidTransform(tcp))
     rows = []
     for t in np.arange(0.0, duration, step):
         operator.GetInputPort("robot_in_zone").FixValue(
@@ -192,3 +197,53 @@ class TestOperator(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TestHeading(unittest.TestCase):
+    """A cell turned about W's z axis, the operator turned with it, gives
+    the same body turned: the heading turns what the operator reaches for
+    into their own frame and their body back out of it."""
+
+    def test_a_turned_cell_gives_the_turned_body(self):
+        angle = 35.0
+        c, s = np.cos(np.radians(angle)), np.sin(np.radians(angle))
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        turned_layout = dataclasses.replace(
+            LAYOUT, slots={k: R @ v for k, v in LAYOUT.slots.items()})
+        intrusion = [Intrusion("reach_gripper", time=2.0,
+                               peak_hand_speed=2.0, hold=0.3)]
+        base = OperatorConfig(target_jitter=0.02, intrusions=intrusion)
+        turned = dataclasses.replace(
+            base, heading_deg=angle,
+            position=(R[:2, :2] @ base.position).tolist(),
+            work_right=(R @ base.work_right).tolist(),
+            work_left=(R @ base.work_left).tolist())
+        gripper = np.array([0.3, 0.05, 0.3])
+        straight, turned_body = (
+            np.array([row[2] for row in run_operator(
+                config, 12.0, seed=3, step=0.1, layout=layout, tcp=tcp)])
+            for config, layout, tcp in ((base, LAYOUT, gripper),
+                                        (turned, turned_layout, R @ gripper)))
+        # The body moved (a take and the reach for the gripper) ...
+        self.assertGreater(np.ptp(straight[:, JointType.HandRight], axis=0)
+                           .max(), 0.2)
+        # ... and the turned cell's is the same body, turned.
+        np.testing.assert_allclose(turned_body, straight @ R.T, atol=1e-9)
+        # The operator faces the row: the shoulders' line is turned too.
+        shoulders = turned_body[:, JointType.ShoulderRight] - \
+            turned_body[:, JointType.ShoulderLeft]
+        np.testing.assert_allclose(
+            np.degrees(np.arctan2(shoulders[:, 1], shoulders[:, 0])),
+            90.0 + angle, atol=1e-6)
+
+    def test_reach_follows_the_heading(self):
+        from cell.human.body import reachable
+        target = [0.45, 0.0, 0.05]
+        self.assertTrue(reachable(1.75, [0.8, 0.0], -0.9, target))
+        # Turned half round, the operator has the target behind them.
+        self.assertFalse(reachable(1.75, [0.8, 0.0], -0.9, target, 180.0))
+        # Cell and operator turned together: the same answer.
+        c, s = np.cos(np.radians(-40)), np.sin(np.radians(-40))
+        R = np.array([[c, -s], [s, c]])
+        self.assertTrue(reachable(1.75, R @ [0.8, 0.0], -0.9,
+                                  [*(R @ target[:2]), target[2]], -40.0))
