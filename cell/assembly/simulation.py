@@ -123,6 +123,8 @@ def run_summary(scenario, cell, context, wall, cycles=None):
     summary.simulated_time = context.get_time()
     summary.wall_time = wall
     summary.real_time_factor = context.get_time() / wall
+    summary.hands_tracked_share = cell.fusion.hands_tracked_share(
+        cell.fusion.GetMyContextFromRoot(context))
     return summary
 
 

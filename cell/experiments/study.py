@@ -39,7 +39,8 @@ METRICS = {
     "moving_share": "float64", "task_progress": "int64",
     "true_ssm_violations": "int64", "unknown_while_moving": "int64",
     "contacts_above_limits": "int64", "relative_speed_above_limits": "int64",
-    "head_contacts": "int64", "wall_time": "float64", "error": "string",
+    "head_contacts": "int64", "hands_tracked_share": "float64",
+    "wall_time": "float64", "error": "string",
 }
 
 
@@ -355,4 +356,5 @@ def _metrics(summary):
         "relative_speed_above_limits": int(
             summary.relative_speed_above_limits["count"]),
         "head_contacts": int(summary.head_contacts["count"]),
+        "hands_tracked_share": float(summary.hands_tracked_share),
     }

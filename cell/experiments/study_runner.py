@@ -118,11 +118,14 @@ class ResultStore:
 
 
 def read_results(out):
-    """The results of a study folder as one Arrow table (by trial)."""
+    """The results of a study folder as one Arrow table (by trial); a
+    metric that trials run by an earlier version did not record is null
+    in their rows."""
     files = sorted((Path(out) / _TRIALS).glob("trial-*.parquet"))
     if not files:
         raise CellInputError(out, "holds no finished trial")
-    table = pa.concat_tables([pq.read_table(f) for f in files])
+    table = pa.concat_tables([pq.read_table(f) for f in files],
+                             promote_options="default")
     return table.sort_by("trial")
 
 

@@ -50,6 +50,8 @@ _PINNED = 1e3
 _N = len(UPPER_BODY)
 _ELBOWS = [UPPER_BODY.index(j) for j in (JointType.ElbowLeft,
                                          JointType.ElbowRight)]
+# The hands, as a sensor's frame indexes its joints.
+_HAND_JOINTS = np.array([JointType.HandLeft, JointType.HandRight])
 _HANDS = [UPPER_BODY.index(j) for j in (
     JointType.WristLeft, JointType.HandLeft, JointType.HandTipLeft,
     JointType.WristRight, JointType.HandRight, JointType.HandTipRight)]
@@ -150,6 +152,9 @@ class FusionState(ImmutableValue):
     # each sensor's last body id.
     velocities: np.ndarray = None
     body_ids: tuple = ()
+    # (fusion steps so far, those in which every sensor's frame tracked
+    # both hands): how often the layout lets both sensors see the hands.
+    hand_views: tuple = (0, 0)
 
 
 class SkeletonFusion(LeafSystem):
@@ -198,6 +203,14 @@ class SkeletonFusion(LeafSystem):
         output.set_value(context.get_abstract_state(self._state)
                          .get_value().fused)
 
+    def hands_tracked_share(self, context):
+        """The share of this system's fusion steps so far in which every
+        sensor's newest frame had both hands Tracked (not Inferred, not
+        lost, not stale); nan before the first step."""
+        steps, both = context.get_abstract_state(self._state).get_value() \
+            .hand_views
+        return both / steps if steps else float("nan")
+
     def _Update(self, context, state):
         previous = context.get_abstract_state(self._state).get_value()
         frames = [port.Eval(context) for port in self._inputs]
@@ -234,6 +247,10 @@ class SkeletonFusion(LeafSystem):
         body_ids = list(previous.body_ids or (None,) * n)
         swapped = previous.fused.swapped
         ages = tuple(float(time - f.sample_time) for f in frames)
+        steps, both = previous.hand_views
+        hand_views = (steps + 1, both + all(
+            f.body_tracked and time - f.sample_time <= config.max_age and
+            np.all(f.tracking[_HAND_JOINTS] == TRACKED) for f in frames))
         learnt = learnt_bones(previous.bone_sums, previous.bone_counts)
         for s, frame in enumerate(frames):
             if not frame.body_tracked or \
@@ -299,7 +316,7 @@ class SkeletonFusion(LeafSystem):
                                       bone_outliers, ages, swapped, early),
                 previous.bone_sums, previous.bone_counts, memory[0],
                 previous.disagreement, *memory[1:4], previous.velocities,
-                memory[4])
+                memory[4], hand_views)
         stamp = max(stamps)
         velocities = self._velocities(previous, stamp)
         prior = previous.fused
@@ -329,7 +346,8 @@ class SkeletonFusion(LeafSystem):
         return FusionState(fused, bone_sums, bone_counts, memory[0],
                            disagreement, *memory[1:4],
                            self._update_velocities(previous, velocities, x,
-                                                   seen, stamp), memory[4])
+                                                   seen, stamp), memory[4],
+                           hand_views)
 
     def _confused(self, previous, p_W, tracking):
         """Whether a sensor's body has its left and right swapped, judged

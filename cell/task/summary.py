@@ -94,6 +94,10 @@ class RunSummary:
     simulated_time: float = 0.0
     wall_time: float = 0.0
     real_time_factor: float = 0.0
+    # The share of the fusion's steps in which both Kinects tracked both
+    # hands (Tracked, not Inferred): what the sensors' layout buys against
+    # occlusion (nan: no step, or no fusion measured it).
+    hands_tracked_share: float = float("nan")
 
     def to_dict(self):
         return dataclasses.asdict(self)
@@ -316,7 +320,16 @@ def format_verdict(summary):
         f"({unknown['seconds']:.2f} s: blind, stale or overrun)",
         f"  arm moving                  {100 * summary.moving_share:8.0f} %"
         f"   of {summary.simulated_time:.1f} s",
+        f"  both Kinects track the hands{_percent(summary.hands_tracked_share)}"
+        "   of the fusion's frames (Tracked, not Inferred)",
     ]
+
+
+def _percent(share):
+    """A share of the summary as a percentage; none where nothing was
+    measured."""
+    return f"{100 * share:8.0f} %" if math.isfinite(share) else \
+        f"{'none':>8s}  "
 
 
 def _metres(distance):

@@ -64,10 +64,18 @@ class TestFusion(unittest.TestCase):
             gripper_body - [0.0, 0.0, 0.11]))
         cls.errors = {"master": [], "slave": [], "fused": []}
         cls.states = {"master": [], "slave": []}
+        # Per fusion step: whether both sensors' newest frames had both
+        # hands Tracked, from the frames themselves.
+        cls.hands_seen = []
+        hands = [JointType.HandLeft, JointType.HandRight]
 
         def record(rig, t):
             fused = rig.fused()
             frames = [rig.frame(i) for i in range(2)]
+            cls.hands_seen.append(all(
+                f.body_tracked and t - f.sample_time <= scenario.fusion.max_age
+                and all(f.tracking[hands] == TrackingState.Tracked)
+                for f in frames))
             if not fused.valid or not all(f.body_tracked for f in frames):
                 return
             cls.errors["fused"].append(np.linalg.norm(
@@ -84,6 +92,21 @@ class TestFusion(unittest.TestCase):
                     record)
         cls.errors = {k: np.array(v) for k, v in cls.errors.items()}
         cls.states = {k: np.array(v) for k, v in cls.states.items()}
+
+    def test_the_share_of_steps_both_sensors_track_the_hands(self):
+        share = self.rig.fusion.hands_tracked_share(
+            self.rig.fusion.GetMyContextFromRoot(self.rig.context))
+        counted = np.mean(self.hands_seen)
+        print(f"\n  both sensors track both hands in {share * 100:.1f} % of "
+              f"the fusion's steps (counted from the frames: "
+              f"{counted * 100:.1f} %)")
+        # The gripper hides the right hand from the master at B (as in
+        # the test below), in 30 steps at least; most steps see both.
+        self.assertLessEqual(sum(self.hands_seen), len(self.hands_seen) - 30)
+        self.assertGreater(counted, 0.5)
+        # A step the fusion skips (no new frame) is the only difference.
+        self.assertAlmostEqual(share, counted,
+                               delta=2 / len(self.hands_seen))
 
     def rms(self, name, joints=slice(None), frames=slice(None)):
         errors = self.errors[name][frames][:, joints]
