@@ -296,6 +296,23 @@ class TestStudyOnDask(unittest.TestCase):
         self.assertTrue(np.all((clearance > 0) & (clearance < 1.0)))
         report = format_report(table, self.loaded)
         self.assertIn("avoidance.rho=0.4", report)
+        # Each trial's 4 s saw both hands from both sensors in most steps.
+        shares = np.array(table.column("hands_tracked_share").to_pylist())
+        self.assertTrue(np.all((shares > 0.5) & (shares <= 1.0)), shares)
+
+    def test_rows_from_before_a_new_metric_read_as_null(self):
+        folder = self.out / "older"
+        (folder / "trials").mkdir(parents=True)
+        for k, row in enumerate(rows(self.local_table)[:2]):
+            table = pa.Table.from_pylist([row])
+            if k == 0:        # as an earlier version stored it
+                table = table.drop_columns(["hands_tracked_share"])
+            pq.write_table(table, folder / "trials" /
+                           f"trial-{k:06d}.parquet")
+        shares = read_results(folder).column("hands_tracked_share")
+        self.assertIsNone(shares[0].as_py())
+        self.assertEqual(shares[1].as_py(),
+                         rows(self.local_table)[1]["hands_tracked_share"])
 
     def test_separate_scheduler_and_worker_give_the_same_results(self):
         dask = str(Path(sys.executable).parent / "dask")
