@@ -8,8 +8,12 @@ and those values, so a worker needs no file but the models.
 
 Coordinates are the table's frame T: the paper's W, in which the robot's
 base stands at the origin. Moving the base by (robot.x, robot.y) on the
-table moves everything else by the opposite in W, the robot's own frame
-(the task's home and gate stay where they are for the arm)."""
+table and turning it by robot.yaw moves and turns everything else the
+other way in W, the robot's own frame: a point p of T is R(-yaw) (p -
+base) in W. The table, the operator (their heading with it) and the
+Kinects turn; the stations' plates move but stay square to the robot, so
+that the gripper takes each cube as in the paper's cell; the task's home
+and gate are the arm's and stay."""
 
 import contextlib
 import dataclasses
@@ -18,7 +22,10 @@ import math
 from pathlib import Path
 import tempfile
 
+import numpy as np
+from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_dump, yaml_load, yaml_load_typed
+from pydrake.math import RollPitchYaw, RotationMatrix
 
 from cell.assembly.scenario import (
     Scenario,
@@ -28,7 +35,7 @@ from cell.assembly.scenario import (
 )
 from cell.core.errors import CellInputError, did_you_mean
 from cell.experiments.study import Distribution, LoadedStudy, Study
-from cell.robot.models import resolve_path
+from cell.robot.models import ROBOT_INSTANCE, resolve_path
 
 # The collaborative stations a search may move.
 MOVABLE_STATIONS = ("A", "B", "C")
@@ -51,6 +58,10 @@ OBJECTIVES = {
                          "minimize", "share of trials that finished no cycle"),
     "moving_share": ("the mean share of the time the arm moved",
                      "maximize", "share of the time the arm moved"),
+    "hands_tracked_share": ("the mean share of the fusion's frames in "
+                            "which both Kinects tracked both hands",
+                            "maximize", "share of frames in which both "
+                            "Kinects\ntrack both hands"),
 }
 DIRECTIONS = ("minimize", "maximize")
 SAMPLERS = ("nsga2", "tpe")
@@ -60,14 +71,16 @@ def variable_names(kinects):
     """The variables a search may vary, for a scenario's Kinect names."""
     names = [f"station_{s}.{axis}" for s in MOVABLE_STATIONS
              for axis in "xy"]
-    names += ["operator.x", "operator.y", "robot.x", "robot.y"]
+    names += ["operator.x", "operator.y", "robot.x", "robot.y",
+              "robot.yaw"]
     names += [f"kinect.{k.name}.{axis}" for k in kinects for axis in "xyz"]
     return names
 
 
 @dataclasses.dataclass
 class Variable:
-    """One design variable (an entry of `variables:`) and its bounds [m]."""
+    """One design variable (an entry of `variables:`) and its bounds [m;
+    robot.yaw in deg]."""
 
     name: str = ""
     low: float = math.nan
@@ -139,28 +152,37 @@ class LoadedLayout:
                            fingerprint, self.path)
 
 
-def _weld_translations(directives):
-    """{child frame: the weld's translation list} of a directives dict."""
+def _world_welds(directives):
+    """{child frame: the weld's X_PC dict} of a directives dict's welds to
+    the world, but the robot's (what moves with the table in W)."""
     welds = {}
     for entry in directives.get("directives", []):
         weld = entry.get("add_weld")
-        if weld is not None:
-            pose = weld.setdefault("X_PC", {})
-            welds[weld["child"]] = pose.setdefault("translation",
-                                                   [0.0, 0.0, 0.0])
+        if weld is not None and weld["parent"] == "world" and \
+                not weld["child"].startswith(f"{ROBOT_INSTANCE}::"):
+            welds[weld["child"]] = weld.setdefault("X_PC", {})
     return welds
+
+
+def _weld_rotation(pose):
+    """The rotation of a weld's X_PC dict (a RotationMatrix)."""
+    if "rotation" not in pose:
+        return RotationMatrix()
+    transform = yaml_load_typed(schema=Transform, data=yaml_dump(
+        {"rotation": pose["rotation"]}))
+    return transform.GetDeterministicValue().rotation()
 
 
 def base_values(scenario, directives):
     """The base layout's value of every variable (the robot at T's
     origin)."""
-    welds = _weld_translations(yaml_load(data=directives))
+    welds = _world_welds(yaml_load(data=directives))
     values = {}
     for s in MOVABLE_STATIONS:
-        x, y = welds[f"station_{s}::plate"][:2]
+        x, y = welds[f"station_{s}::plate"].get("translation", [0, 0])[:2]
         values[f"station_{s}.x"], values[f"station_{s}.y"] = x, y
     values["operator.x"], values["operator.y"] = scenario.operator.position
-    values["robot.x"] = values["robot.y"] = 0.0
+    values["robot.x"] = values["robot.y"] = values["robot.yaw"] = 0.0
     for k in scenario.kinects:
         for axis, v in zip("xyz", k.position):
             values[f"kinect.{k.name}.{axis}"] = v
@@ -195,12 +217,17 @@ def _check(search, path, scenario, values):
         if v.name in seen:
             fail(f"{where}.name", f"{v.name} is listed twice")
         seen.add(v.name)
-        if not (math.isfinite(v.low) and math.isfinite(v.high) and
-                v.low < v.high and v.high - v.low <= 2.0):
+        if v.name == "robot.yaw":
+            if not (math.isfinite(v.low) and math.isfinite(v.high) and
+                    -90.0 <= v.low < v.high <= 90.0):
+                fail(where, "needs finite low < high within [-90, 90] deg")
+        elif not (math.isfinite(v.low) and math.isfinite(v.high) and
+                  v.low < v.high and v.high - v.low <= 2.0):
             fail(where, "needs finite low < high, at most 2 m apart")
         if not v.low <= values[v.name] <= v.high:
+            unit = "deg" if v.name == "robot.yaw" else "m"
             fail(where, f"the base layout's {v.name} = "
-                 f"{values[v.name]:.3f} m lies outside [{v.low}, "
+                 f"{values[v.name]:.3f} {unit} lies outside [{v.low}, "
                  f"{v.high}]: the bounds must hold the base layout, "
                  "which the search evaluates first")
     if not search.objectives:
@@ -260,31 +287,44 @@ def candidate_layout(loaded, values):
     scenario = yaml_load_typed(schema=Scenario, data=loaded.scenario_yaml,
                                defaults=Scenario())
     scenario.source = loaded.scenario_source
-    shift = [-full["robot.x"], -full["robot.y"]]
+    yaw = full["robot.yaw"]
+    R = RotationMatrix.MakeZRotation(math.radians(-yaw))
+    base = np.array([full["robot.x"], full["robot.y"], 0.0])
+
+    def in_robot_frame(point):
+        """A point of T (2 or 3 numbers) in W, as a list of as many."""
+        p = np.zeros(3)
+        p[:len(point)] = point
+        return (R @ (p - base))[:len(point)].tolist()
+
     directives = yaml_load(data=loaded.directives_yaml)
-    welds = _weld_translations(directives)
-    for child, translation in welds.items():
-        if child.startswith("station_") or child.startswith("table::"):
-            station = child[len("station_"):].split("::")[0]
-            if station in MOVABLE_STATIONS:
-                translation[0] = full[f"station_{station}.x"]
-                translation[1] = full[f"station_{station}.y"]
-            translation[0] += shift[0]
-            translation[1] += shift[1]
+    for child, pose in _world_welds(directives).items():
+        station = child[len("station_"):].split("::")[0] \
+            if child.startswith("station_") else None
+        translation = pose.setdefault("translation", [0.0, 0.0, 0.0])
+        if station in MOVABLE_STATIONS:
+            translation[0] = full[f"station_{station}.x"]
+            translation[1] = full[f"station_{station}.y"]
+        pose["translation"] = in_robot_frame(translation)
+        if yaw and station is None:
+            # The table turns; the plates stay square to the robot.
+            turned = R @ _weld_rotation(pose)
+            pose["rotation"] = {"_tag": "!Rpy", "deg": np.degrees(
+                RollPitchYaw(turned).vector()).tolist()}
     operator = scenario.operator
     moved = [full["operator.x"] - operator.position[0],
              full["operator.y"] - operator.position[1]]
-    operator.position = [full["operator.x"] + shift[0],
-                         full["operator.y"] + shift[1]]
-    for work in (operator.work_right, operator.work_left):
-        work[0] += moved[0] + shift[0]
-        work[1] += moved[1] + shift[1]
+    operator.position = in_robot_frame([full["operator.x"],
+                                        full["operator.y"]])
+    operator.heading_deg -= yaw
+    operator.work_right, operator.work_left = (
+        in_robot_frame([work[0] + moved[0], work[1] + moved[1], work[2]])
+        for work in (operator.work_right, operator.work_left))
     for k in scenario.kinects:
-        k.position = [full[f"kinect.{k.name}.x"] + shift[0],
-                      full[f"kinect.{k.name}.y"] + shift[1],
-                      full[f"kinect.{k.name}.z"]]
-        k.look_at = [k.look_at[0] + moved[0] + shift[0],
-                     k.look_at[1] + moved[1] + shift[1], k.look_at[2]]
+        k.position = in_robot_frame([full[f"kinect.{k.name}.{axis}"]
+                                     for axis in "xyz"])
+        k.look_at = in_robot_frame([k.look_at[0] + moved[0],
+                                    k.look_at[1] + moved[1], k.look_at[2]])
     if any(name.startswith("kinect.") or name.startswith("robot.")
            for name in values):
         # A calibration belongs to the sensors where they were.

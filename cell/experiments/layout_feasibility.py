@@ -35,8 +35,23 @@ GRASP_HEIGHT = 0.03
 
 
 def _footprint(p_W, R_WB, half_size):
-    """(xy centre, xy half extents) in W of a box's footprint."""
-    return np.asarray(p_W)[:2], (np.abs(R_WB) @ half_size)[:2]
+    """A box's footprint on the floor plan of W: (xy centre, the 2 x 2
+    rotation of its z-turn, xy half extents)."""
+    return (np.asarray(p_W)[:2], np.asarray(R_WB)[:2, :2],
+            np.asarray(half_size)[:2])
+
+
+def footprint_corners(footprint):
+    """The four xy corners in W (4, 2) of a footprint."""
+    centre, R, half = footprint
+    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])
+    return centre + (signs * half) @ R.T
+
+
+def _extents(footprint):
+    """The xy half extents in W of a footprint's axis-aligned bounds."""
+    _, R, half = footprint
+    return np.abs(R) @ half
 
 
 def cell_plant(directives):
@@ -50,9 +65,9 @@ def cell_plant(directives):
 
 
 def table_and_stations(plant, scene_graph):
-    """The footprints of the table top (its collision box) and of each
-    station's plate (its drawn box: a 5 mm plate has no collision
-    geometry), as (xy centre, xy half extents) in W."""
+    """The footprints (_footprint) of the table top (its collision box)
+    and of each station's plate (its drawn box: a 5 mm plate has no
+    collision geometry)."""
     table, = [_footprint(box.p_WB, box.R_WB, box.half_size)
               for box in fixed_boxes(plant, scene_graph)
               if box.name.startswith("table::")]
@@ -75,16 +90,20 @@ def table_and_stations(plant, scene_graph):
 
 def _check_table(plant, scene_graph):
     table, stations = table_and_stations(plant, scene_graph)
-    (tc, th) = table
-    for name, (c, h) in stations.items():
-        if np.any(np.abs(c - tc) + h > th + 1e-9):
-            return f"station {name} at {np.round(c, 3).tolist()} is off " \
-                   "the table"
+    table_c, table_R, table_h = table
+    for name, footprint in stations.items():
+        # The plate's corners in the table's own frame.
+        corners = (footprint_corners(footprint) - table_c) @ table_R
+        if np.any(np.abs(corners) > table_h + 1e-9):
+            return f"station {name} at {np.round(footprint[0], 3).tolist()}" \
+                   " is off the table"
     names = sorted(stations)
     for i, a in enumerate(names):
         for b in names[i + 1:]:
-            (ca, ha), (cb, hb) = stations[a], stations[b]
-            if np.all(np.abs(ca - cb) < ha + hb + STATION_GAP):
+            # Their axis-aligned bounds: the plates are square to the robot.
+            if np.all(np.abs(stations[a][0] - stations[b][0]) <
+                      _extents(stations[a]) + _extents(stations[b]) +
+                      STATION_GAP):
                 return f"stations {a} and {b} overlap"
     return None
 

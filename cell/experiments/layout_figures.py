@@ -10,7 +10,11 @@ from pathlib import Path
 import numpy as np
 
 from cell.experiments.layout import OBJECTIVES, candidate_on_disk
-from cell.experiments.layout_feasibility import cell_plant, table_and_stations
+from cell.experiments.layout_feasibility import (
+    cell_plant,
+    footprint_corners,
+    table_and_stations,
+)
 
 # The UR3's reach from its shoulder axis [m] (Universal Robots' data
 # sheet: 500 mm).
@@ -91,28 +95,37 @@ def write_pareto(loaded, rows, out):
 
 def _draw_layout(axes, loaded, values, title):
     """One layout's top view in the table's frame T."""
-    from matplotlib.patches import Circle, Rectangle
+    from matplotlib.patches import Circle, Polygon
     base = np.array([values.get("robot.x", 0.0), values.get("robot.y", 0.0)])
+    yaw = math.radians(values.get("robot.yaw", 0.0))
+    R_TW = np.array([[math.cos(yaw), -math.sin(yaw)],
+                     [math.sin(yaw), math.cos(yaw)]])
+
+    def in_table(points_W):
+        return np.asarray(points_W)[..., :2] @ R_TW.T + base
     with candidate_on_disk(loaded, values) as scenario:
-        (table_c, table_h), stations = table_and_stations(
+        table, stations = table_and_stations(
             *cell_plant(scenario.model_directives))
-    axes.add_patch(Rectangle(table_c + base - table_h, *(2 * table_h),
-                             color="#dddddd", label="table"))
-    for name, (c, h) in stations.items():
+    axes.add_patch(Polygon(in_table(footprint_corners(table)),
+                           color="#dddddd", label="table"))
+    for name, footprint in stations.items():
         collaborative = name in "ABC"
-        axes.add_patch(Rectangle(c + base - h, *(2 * h),
-                                 color="tab:orange" if collaborative
-                                 else "tab:brown"))
-        axes.annotate(name, c + base, fontsize=7, ha="center", va="center")
+        axes.add_patch(Polygon(in_table(footprint_corners(footprint)),
+                               color="tab:orange" if collaborative
+                               else "tab:brown"))
+        axes.annotate(name, in_table(footprint[0]), fontsize=7,
+                      ha="center", va="center")
     axes.add_patch(Circle(base, 0.06, color="tab:blue", label="UR3 base"))
     axes.add_patch(Circle(base, UR3_REACH, fill=False, color="tab:blue",
                           ls="--", lw=0.8, label="UR3 reach 0.5 m"))
-    pelvis = np.array(scenario.operator.position) + base
-    axes.add_patch(Circle(pelvis, 0.12, color="tab:green",
-                          label="operator"))
+    # The base's +x: which way the robot is turned on the table.
+    axes.plot(*np.array([base, base + 0.15 * R_TW[:, 0]]).T,
+              color="tab:blue", lw=1.5)
+    axes.add_patch(Circle(in_table(scenario.operator.position), 0.12,
+                          color="tab:green", label="operator"))
     for k, kinect in enumerate(scenario.kinects):
-        eye = np.array(kinect.position[:2]) + base
-        gaze = np.array(kinect.look_at[:2]) + base - eye
+        eye = in_table(kinect.position)
+        gaze = in_table(kinect.look_at) - eye
         heading = math.atan2(gaze[1], gaze[0])
         half = math.radians(kinect.horizontal_fov_deg) / 2
         edges = [eye + FRUSTUM_LENGTH * np.array([math.cos(heading + s),

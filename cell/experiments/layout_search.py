@@ -61,6 +61,9 @@ def objective_values(rows, duration):
             [r["min_clearance"] for r in rows], 5)),
         "unfinished_share": float(np.mean(~finished)),
         "moving_share": float(np.mean([r["moving_share"] for r in rows])),
+        # nan where a trial run by an earlier version did not record it.
+        "hands_tracked_share": float(np.mean(
+            [r.get("hands_tracked_share", math.nan) for r in rows])),
     }
 
 

@@ -132,6 +132,11 @@ class TestLayoutFile(LayoutCase):
             load_layout(Path(self.folder.name) / "absent.yaml")
 
 
+def in_w_rows(points, R, base=(0.04, 0.0, 0.0)):
+    """Points (..., 3) of T in W for a base at `base` turned by R^T."""
+    return (np.asarray(points) - base) @ R.T
+
+
 class TestCandidate(LayoutCase):
     def setUp(self):
         super().setUp()
@@ -157,6 +162,51 @@ class TestCandidate(LayoutCase):
                                    [0.82 - 0.05, 0.02])
         np.testing.assert_allclose(scenario.kinects[1].position,
                                    [-0.3, -0.88, 0.8])
+
+    def test_turning_the_robot_turns_the_rest_the_other_way(self):
+        from tests.unit.test_operator import run_operator
+        loaded = self.load(layout_text(
+            VARIABLES + "\n- {name: robot.yaw, low: -30, high: 30}"))
+        values = {"robot.x": 0.04, "robot.yaw": 25.0}
+        scenario, turned, path = self.candidate(loaded, values)
+        base_scenario, _, _ = self.candidate(loaded, {})
+        c, s = math.cos(math.radians(-25)), math.sin(math.radians(-25))
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+        def in_w(p):
+            return R @ (np.asarray(p) - [0.04, 0.0, 0.0])
+        for station in "abcABC":
+            np.testing.assert_allclose(turned.slots[station],
+                                       in_w(self.base.slots[station]),
+                                       atol=1e-12)
+        # Read back from the built plant: the table is turned, the plates
+        # square to the robot.
+        plant = make_control_plant(path)
+        context = plant.CreateDefaultContext()
+        table = plant.GetFrameByName("top", plant.GetModelInstanceByName(
+            "table")).CalcPoseInWorld(context)
+        np.testing.assert_allclose(table.rotation().matrix(), R, atol=1e-12)
+        plate = plant.GetFrameByName("slot", plant.GetModelInstanceByName(
+            "station_A")).CalcPoseInWorld(context)
+        np.testing.assert_allclose(plate.rotation().matrix(), np.eye(3),
+                                   atol=1e-12)
+        np.testing.assert_allclose(
+            scenario.kinects[0].look_at,
+            in_w(base_scenario.kinects[0].look_at), atol=1e-12)
+        # The operator of the turned cell is the base's, turned: their
+        # body through a take, in W.
+        bodies = [np.array([row[2] for row in run_operator(
+            config, 8.0, step=0.25, layout=layout)])
+            for config, layout in ((base_scenario.operator, self.base),
+                                   (scenario.operator, turned))]
+        self.assertEqual(scenario.operator.heading_deg, -25.0)
+        np.testing.assert_allclose(bodies[1], in_w_rows(bodies[0], R),
+                                   atol=1e-9)
+
+    def test_a_yaw_beyond_a_quarter_turn_is_refused(self):
+        with self.assertRaises(CellInputError) as caught:
+            self.load(layout_text("- {name: robot.yaw, low: -120, high: 30}"))
+        self.assertIn("[-90, 90] deg", str(caught.exception))
 
     def test_the_operator_takes_their_work_and_the_sensors_gaze(self):
         scenario, _, _ = self.candidate(self.loaded, {"operator.x": 0.9})
@@ -254,6 +304,13 @@ class TestObjectives(unittest.TestCase):
         self.assertAlmostEqual(values["clearance_p5"], 0.01)
         self.assertAlmostEqual(values["unfinished_share"], 1 / n)
         self.assertAlmostEqual(values["moving_share"], (0.5 * 20 + 0.9) / n)
+        # Rows without the hands' share (an earlier version's) give none.
+        self.assertTrue(math.isnan(values["hands_tracked_share"]))
+        rows = self.rows(cycles, finished, above, head, clearance, moving)
+        for k, row in enumerate(rows):
+            row["hands_tracked_share"] = 0.9 if k < 7 else 0.6
+        self.assertAlmostEqual(objective_values(rows, 150.0)[
+            "hands_tracked_share"], (7 * 0.9 + 14 * 0.6) / n)
 
 
 if __name__ == "__main__":
