@@ -73,8 +73,9 @@ def command_layout(args):
         bar = Bar("layout", total, ITEMS, "candidates", args.quiet)
         bar.show(done, f"{infeasible} infeasible")
 
-        def report(done, infeasible):
-            bar.show(done, f"{infeasible} infeasible")
+        def report(done, infeasible, trials=0):
+            bar.show(done, f"{infeasible} infeasible, {trials} operator "
+                     "trials run")
         report.close = bar.close
         return report
     if args.validate:

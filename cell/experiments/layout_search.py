@@ -139,12 +139,14 @@ class SearchStore:
 @dataclasses.dataclass
 class SearchRun:
     """What a search did this time: candidates evaluated and found
-    infeasible now, the simulations submitted per candidate number, the
-    wall time [s] and the part of it the engine spent outside the
-    simulations' results (Optuna, the checks, the bookkeeping)."""
+    infeasible now, the operator trials that finished, the simulations
+    submitted per candidate number, the wall time [s] and the part of it
+    the engine spent outside the simulations' results (Optuna, the
+    checks, the bookkeeping)."""
 
     evaluated: int = 0
     infeasible: int = 0
+    trials: int = 0
     submitted: collections.Counter = dataclasses.field(
         default_factory=collections.Counter)
     wall: float = 0.0
@@ -213,8 +215,10 @@ def run_search(loaded, out, candidates=None, operators=None, workers=None,
                scheduler=None, progress=None):
     """Runs the search until `candidates` (default: the file's) have been
     proposed and decided, resuming what the folder holds. progress(total,
-    done, infeasible) makes a callable handed (done, infeasible) after
-    every decided candidate. Returns (store, study, SearchRun)."""
+    done, infeasible) makes a callable handed (done, infeasible, operator
+    trials run now) after every decided candidate and every finished
+    operator trial (a candidate's trials take minutes). Returns (store,
+    study, SearchRun)."""
     from distributed import wait
     from optuna.trial import TrialState
     store, study = open_search(loaded, out, operators)
@@ -263,7 +267,7 @@ def run_search(loaded, out, candidates=None, operators=None, workers=None,
                 study.tell(number, [values[m] for m in metrics])
             run.evaluated += 1
             if report:
-                report(len(decided()), infeasible_count())
+                report(len(decided()), infeasible_count(), run.trials)
 
         engine = time.perf_counter()
         for trial in study.get_trials(states=(TrialState.RUNNING,)):
@@ -283,7 +287,7 @@ def run_search(loaded, out, candidates=None, operators=None, workers=None,
                 study.tell(trial, state=TrialState.FAIL)
                 run.infeasible += 1
                 if report:
-                    report(len(decided()), infeasible_count())
+                    report(len(decided()), infeasible_count(), run.trials)
             if not futures:
                 break
             run.engine += time.perf_counter() - engine
@@ -293,9 +297,12 @@ def run_search(loaded, out, candidates=None, operators=None, workers=None,
                 number, _ = futures.pop(future)
                 row = future.result()
                 store.write(number, row)
+                run.trials += 1
                 active[number][1][row["trial"]] = row
                 if len(active[number][1]) == store.operators:
                     finish(number)
+                elif report:
+                    report(len(decided()), infeasible_count(), run.trials)
         run.engine += time.perf_counter() - engine
     run.wall = time.perf_counter() - start
     return store, study, run

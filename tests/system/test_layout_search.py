@@ -70,8 +70,15 @@ class TestLayoutSearch(unittest.TestCase):
         study.enqueue_trial(UNREACHABLE)
         # a candidate asked and never told: a search killed in flight.
         cls.killed = study.trials[0].number
+        cls.reports = []
+
+        def progress(total, done, infeasible):
+            def report(*state):
+                cls.reports.append(state)
+            report.close = lambda: None
+            return report
         cls.store, cls.study, cls.search_run = run_search(
-            cls.loaded, cls.out, workers=2)
+            cls.loaded, cls.out, workers=2, progress=progress)
         cls.paths = write_results(cls.loaded, cls.store, cls.study)
 
     @classmethod
@@ -118,6 +125,17 @@ class TestLayoutSearch(unittest.TestCase):
         new = study.trials[-1].number
         self.assertEqual(set(run.submitted) - {new}, set())
         self.assertEqual(run.evaluated + run.infeasible, 1)
+
+    def test_the_progress_hears_of_every_operator_trial(self):
+        # Not only of each decided candidate: a candidate's trials take
+        # minutes in a real search.
+        run = self.search_run
+        trials = [r[2] for r in self.reports]
+        self.assertEqual(run.trials, sum(run.submitted.values()))
+        self.assertGreater(run.trials, 2)
+        self.assertEqual(sorted(set(trials) - {0}),
+                         list(range(1, run.trials + 1)))
+        self.assertEqual(trials, sorted(trials))
 
     def test_a_changed_layout_file_is_refused(self):
         changed = Path(self.folder.name) / "changed.yaml"
