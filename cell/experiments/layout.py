@@ -74,6 +74,8 @@ def variable_names(kinects):
     names += ["operator.x", "operator.y", "robot.x", "robot.y",
               "robot.yaw"]
     names += [f"kinect.{k.name}.{axis}" for k in kinects for axis in "xyz"]
+    names += [f"kinect.{k.name}.look_{axis}" for k in kinects
+              for axis in "xyz"]
     return names
 
 
@@ -184,8 +186,9 @@ def base_values(scenario, directives):
     values["operator.x"], values["operator.y"] = scenario.operator.position
     values["robot.x"] = values["robot.y"] = values["robot.yaw"] = 0.0
     for k in scenario.kinects:
-        for axis, v in zip("xyz", k.position):
+        for axis, v, aim in zip("xyz", k.position, k.look_at):
             values[f"kinect.{k.name}.{axis}"] = v
+            values[f"kinect.{k.name}.look_{axis}"] = aim
     return values
 
 
@@ -323,8 +326,9 @@ def candidate_layout(loaded, values):
     for k in scenario.kinects:
         k.position = in_robot_frame([full[f"kinect.{k.name}.{axis}"]
                                      for axis in "xyz"])
-        k.look_at = in_robot_frame([k.look_at[0] + moved[0],
-                                    k.look_at[1] + moved[1], k.look_at[2]])
+        aim = [full[f"kinect.{k.name}.look_{axis}"] for axis in "xyz"]
+        k.look_at = in_robot_frame([aim[0] + moved[0], aim[1] + moved[1],
+                                    aim[2]])
     if any(name.startswith("kinect.") or name.startswith("robot.")
            for name in values):
         # A calibration belongs to the sensors where they were.

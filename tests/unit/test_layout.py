@@ -103,7 +103,8 @@ class TestLayoutFile(LayoutCase):
     def test_the_committed_searches_load_and_start_feasible(self):
         searches = sorted((ROOT / "studies").glob("layout-*.yaml"))
         self.assertEqual([p.name for p in searches],
-                         ["layout-pfl.yaml", "layout-ssm.yaml"])
+                         ["layout-pfl.yaml", "layout-ssm.yaml",
+                          "layout-yaw.yaml"])
         for path in searches:
             with self.subTest(search=path.name):
                 loaded = load_layout(path)
@@ -207,6 +208,20 @@ class TestCandidate(LayoutCase):
         with self.assertRaises(CellInputError) as caught:
             self.load(layout_text("- {name: robot.yaw, low: -120, high: 30}"))
         self.assertIn("[-90, 90] deg", str(caught.exception))
+
+    def test_a_kinects_aim_is_a_variable(self):
+        loaded = self.load(layout_text(
+            VARIABLES + "\n- {name: kinect.master.look_z, low: 0.0, high: 1}"))
+        self.assertEqual(loaded.base_values["kinect.master.look_z"], 0.2)
+        scenario, _, _ = self.candidate(loaded, {"kinect.master.look_z": 0.6,
+                                                 "operator.x": 0.9})
+        # The base aims at (0.55, 0, 0.2) from (-0.25, 0.9, 0.8); the aim
+        # moves 0.08 m with the operator and rises to 0.6 m.
+        X_WC = scenario.kinects[0].pose()
+        gaze = np.array([0.55 + 0.08, 0.0, 0.6]) - [-0.25, 0.9, 0.8]
+        np.testing.assert_allclose(X_WC.rotation().matrix()[:, 2],
+                                   gaze / np.linalg.norm(gaze), atol=1e-12)
+        np.testing.assert_allclose(X_WC.translation(), [-0.25, 0.9, 0.8])
 
     def test_the_operator_takes_their_work_and_the_sensors_gaze(self):
         scenario, _, _ = self.candidate(self.loaded, {"operator.x": 0.9})
