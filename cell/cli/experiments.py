@@ -324,8 +324,9 @@ def add_parsers(commands):
     p = commands.add_parser(
         "layout", help="search the cell's layout on Optuna and Dask",
         description="Searches the layout file's design variables (the "
-                    "stations, the operator, the robot's base, the "
-                    "Kinects) for its objectives: Optuna proposes "
+                    "stations, the operator, the robot's base and its "
+                    "yaw, the Kinects' positions and aims) for its "
+                    "objectives: Optuna proposes "
                     "candidates, the infeasible ones are set aside without "
                     "simulating, the rest are tried with the file's "
                     "randomized operators on dask.distributed. OUT holds "
