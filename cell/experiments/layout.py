@@ -79,6 +79,11 @@ def variable_names(kinects):
     return names
 
 
+def variable_unit(name):
+    """The unit of a design variable's value: the yaw's degrees, or m."""
+    return "deg" if name == "robot.yaw" else "m"
+
+
 @dataclasses.dataclass
 class Variable:
     """One design variable (an entry of `variables:`) and its bounds [m;
@@ -228,11 +233,10 @@ def _check(search, path, scenario, values):
                   v.low < v.high and v.high - v.low <= 2.0):
             fail(where, "needs finite low < high, at most 2 m apart")
         if not v.low <= values[v.name] <= v.high:
-            unit = "deg" if v.name == "robot.yaw" else "m"
             fail(where, f"the base layout's {v.name} = "
-                 f"{values[v.name]:.3f} {unit} lies outside [{v.low}, "
-                 f"{v.high}]: the bounds must hold the base layout, "
-                 "which the search evaluates first")
+                 f"{values[v.name]:.3f} {variable_unit(v.name)} lies "
+                 f"outside [{v.low}, {v.high}]: the bounds must hold "
+                 "the base layout, which the search evaluates first")
     if not search.objectives:
         fail("objectives", "names no objective")
     for i, o in enumerate(search.objectives):
@@ -363,7 +367,7 @@ def write_candidate(loaded, values, folder, name):
     scenario.source = ""          # the file's own path, once it is read
     scenario.name = f"{scenario.name}-{name}"
     scenario.description = (f"layout {name} of {Path(loaded.path).name}: "
-                            + ", ".join(f"{k} = {v:.3f} m"
+                            + ", ".join(f"{k} = {v:.3f} {variable_unit(k)}"
                                         for k, v in values.items()))
     path = folder / f"{name}.yaml"
     path.write_text(dump_scenario(scenario))

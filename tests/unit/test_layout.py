@@ -12,8 +12,13 @@ import unittest
 
 import numpy as np
 
+from cell.assembly.scenario import load_scenario
 from cell.core.errors import CellInputError
-from cell.experiments.layout import candidate_layout, load_layout
+from cell.experiments.layout import (
+    candidate_layout,
+    load_layout,
+    write_candidate,
+)
 from cell.experiments.layout_feasibility import infeasibility
 from cell.experiments.layout_search import (
     candidate_infeasibility,
@@ -203,6 +208,18 @@ class TestCandidate(LayoutCase):
         self.assertEqual(scenario.operator.heading_deg, -25.0)
         np.testing.assert_allclose(bodies[1], in_w_rows(bodies[0], R),
                                    atol=1e-9)
+
+    def test_a_turned_candidate_written_reads_back_with_its_units(self):
+        loaded = self.load(layout_text(
+            VARIABLES + "\n- {name: robot.yaw, low: -30, high: 30}"))
+        with tempfile.TemporaryDirectory() as folder:
+            path = write_candidate(loaded, {"robot.x": 0.04,
+                                            "robot.yaw": 25.0},
+                                   folder, "layout-0001")
+            written = load_scenario(path)
+        self.assertEqual(written.operator.heading_deg, -25.0)
+        self.assertIn("robot.x = 0.040 m", written.description)
+        self.assertIn("robot.yaw = 25.000 deg", written.description)
 
     def test_a_yaw_beyond_a_quarter_turn_is_refused(self):
         with self.assertRaises(CellInputError) as caught:
