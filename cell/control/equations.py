@@ -64,7 +64,7 @@ def reference_pose_error(reference, X_WT):
     read straight from the reference vector (position, unit quaternion w,
     x, y, z): [position; axis * angle of R_desired R_actual^T]."""
     return _reference_pose_error(np.asarray(reference, dtype=float),
-                                 X_WT.GetAsMatrix4())
+                                 np.ascontiguousarray(X_WT.GetAsMatrix4()))
 
 
 @numba.njit(cache=True)

@@ -21,6 +21,7 @@ from cell.control.contact_limits import (
     capsule_speed_limits,
     clamping_travel,
 )
+from cell.core.arrays import read_only
 from cell.core.geometry import (
     box_gaps_and_closing,
     closest_pair,
@@ -507,11 +508,11 @@ class SeparationMonitor:
             closing = np.zeros(m)
         separation, i, j, critical, violation, scale, lead, pairs, \
             limiting = _monitor(
-                human.positions, human.velocities, human.position_sigma,
-                human.velocity_sigma, human.untracked, BONES,
-                self._longest_bones, _CAPSULE_A, _CAPSULE_B, _CAPSULE_RADII,
-                self._iso_speed, capsule_ends, capsule_jacobians,
-                self._robot_radii, qdot, command,
+                read_only(human.positions), human.velocities,
+                human.position_sigma, human.velocity_sigma, human.untracked,
+                BONES, self._longest_bones, _CAPSULE_A, _CAPSULE_B,
+                _CAPSULE_RADII, self._iso_speed, capsule_ends,
+                read_only(capsule_jacobians), self._robot_radii, qdot, command,
                 config.speed_policy == "measured", config.velocity_sigmas,
                 self._growth, config.uncertainty_sigmas,
                 config.hand_speed, self._constant, T_r, delay,

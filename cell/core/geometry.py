@@ -12,6 +12,8 @@ import math
 import numba
 import numpy as np
 
+from cell.core.arrays import read_only
+
 _EPS = 1e-12
 
 
@@ -301,8 +303,7 @@ def sight_blocked(eye, targets, capsules, skip=None):
     to ignore (a joint is never hidden by the limb it belongs to)."""
     if skip is None:
         skip = np.zeros((len(targets), len(capsules.radii)), dtype=bool)
-    return _blocked(np.asarray(eye, dtype=float),
-                    np.asarray(targets, dtype=float), capsules.starts,
+    return _blocked(read_only(eye), read_only(targets), capsules.starts,
                     capsules.ends, capsules.radii, skip)
 
 
@@ -331,5 +332,5 @@ def _point_distances(points, starts, ends, radii):
 def point_capsule_distances(points, capsules):
     """Surface distance (n, m) from each point to each capsule (the point
     projected onto each capsule's segment)."""
-    return _point_distances(np.asarray(points, dtype=float),
-                            capsules.starts, capsules.ends, capsules.radii)
+    return _point_distances(read_only(points), capsules.starts,
+                            capsules.ends, capsules.radii)

@@ -20,6 +20,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from cell.core.arrays import read_only
 from cell.core.rates import KINECT_PERIOD
 from cell.core.skeleton import (
     NOT_TRACKED,
@@ -324,8 +325,9 @@ class SkeletonFusion(LeafSystem):
             bone_counts, disagreement, uncertainty = combine(
                 np.array(positions), np.array(weights), np.array(sigmas),
                 stamp - np.array(stamps), velocities, self._eyes[used],
-                prior.valid, prior.positions if prior.valid else
-                np.zeros((_N, 3)), previous.bone_sums, previous.bone_counts,
+                prior.valid, read_only(prior.positions if prior.valid
+                                       else np.zeros((_N, 3))),
+                previous.bone_sums, previous.bone_counts,
                 previous.disagreement, config.alignment_speed_sigma,
                 config.outlier_gate, config.min_view_weight,
                 config.disagreement_smoothing)

@@ -13,6 +13,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from cell.core.arrays import read_only
 from cell.core.faults import SensorFaults
 from cell.core.geometry import (
     point_capsule_distances,
@@ -373,7 +374,7 @@ class KinectSensor(LeafSystem):
         when the robot or the body hides it)."""
         config = self._config
         return _camera_view(
-            np.asarray(p_W, dtype=float), self._R_CW, self._p_CW, self._eye,
+            read_only(p_W), self._R_CW, self._p_CW, self._eye,
             self._tan_h, self._tan_v, config.min_range, config.max_range,
             robot.starts, robot.ends, robot.radii, body.starts, body.ends,
             body.radii)
@@ -403,6 +404,7 @@ class KinectSensor(LeafSystem):
         config = self._config
         faults = self._faults
         memory = memory or TrackerMemory.initial()
+        p_W = read_only(p_W)
         p_C, tracking = self.camera_view(p_W, body, robot)
         if faults:
             # A lying sensor reports its joints as tracked where it sees

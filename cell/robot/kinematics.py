@@ -10,6 +10,8 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import BodyIndex, JacobianWrtVariable
 
+from cell.core.arrays import read_only
+
 # (a [m], d [m], alpha [rad]) of the CB3 UR3, standard DH, theta_i = q_i.
 # Universal Robots, "DH parameters for calculations of kinematics and
 # dynamics". models/ur3.urdf is generated from this table.
@@ -370,7 +372,7 @@ class ArmKinematics:
         return X_WM.rotation().multiply(joint.revolute_axis())
 
     def _validated(self, q):
-        q = np.asarray(q, dtype=float)
+        q = read_only(q)
         if q.shape != (NUM_JOINTS,) or not all(map(math.isfinite, q)):
             raise ValueError(f"joint positions must be 6 finite numbers: {q}")
         return q
