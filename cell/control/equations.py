@@ -8,6 +8,7 @@ import math
 import numba
 import numpy as np
 
+from cell.core.arrays import read_only
 from cell.robot.kinematics import rotation_vector
 
 # Task reference vector: desired TCP position (3), orientation as a
@@ -64,7 +65,7 @@ def reference_pose_error(reference, X_WT):
     read straight from the reference vector (position, unit quaternion w,
     x, y, z): [position; axis * angle of R_desired R_actual^T]."""
     return _reference_pose_error(np.asarray(reference, dtype=float),
-                                 np.ascontiguousarray(X_WT.GetAsMatrix4()))
+                                 read_only(X_WT.GetAsMatrix4()))
 
 
 @numba.njit(cache=True)

@@ -257,6 +257,10 @@ def run_search(loaded, out, candidates=None, operators=None, workers=None,
                                         f"{loaded.fingerprint[:8]}")
                     futures[future] = (number, trial)
 
+        def tell_progress():
+            if report:
+                report(len(decided()), infeasible_count(), run.trials)
+
         def finish(number):
             _, rows = active.pop(number)
             rows = [rows[k] for k in sorted(rows)]
@@ -266,8 +270,7 @@ def run_search(loaded, out, candidates=None, operators=None, workers=None,
                 values = objective_values(rows, search.operators.duration)
                 study.tell(number, [values[m] for m in metrics])
             run.evaluated += 1
-            if report:
-                report(len(decided()), infeasible_count(), run.trials)
+            tell_progress()
 
         engine = time.perf_counter()
         for trial in study.get_trials(states=(TrialState.RUNNING,)):
@@ -286,8 +289,7 @@ def run_search(loaded, out, candidates=None, operators=None, workers=None,
                 trial.set_user_attr("infeasible", reason)
                 study.tell(trial, state=TrialState.FAIL)
                 run.infeasible += 1
-                if report:
-                    report(len(decided()), infeasible_count(), run.trials)
+                tell_progress()
             if not futures:
                 break
             run.engine += time.perf_counter() - engine
@@ -301,8 +303,8 @@ def run_search(loaded, out, candidates=None, operators=None, workers=None,
                 active[number][1][row["trial"]] = row
                 if len(active[number][1]) == store.operators:
                     finish(number)
-                elif report:
-                    report(len(decided()), infeasible_count(), run.trials)
+                else:
+                    tell_progress()
         run.engine += time.perf_counter() - engine
     run.wall = time.perf_counter() - start
     return store, study, run

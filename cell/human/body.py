@@ -83,7 +83,7 @@ def reachable(stature, position, floor_z, target, heading_deg=0.0):
     reach = body.upper_arm + body.forearm + body.wrist_to_hand
     if not target[0] < pelvis[0]:       # behind the shoulders
         return False
-    hands = [np.asarray(target, dtype=float) - pelvis - [0.0, side, 0.0]
+    hands = [target - pelvis - [0.0, side, 0.0]
              for side in (body.shoulder_half_width, -body.shoulder_half_width)]
     return any(_fits(np.array([hand, hand]), lean,
                      body.trunk - body.shoulder_drop, (0.92 * reach) ** 2)

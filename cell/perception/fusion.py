@@ -250,18 +250,18 @@ class SkeletonFusion(LeafSystem):
         ages = tuple(float(time - f.sample_time) for f in frames)
         steps, both = previous.hand_views
         hand_views = (steps + 1, both + all(
-            f.body_tracked and time - f.sample_time <= config.max_age and
-            np.all(f.tracking[_HAND_JOINTS] == TRACKED) for f in frames))
+            f.body_tracked and age <= config.max_age and
+            np.all(f.tracking[_HAND_JOINTS] == TRACKED)
+            for f, age in zip(frames, ages)))
         learnt = learnt_bones(previous.bone_sums, previous.bone_counts)
         for s, frame in enumerate(frames):
-            if not frame.body_tracked or \
-                    time - frame.sample_time > config.max_age:
+            age = ages[s]
+            if not frame.body_tracked or age > config.max_age:
                 continue
             # Younger than its sensor's latency allows: the sensor's clock
             # is ahead of the master's. Not used; counted, and logged when
             # it starts.
             was_ahead = ahead[s]
-            age = time - frame.sample_time
             ahead[s] = age < self._latencies[s] - config.clock_tolerance
             if ahead[s]:
                 early += 1
