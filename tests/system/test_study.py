@@ -267,13 +267,24 @@ class TestStudyOnDask(unittest.TestCase):
     def setUpClass(cls):
         cls.loaded = load_study(SMALL)
         cls.out = Path(tempfile.mkdtemp(prefix="hrc-study-"))
+        cls.addClassCleanup(shutil.rmtree, cls.out, True)
         cls.local, cls.local_ran, _ = run_study(
             cls.loaded, cls.out / "local", workers=2)
         cls.local_table = cls.local.table()
-
-    @classmethod
-    def tearDownClass(cls):
-        shutil.rmtree(cls.out, ignore_errors=True)
+        # A `dask scheduler` and one `dask worker`, each a process of its
+        # own as on a cluster, shared by the tests that run a study again
+        # (starting a cluster costs more than their trials).
+        dask = str(Path(sys.executable).parent / "dask")
+        cls.remote = f"tcp://127.0.0.1:{PORT}"
+        for command in (["scheduler", "--host", "127.0.0.1", "--port",
+                         str(PORT)],
+                        ["worker", cls.remote, "--nworkers", "1",
+                         "--nthreads", "1"]):
+            process = subprocess.Popen(
+                [dask, *command, "--no-dashboard"],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            cls.addClassCleanup(cls._stop, process)
+        cls._wait_for_worker(cls.remote)
 
     def test_result_schema(self):
         table = self.local_table
@@ -315,21 +326,8 @@ class TestStudyOnDask(unittest.TestCase):
                          rows(self.local_table)[1]["hands_tracked_share"])
 
     def test_separate_scheduler_and_worker_give_the_same_results(self):
-        dask = str(Path(sys.executable).parent / "dask")
-        address = f"tcp://127.0.0.1:{PORT}"
-        scheduler = subprocess.Popen(
-            [dask, "scheduler", "--host", "127.0.0.1", "--port", str(PORT),
-             "--no-dashboard"], stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL)
-        self.addCleanup(self._stop, scheduler)
-        worker = subprocess.Popen(
-            [dask, "worker", address, "--nworkers", "1", "--nthreads", "1",
-             "--no-dashboard"], stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL)
-        self.addCleanup(self._stop, worker)
-        self._wait_for_worker(address)
         store, ran, _ = run_study(self.loaded, self.out / "remote",
-                                  scheduler=address)
+                                  scheduler=self.remote)
         self.assertEqual(ran, 4)
         remote = rows(store.table())
         for a, b in zip(rows(self.local_table), remote):
@@ -344,7 +342,7 @@ class TestStudyOnDask(unittest.TestCase):
                     "avoidance.rho", ["0.4"]), GridAxis(
                     "operator.stature_jitter", ["0.0", "1.5"])]))
         store, ran, _ = run_study(broken, self.out / "broken",
-                                  scheduler=address)
+                                  scheduler=self.remote)
         result = rows(store.table())
         self.assertIsNone(result[0]["error"])
         self.assertIn("operator.stature_jitter", result[1]["error"])
@@ -378,7 +376,7 @@ class TestStudyOnDask(unittest.TestCase):
         files = sorted((self.out / "local" / "trials").glob("*.parquet"))
         stamps = [os.stat(f).st_mtime_ns for f in files]
         store, ran, _ = run_study(self.loaded, self.out / "local",
-                                  workers=1)
+                                  scheduler=self.remote)
         self.assertEqual(ran, 0)
         self.assertEqual([os.stat(f).st_mtime_ns for f in files], stamps)
         # Another seed changes every trial: another study.
@@ -386,7 +384,7 @@ class TestStudyOnDask(unittest.TestCase):
             self.loaded, fingerprint="other",
             study=dataclasses.replace(self.loaded.study, seed=6))
         with self.assertRaises(CellInputError) as caught:
-            run_study(changed, self.out / "local", workers=1)
+            run_study(changed, self.out / "local", scheduler=self.remote)
         self.assertIn("--force", str(caught.exception))
         # A partial file (a kill mid-write) is not a result.
         (self.out / "local" / "trials" / "trial-000009.partial").write_text(
@@ -397,7 +395,7 @@ class TestStudyOnDask(unittest.TestCase):
         out = self.out / "resumed"
         shutil.copytree(self.out / "local", out)
         (out / "trials" / "trial-000003.parquet").unlink()
-        store, ran, _ = run_study(self.loaded, out, workers=1)
+        store, ran, _ = run_study(self.loaded, out, scheduler=self.remote)
         self.assertEqual(ran, 1)
         # The first stored trial of each grid cell, re-run and unchanged.
         self.assertEqual(store.checked, [0, 1])
@@ -412,7 +410,7 @@ class TestStudyOnDask(unittest.TestCase):
                        path)
         (out / "trials" / "trial-000003.parquet").unlink()
         with self.assertRaises(CellInputError) as caught:
-            run_study(self.loaded, out, workers=1)
+            run_study(self.loaded, out, scheduler=self.remote)
         self.assertIn("trial 0 re-run gives another row", str(caught.exception))
         self.assertIn("min_clearance", str(caught.exception))
         self.assertFalse((out / "trials" / "trial-000003.parquet").exists())
@@ -429,7 +427,7 @@ class TestStudyOnDask(unittest.TestCase):
                 "avoidance.rho", ["0.4", "0.3"],
                 {"0.3": ["avoidance.v_max=0.2"]})]))
         with self.assertLogs("cell.experiments.study_runner", "WARNING"):
-            store, ran, _ = run_study(changed, out, workers=1)
+            store, ran, _ = run_study(changed, out, scheduler=self.remote)
         self.assertEqual((store.dropped, ran, store.checked), ({1: 2}, 2,
                                                                  [0]))
         now = [os.stat(f).st_mtime_ns for f in files]
@@ -439,7 +437,7 @@ class TestStudyOnDask(unittest.TestCase):
 
     def test_one_grid_cell_runs_alone(self):
         out = self.out / "cell"
-        store, ran, _ = run_study(self.loaded, out, workers=1,
+        store, ran, _ = run_study(self.loaded, out, scheduler=self.remote,
                                   cells=["avoidance.rho=0.3"])
         self.assertEqual((ran, sorted(store.finished())), (2, [1, 3]))
         for i, row in enumerate(rows(store.table())):
@@ -451,7 +449,8 @@ class TestStudyOnDask(unittest.TestCase):
         for bad, problem in (("avoidance.v_max=0.3", "not a grid field"),
                              ("avoidance.rho=0.5", "not one of")):
             with self.assertRaises(CellInputError) as caught:
-                run_study(self.loaded, out, workers=1, cells=[bad])
+                run_study(self.loaded, out, scheduler=self.remote,
+                          cells=[bad])
             self.assertIn(problem, str(caught.exception))
 
     def test_the_bench_measures_the_study_throughput(self):
