@@ -5,8 +5,10 @@ simulates; broken extrinsics files, control points on frames the robot
 does not have, and broken study files are refused naming the file and the
 field; and the command line refuses bad values with exit 2."""
 
+import contextlib
 import copy
 import dataclasses
+import io
 import math
 from pathlib import Path
 import re
@@ -27,6 +29,7 @@ from cell.assembly.scenario import (
     validate,
 )
 from cell.assembly.simulation import simulate
+from cell.cli.main import main
 from cell.core.errors import CellInputError
 from cell.core.skeleton import BodyFrame
 from cell.experiments.study import load_study
@@ -112,9 +115,29 @@ class TestCommandLineValues(unittest.TestCase):
                               capture_output=True, text=True, cwd=ROOT,
                               timeout=120)
 
+    @staticmethod
+    def run_in_process(*args):
+        """(exit status, stderr) of hrc-cell ARGS run by its main() in
+        this process: argparse's refusals exit, the cell's return."""
+        stderr = io.StringIO()
+        with contextlib.redirect_stdout(io.StringIO()), \
+                contextlib.redirect_stderr(stderr):
+            try:
+                status = main(list(args))
+            except SystemExit as e:
+                status = e.code
+        return status, stderr.getvalue()
+
     def test_bad_values_exit_2_with_one_line(self):
+        # The first as a user runs it (a process of its own), the others
+        # through the same main() in this process.
+        result = self.run_cli("simulate", str(RESPONSIVE), "-q",
+                              "--duration", "-1")
+        self.assertEqual(result.returncode, 2, result.stderr)
+        self.assertNotIn("Traceback", result.stderr)
+        self.assertIn("--duration: must be a finite",
+                      result.stderr.strip().splitlines()[-1])
         for args, expected in (
-                (["--duration", "-1"], "--duration: must be a finite"),
                 (["--duration", "nan"], "--duration: must be a finite"),
                 (["--seed", "-5"], "--seed: must be at least 0"),
                 (["--cycles", "0"], "--cycles: must be at least 1"),
@@ -133,14 +156,13 @@ class TestCommandLineValues(unittest.TestCase):
                  "safety.standstill_speed: not a setting"),
                 (["--set", "monitor.period=0.5"], "monitor: not a setting")):
             with self.subTest(args=args):
-                result = self.run_cli("simulate", str(RESPONSIVE), "-q",
-                                      *args)
-                self.assertEqual(result.returncode, 2, result.stderr)
-                self.assertNotIn("Traceback", result.stderr)
+                status, stderr = self.run_in_process(
+                    "simulate", str(RESPONSIVE), "-q", *args)
+                self.assertEqual(status, 2, stderr)
+                self.assertNotIn("Traceback", stderr)
                 # One line with the problem (after argparse's usage, for
                 # an option's value).
-                self.assertIn(expected,
-                              result.stderr.strip().splitlines()[-1])
+                self.assertIn(expected, stderr.strip().splitlines()[-1])
 
 
     def test_a_logs_scenario_is_checked_like_a_file(self):
@@ -166,9 +188,10 @@ class TestCommandLineValues(unittest.TestCase):
                         for t, message in samples:
                             bad.write(topic, t, message)
                     bad.close()
-                    result = self.run_cli("replay", str(log), "-q")
-                    self.assertEqual(result.returncode, 2, result.stderr)
-                    last = result.stderr.strip().splitlines()[-1]
+                    status, stderr = self.run_in_process("replay",
+                                                         str(log), "-q")
+                    self.assertEqual(status, 2, stderr)
+                    last = stderr.strip().splitlines()[-1]
                     self.assertIn(str(log), last)
                     self.assertIn(expected, last)
 

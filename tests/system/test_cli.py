@@ -118,13 +118,14 @@ class TestCommandLine(unittest.TestCase):
                 error = pose.translation() - kinect.pose().translation()
                 self.assertLess(abs(error).max(), 0.02)
 
-    def test_log_then_replay_and_plot(self):
+    def test_a_short_run_logged_then_replayed_and_plotted(self):
         with tempfile.TemporaryDirectory() as out:
             log = Path(out) / "short.mcap"
             result = hrc_cell("simulate", RESPONSIVE, "--duration", "6",
-                              "--log", str(log), "-q")
+                              "--log", str(log))
             self.assertEqual(result.returncode, 0, result.stderr)
             self.assertIn(str(log), result.stdout)
+            self.assert_a_short_run_said_so(result)
             again = Path(out) / "replayed.mcap"
             result = hrc_cell("replay", str(log), "-q", "--log", str(again))
             self.assertEqual(result.returncode, 0, result.stderr)
@@ -145,6 +146,22 @@ class TestCommandLine(unittest.TestCase):
             result = hrc_cell("replay", str(Path(out) / "missing.mcap"))
             self.assertEqual(result.returncode, 2)
             self.assertIn("missing.mcap: log file not found", result.stderr)
+
+    def assert_a_short_run_said_so(self, result):
+        # The progress (a log's lines: stderr is not a terminal) against
+        # the 6 s asked for, with the remaining time; no cycle promised.
+        lines = [line for line in result.stderr.splitlines()
+                 if "s simulated" in line]
+        self.assertGreaterEqual(len(lines), 2)
+        self.assertIn("remaining", lines[0])
+        self.assertIn("6.0/6 s simulated", lines[-1])
+        self.assertNotIn("/3", lines[-1])
+        # The summary says what happened, the safety verdict first.
+        self.assertIn("no cycle completed in 6.0 s", result.stdout)
+        self.assertNotIn("nan", result.stdout)
+        self.assertLess(result.stdout.index("worst true clearance"),
+                        result.stdout.index("mean cycle time"))
+        self.assertIn("safety (mode paper)", result.stdout)
 
     def test_bench_prints_its_table(self):
         with tempfile.TemporaryDirectory() as out:
@@ -292,26 +309,6 @@ class TestHelpWhenWrong(unittest.TestCase):
                             .is_file())
             svg = (Path(out) / "graphs" / "responsive.svg").is_file()
             self.assertEqual(svg, "not installed" not in result.stderr)
-
-
-class TestShortRun(unittest.TestCase):
-    def test_progress_and_summary_of_a_run_shorter_than_a_cycle(self):
-        result = hrc_cell("simulate", RESPONSIVE, "--duration", "20")
-        self.assertEqual(result.returncode, 0, result.stderr)
-        # The progress (a log's lines: stderr is not a terminal) against
-        # the 20 s asked for, with the remaining time; no cycle promised.
-        lines = [line for line in result.stderr.splitlines()
-                 if "s simulated" in line]
-        self.assertGreaterEqual(len(lines), 2)
-        self.assertIn("remaining", lines[0])
-        self.assertIn("20.0/20 s simulated", lines[-1])
-        self.assertNotIn("/3", lines[-1])
-        # The summary says what happened, the safety verdict first.
-        self.assertIn("no cycle completed in 20.0 s", result.stdout)
-        self.assertNotIn("nan", result.stdout)
-        self.assertLess(result.stdout.index("worst true clearance"),
-                        result.stdout.index("mean cycle time"))
-        self.assertIn("safety (mode paper)", result.stdout)
 
 
 if __name__ == "__main__":
