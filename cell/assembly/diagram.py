@@ -7,7 +7,9 @@ reader finds one component's wiring in one place."""
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.common.value import Value
+from pydrake.geometry import SceneGraph
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import SharedPointerSystem
 
 from cell.assembly.checks import check_control_points, check_reachable
@@ -59,6 +61,78 @@ class Cell:
         if self.simulated:
             set_station_configuration(self.station, context, self.q_home)
         self.monitor.reset_log(context)
+
+    def continue_from(self, context, source, source_context):
+        """Puts this cell's root `context` where the cell `source` stands
+        in `source_context`: its time, every system's state and a copy of
+        its records. For a cell of the same scenario but for faults and
+        intrusions that start later (they are the systems' settings, not
+        their state): its run goes on from a prefix simulated once for
+        many. SceneGraph's state (its own geometry) is not copied: the
+        same in both, but for the ids. Raises StateLayoutMismatch, and
+        changes nothing, when a system keeps its state in another shape
+        (a fault that needs more of it, e.g. a longer frame buffer)."""
+        pairs = list(zip(leaf_systems(self.diagram),
+                         leaf_systems(source.diagram)))
+        for system, other in pairs:
+            own = _state_layout(system.GetMyContextFromRoot(context))
+            theirs = _state_layout(other.GetMyContextFromRoot(
+                source_context))
+            if system.get_name() != other.get_name() or own != theirs:
+                raise StateLayoutMismatch(
+                    f"{system.get_name()} keeps its state as {own}, "
+                    f"{other.get_name()} as {theirs}")
+        context.SetTime(source_context.get_time())
+        for system, other in pairs:
+            if isinstance(system, SceneGraph):
+                continue
+            own = system.GetMyMutableContextFromRoot(context)
+            theirs = other.GetMyContextFromRoot(source_context)
+            for group in range(theirs.num_discrete_state_groups()):
+                own.SetDiscreteState(
+                    group, theirs.get_discrete_state(group).value())
+            for index in range(theirs.num_abstract_states()):
+                own.get_mutable_abstract_state(index).SetFrom(
+                    theirs.get_abstract_state(index))
+            if theirs.num_continuous_states():
+                own.SetContinuousState(
+                    theirs.get_continuous_state_vector().CopyToVector())
+        self.monitor.reset_log(context,
+                               source.monitor.log(source_context).copy())
+
+
+class StateLayoutMismatch(ValueError):
+    """Cell.continue_from between cells whose systems keep their state in
+    different shapes."""
+
+
+def _state_layout(context):
+    """A leaf context's state shape: its discrete groups' sizes, its
+    continuous size, and each abstract value's type (a Python tuple's
+    length too)."""
+    abstract = []
+    for index in range(context.num_abstract_states()):
+        held = context.get_abstract_state(index)
+        if not isinstance(held, Value[object]):    # a C++ value
+            abstract.append(type(held).__name__)
+            continue
+        value = held.get_value()
+        abstract.append((type(value).__name__, len(value))
+                        if isinstance(value, tuple) else
+                        type(value).__name__)
+    return ([context.get_discrete_state(group).size()
+             for group in range(context.num_discrete_state_groups())],
+            context.num_continuous_states(), abstract)
+
+
+def leaf_systems(diagram):
+    """The leaf systems of a diagram, its nested diagrams' included, in
+    the order they were added."""
+    for system in diagram.GetSystems():
+        if isinstance(system, Diagram):
+            yield from leaf_systems(system)
+        else:
+            yield system
 
 
 def add_perception(*, builder, scenario, layout, station, clock):

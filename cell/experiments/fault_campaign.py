@@ -16,7 +16,7 @@ import typing
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from cell.assembly.diagram import build_cell
+from cell.assembly.diagram import StateLayoutMismatch, build_cell
 from cell.assembly.simulation import run_summary
 from cell.control.controller import StopReason
 from cell.core.faults import Fault
@@ -173,16 +173,34 @@ def _detection(baseline, now):
     return ""
 
 
-def _start(scenario, faults):
-    """A cell of `scenario` with `faults`, simulated to rest at t = 0."""
+def _start(scenario, faults, prefix=None):
+    """A cell of `scenario` with `faults`, where the fault-free `prefix`
+    (fault_free_prefix) left its cell, or at rest at t = 0 (no prefix,
+    or one its systems' state does not fit: the fault needs more state
+    than the fault-free cell keeps)."""
     scenario = copy.deepcopy(scenario)
     scenario.faults = list(faults)
     cell = build_cell(scenario)
     simulator = Simulator(cell.diagram)
     context = simulator.get_mutable_context()
     cell.initialize(context)
+    if prefix is not None:
+        try:
+            cell.continue_from(context, *prefix)
+        except StateLayoutMismatch:
+            pass
     simulator.Initialize()
     return cell, simulator, context
+
+
+def fault_free_prefix(scenario, until):
+    """(cell, context) of `scenario` without faults simulated to `until`
+    [s]: where every fault that starts then, and its fault-free twin, go
+    on from (their faults and worst-case hands act only later), instead
+    of each simulating the same seconds again."""
+    cell, simulator, context = _start(scenario, [])
+    simulator.AdvanceTo(until)
+    return cell, context
 
 
 def first_motion(scenario, earliest, duration, search=60.0):
@@ -268,10 +286,11 @@ def verdict(records, figures):
     return not reasons, "; ".join(reasons)
 
 
-def baseline_trace(scenario, start, end):
+def baseline_trace(scenario, start, end, prefix=None):
     """The fault-free run's polls at every control instant in (start,
-    end]: what each fault run is compared with."""
-    cell, simulator, context = _start(scenario, [])
+    end]: what each fault run is compared with (from the fault-free
+    `prefix` at `start` when given)."""
+    cell, simulator, context = _start(scenario, [], prefix)
     simulator.AdvanceTo(start)
     trace, t = [], start
     while t < end - 1e-9:
@@ -281,22 +300,24 @@ def baseline_trace(scenario, start, end):
     return trace
 
 
-def run_fault(scenario, fault, window=None, baseline=None):
+def run_fault(scenario, fault, window=None, baseline=None, prefix=None):
     """Runs `scenario` with `fault` injected and its worst-case operator
     (worst_case_operator); returns FaultResult.
 
     window: seconds simulated after the fault ends (None: until the first
     cycle is complete, or the scenario's max_cycle_time). baseline: the
     fault-free run's polls from the fault's start (baseline_trace of the
-    same operator), made here when not given.
+    same operator), made here when not given. prefix: the fault-free
+    run at the fault's start (fault_free_prefix), to go on from instead
+    of simulating up to it.
     """
     scenario, intrusion = worst_case_operator(scenario, fault)
     end = fault.time + fault.duration
     if baseline is None:
-        baseline = baseline_trace(scenario, fault.time, end + 0.5)
+        baseline = baseline_trace(scenario, fault.time, end + 0.5, prefix)
     standstill = STANDSTILL_SPEED
     start = time.perf_counter()
-    cell, simulator, context = _start(scenario, [fault])
+    cell, simulator, context = _start(scenario, [fault], prefix)
     simulator.AdvanceTo(fault.time)
     limit = scenario.operator.start_delay + scenario.max_cycle_time
     stop_at = min(end + window, limit) if window is not None else limit
@@ -362,18 +383,24 @@ def run_campaign(scenario, faults=CAMPAIGN, window=None, progress=None):
     """run_fault for each fault; a fault whose run raises is recorded with
     its error and safe = False, and the campaign goes on."""
     results = []
-    traces = {}
+    traces, prefixes = {}, {}
     for i, fault in enumerate(faults):
         if progress:
             progress(i, len(faults), fault_name(fault))
         try:
-            # One fault-free run serves every fault that starts and ends
-            # at the same times.
+            # The seconds before the faults start are simulated once for
+            # every fault that starts then, and one fault-free run serves
+            # every fault that starts and ends at the same times.
+            if fault.time not in prefixes:
+                prefixes[fault.time] = fault_free_prefix(scenario,
+                                                         fault.time)
+            prefix = prefixes[fault.time]
             span = (fault.time, fault.time + fault.duration + 0.5)
             if span not in traces:
                 traces[span] = baseline_trace(
-                    worst_case_operator(scenario, fault)[0], *span)
-            results.append(run_fault(scenario, fault, window, traces[span]))
+                    worst_case_operator(scenario, fault)[0], *span, prefix)
+            results.append(run_fault(scenario, fault, window, traces[span],
+                                     prefix))
         except Exception as e:  # a crash is a finding, not the end
             results.append(FaultResult(
                 fault_name(fault), fault.time, fault.duration, "", math.nan,

@@ -84,6 +84,14 @@ class CycleLog:
     def __deepcopy__(self, memo):
         return self
 
+    def copy(self):
+        """A log of its own with the same records (a run that goes on from
+        another's state keeps what the other recorded so far)."""
+        other = CycleLog()
+        other._data, other._size = self._data.copy(), self._size
+        other.previous_pairs = self.previous_pairs.copy()
+        return other
+
     def array(self):
         """All records as an (n, len(COLUMNS)) array (a read-only view)."""
         view = self._data[:self._size]
@@ -167,10 +175,11 @@ class CycleMonitor(LeafSystem):
         return self.GetMyContextFromRoot(root_context).get_abstract_state(
             self._log).get_value()
 
-    def reset_log(self, context):
-        """A fresh, empty log in this context (call before a run)."""
+    def reset_log(self, context, log=None):
+        """A fresh, empty log in this context (call before a run), or
+        `log`."""
         own = self.GetMyMutableContextFromRoot(context)
-        own.SetAbstractState(self._log, CycleLog())
+        own.SetAbstractState(self._log, CycleLog() if log is None else log)
 
     def _Record(self, context):
         human = HumanPhase(self._human.Eval(context))

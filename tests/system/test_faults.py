@@ -2,6 +2,7 @@
 against the truth, the fusion's answers to a frozen stream and to an
 outlier, and the fault campaign of `hrc-cell faults`, measured."""
 
+import copy
 import dataclasses
 import math
 from pathlib import Path
@@ -14,6 +15,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 
+from cell.assembly.diagram import StateLayoutMismatch, build_cell
 from cell.assembly.scenario import load_scenario, validate
 from cell.core.errors import CellInputError
 from cell.core.faults import Fault, walk_away
@@ -28,7 +30,11 @@ from cell.core.skeleton import (
     TrackingState,
     body_capsules,
 )
-from cell.experiments.fault_campaign import verdict
+from cell.experiments.fault_campaign import (
+    fault_free_prefix,
+    run_fault,
+    verdict,
+)
 from cell.perception.fusion import FusionConfig, SkeletonFusion
 from cell.perception.kinect import KinectConfig, KinectSensor
 from cell.task.monitor import COLUMNS
@@ -335,6 +341,67 @@ class TestVerdict(unittest.TestCase):
         self.assertEqual(verdict(still, self.figures(true=3)), (True, ""))
         self.assertEqual(verdict(still, self.figures(above=1))[0], False)
         self.assertIn("head", verdict(still, self.figures(head=1))[1])
+
+
+class TestSharedPrefix(unittest.TestCase):
+    def assert_same(self, a, b, path=""):
+        """Two FaultResult dicts alike: numbers to 1e-6 (the cells are
+        built apart, their sums round apart), the rest equal; the times
+        the computer took aside."""
+        if isinstance(a, dict):
+            self.assertEqual(set(a), set(b), path)
+            for key in a:
+                if key not in ("wall_time", "real_time_factor"):
+                    self.assert_same(a[key], b[key], f"{path}.{key}")
+        elif isinstance(a, list):
+            self.assertEqual(len(a), len(b), path)
+            for k, (x, y) in enumerate(zip(a, b)):
+                self.assert_same(x, y, f"{path}[{k}]")
+        elif isinstance(a, float):
+            if not (math.isnan(a) and math.isnan(b)):
+                self.assertAlmostEqual(a, b, delta=1e-6, msg=path)
+        else:
+            self.assertEqual(a, b, path)
+
+    def test_a_fault_run_from_the_shared_prefix_equals_one_from_rest(self):
+        # The hand lost by one sensor from 3 s, its worst-case hand driven
+        # in: run from rest, and twice from one fault-free prefix (the
+        # second finds the prefix as the first left it).
+        scenario = load_scenario(ROOT / "diagrams" / "responsive.yaml")
+        fault = Fault("nan_joints", "master", time=3.0, duration=1.0,
+                      joint="HandRight")
+        alone = run_fault(scenario, fault, window=1.0).to_dict()
+        prefix = fault_free_prefix(scenario, fault.time)
+        for _ in range(2):
+            shared = run_fault(scenario, fault, window=1.0,
+                               prefix=prefix).to_dict()
+            self.assert_same(alone, shared)
+        self.assertEqual(alone["detected_by"],
+                         "fusion (non-finite joints rejected)")
+        self.assertGreater(alone["summary"]["simulated_time"], 4.9)
+
+
+    def test_a_fault_that_needs_more_state_does_not_take_the_prefix(self):
+        # A joint_limit fault's guard keeps one more number (its joint's
+        # centre): a fault-free prefix does not fit, and nothing of the
+        # cell changes (its run starts from rest instead).
+        scenario = load_scenario(ROOT / "diagrams" / "responsive.yaml")
+        prefix = fault_free_prefix(scenario, 0.5)
+        faulty = copy.deepcopy(scenario)
+        faulty.faults = [Fault("joint_limit", "both", time=0.5, duration=1.0,
+                               robot_joint="shoulder_pan_joint", angle=3.0)]
+        cell = build_cell(faulty)
+        context = cell.diagram.CreateDefaultContext()
+        cell.initialize(context)
+        before = context.Clone()
+        with self.assertRaises(StateLayoutMismatch) as caught:
+            cell.continue_from(context, *prefix)
+        self.assertIn("speedj_guard", str(caught.exception))
+        self.assertEqual(context.get_time(), 0.0)
+        now, then = context.get_discrete_state(), before.get_discrete_state()
+        for group in range(now.num_groups()):
+            np.testing.assert_array_equal(now.get_vector(group).value(),
+                                          then.get_vector(group).value())
 
 
 class TestCampaign(unittest.TestCase):
