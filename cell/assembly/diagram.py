@@ -72,8 +72,13 @@ class Cell:
         same in both, but for the ids. Raises StateLayoutMismatch, and
         changes nothing, when a system keeps its state in another shape
         (a fault that needs more of it, e.g. a longer frame buffer)."""
-        pairs = list(zip(leaf_systems(self.diagram),
-                         leaf_systems(source.diagram)))
+        systems = list(leaf_systems(self.diagram))
+        sources = list(leaf_systems(source.diagram))
+        if len(systems) != len(sources):
+            raise StateLayoutMismatch(
+                f"{len(systems)} systems against the source's "
+                f"{len(sources)}")
+        pairs = list(zip(systems, sources))
         for system, other in pairs:
             own = _state_layout(system.GetMyContextFromRoot(context))
             theirs = _state_layout(other.GetMyContextFromRoot(
