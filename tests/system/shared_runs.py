@@ -1,5 +1,6 @@
 """What several system tests share: the long tier's switch, the seeds of
-the randomized sweeps, and whole-cell runs made once per process.
+the randomized sweeps, whole-cell runs made once per process, and the
+command line run in the test's own process.
 
 HRC_CELL_LONG=1 runs the long tier: 20 seeds in the sweeps (6 by
 default) and the campaigns that are skipped otherwise.
@@ -8,7 +9,9 @@ HRC_CELL_SEED_SHARE=K/N runs the K-th of N shares of the sweeps' seeds
 flavours it runs side by side, so that the two together cover every seed
 once and each binding runs half the seeds' simulations."""
 
+import contextlib
 import functools
+import io
 import os
 from pathlib import Path
 
@@ -17,6 +20,7 @@ from pydrake.systems.analysis import Simulator
 from cell.assembly.diagram import build_cell
 from cell.assembly.scenario import load_scenario
 from cell.assembly.simulation import simulate
+from cell.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[2]
 LONG = os.environ.get("HRC_CELL_LONG") == "1"
@@ -79,3 +83,17 @@ def paper_cycle(mode, *overrides):
     records = run.cell.monitor.log(run.context).array()
     records.setflags(write=False)
     return scenario, run.summary, records, run.cell.layout
+
+
+def command_line(*argv):
+    """(exit status, stderr) of `hrc-cell ARGV` run by its main() in this
+    process (its stdout dropped): argparse's refusals exit, the commands
+    return."""
+    stderr = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), \
+            contextlib.redirect_stderr(stderr):
+        try:
+            status = main(list(argv))
+        except SystemExit as e:
+            status = e.code
+    return status, stderr.getvalue()

@@ -5,10 +5,8 @@ simulates; broken extrinsics files, control points on frames the robot
 does not have, and broken study files are refused naming the file and the
 field; and the command line refuses bad values with exit 2."""
 
-import contextlib
 import copy
 import dataclasses
-import io
 import math
 from pathlib import Path
 import re
@@ -29,13 +27,12 @@ from cell.assembly.scenario import (
     validate,
 )
 from cell.assembly.simulation import simulate
-from cell.cli.main import main
 from cell.core.errors import CellInputError
 from cell.core.skeleton import BodyFrame
 from cell.experiments.study import load_study
 from cell.logs.mcap_file import McapLog, read_log
 from cell.logs.replay import load_recording
-from tests.system.shared_runs import LONG
+from tests.system.shared_runs import LONG, command_line
 
 ROOT = Path(__file__).resolve().parents[2]
 RESPONSIVE = ROOT / "diagrams" / "responsive.yaml"
@@ -115,19 +112,6 @@ class TestCommandLineValues(unittest.TestCase):
                               capture_output=True, text=True, cwd=ROOT,
                               timeout=120)
 
-    @staticmethod
-    def run_in_process(*args):
-        """(exit status, stderr) of hrc-cell ARGS run by its main() in
-        this process: argparse's refusals exit, the cell's return."""
-        stderr = io.StringIO()
-        with contextlib.redirect_stdout(io.StringIO()), \
-                contextlib.redirect_stderr(stderr):
-            try:
-                status = main(list(args))
-            except SystemExit as e:
-                status = e.code
-        return status, stderr.getvalue()
-
     def test_bad_values_exit_2_with_one_line(self):
         # The first as a user runs it (a process of its own), the others
         # through the same main() in this process.
@@ -156,7 +140,7 @@ class TestCommandLineValues(unittest.TestCase):
                  "safety.standstill_speed: not a setting"),
                 (["--set", "monitor.period=0.5"], "monitor: not a setting")):
             with self.subTest(args=args):
-                status, stderr = self.run_in_process(
+                status, stderr = command_line(
                     "simulate", str(RESPONSIVE), "-q", *args)
                 self.assertEqual(status, 2, stderr)
                 self.assertNotIn("Traceback", stderr)
@@ -188,7 +172,7 @@ class TestCommandLineValues(unittest.TestCase):
                         for t, message in samples:
                             bad.write(topic, t, message)
                     bad.close()
-                    status, stderr = self.run_in_process("replay",
+                    status, stderr = command_line("replay",
                                                          str(log), "-q")
                     self.assertEqual(status, 2, stderr)
                     last = stderr.strip().splitlines()[-1]

@@ -4,9 +4,7 @@
 and the full fault campaigns where their own tests make them (test_cli,
 test_ur_emulator, test_faults)."""
 
-import contextlib
 import copy
-import io
 from pathlib import Path
 import shutil
 import tempfile
@@ -14,9 +12,9 @@ import unittest
 
 import jsonschema
 
-from cell.cli.main import main
 from cell.cli.results import SCHEMA_NAME, load_schema
 from tests.system.results_schema import check_result
+from tests.system.shared_runs import command_line
 
 ROOT = Path(__file__).resolve().parents[2]
 RESPONSIVE = str(ROOT / "diagrams" / "responsive.yaml")
@@ -24,10 +22,8 @@ SMALL_STUDY = str(ROOT / "tests" / "system" / "data" / "small_study.yaml")
 
 
 def run(*argv):
-    """hrc-cell ARGV in this process; its exit status."""
-    with contextlib.redirect_stdout(io.StringIO()), \
-            contextlib.redirect_stderr(io.StringIO()):
-        return main([*argv, "-q"])
+    """hrc-cell ARGV -q in this process; its exit status."""
+    return command_line(*argv, "-q")[0]
 
 
 class TestEveryJsonAgainstTheSchema(unittest.TestCase):
