@@ -23,7 +23,7 @@ from cell.control.contact_limits import (
 )
 from cell.core.arrays import read_only
 from cell.core.geometry import (
-    box_gaps_and_closing,
+    capsule_box_gaps,
     closest_pair,
     tapered_closest_pair,
 )
@@ -358,13 +358,20 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma,
              capsule_jacobians, robot_radii, qdot, command, measured,
              velocity_sigmas, growth, uncertainty_sigmas,
              hand_speed, constant, T_r, delay, acceleration, ahead_time,
-             margin, age, pfl_limits, clamping, closing, pressing_room,
-             force_delay):
+             margin, age, pfl_limits, box_rotations, box_centers,
+             box_halves, thickness, pressing_room, force_delay):
     """SeparationMonitor.evaluate from the human state's arrays and the
     robot's capsule ends and Jacobians: the per-capsule inputs of
     _separation_pairs (the joints where joint_uncertainty places them,
-    with their Z_d), then its result and the leading joint's braking
-    time."""
+    with their Z_d; in pfl mode, with fixed boxes, each pair's clamping
+    class and each robot capsule's closing on the boxes), then its
+    result and the leading joint's braking time.
+
+    A body part could be pinned between a robot capsule and a fixed box
+    where their gap is within the part's thickness (h,); the part is
+    pressed only by the gap's closing, the rate [m/s] at which it shrinks
+    at the unscaled commanded joint velocities (a finite difference over
+    CLOSING_STEP, 0 where it opens)."""
     centres, z_joint = joint_uncertainty(
         positions, position_sigma, untracked, bones, longest,
         uncertainty_sigmas, hand_speed)
@@ -397,6 +404,23 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma,
                 np.sum(end_velocity[i, e, 0] ** 2)))
             speed_command[i] = max(speed_command[i], math.sqrt(
                 np.sum(end_velocity[i, e, 1] ** 2)))
+    clamping = np.zeros((h, m), dtype=np.bool_)
+    closing = np.zeros(m)
+    if box_rotations.shape[0] > 0:
+        moved = np.empty((m, 2, 3))
+        for i in range(m):
+            for e in range(2):
+                for k in range(3):
+                    moved[i, e, k] = capsule_ends[i, e, k] + \
+                        CLOSING_STEP * end_velocity[i, e, 1, k]
+        gaps = capsule_box_gaps(capsule_ends, box_rotations, box_centers,
+                                box_halves, robot_radii)
+        later = capsule_box_gaps(moved, box_rotations, box_centers,
+                                 box_halves, robot_radii)
+        for j in range(m):
+            closing[j] = max(gaps[j] - later[j], 0.0) / CLOSING_STEP
+            for i in range(h):
+                clamping[i, j] = gaps[j] <= thickness[i]
     lead = np.max(np.abs(qdot)) / acceleration
     lead_command = np.max(np.abs(command)) / acceleration
     horizon = T_r + delay + max(lead, lead_command) + ahead_time
@@ -445,15 +469,15 @@ class SeparationMonitor:
             [clamping_travel(name, force_limit) for name in BODY_REGIONS])
         self._pfl_limits[self._pressing_room <= 0, 1] = 0.0
         self._force_delay = control_period + config.stop_delay
-        boxes = tuple(fixed_boxes)
-        self._box_rotations = np.array([b.R_WB for b in boxes]).reshape(
-            -1, 3, 3)
-        self._box_centers = np.array([b.p_WB for b in boxes]).reshape(-1, 3)
-        self._box_halves = np.array([b.half_size for b in boxes]).reshape(
-            -1, 3)
-        # Only contact-limited pairs have a class to tell.
-        self._classify = bool(boxes) and np.any(self._pfl_limits > 0)
-        self._thickness = 2 * _CAPSULE_RADII + CLAMPING_TOLERANCE
+        # The fixed boxes (rotations, centres, half sizes) where only
+        # contact-limited pairs have a class to tell, none otherwise.
+        boxes = tuple(fixed_boxes) if np.any(self._pfl_limits > 0) else ()
+        self._boxes = (
+            read_only(np.array([b.R_WB for b in boxes]).reshape(-1, 3, 3)),
+            read_only(np.array([b.p_WB for b in boxes]).reshape(-1, 3)),
+            read_only(np.array([b.half_size for b in boxes]).reshape(-1, 3)))
+        self._thickness = read_only(2 * _CAPSULE_RADII +
+                                    CLAMPING_TOLERANCE)
         self._robot_radii = np.asarray(robot_radii, dtype=float)
         self._acceleration = float(acceleration)
         self._period = float(control_period)
@@ -499,13 +523,6 @@ class SeparationMonitor:
         age = human.age(time)
         T_r = self.reaction_time(age)
         delay = config.stop_delay
-        m = capsule_ends.shape[0]
-        if self._classify:
-            clamping, closing = self.clamping(
-                capsule_ends, capsule_jacobians, command)
-        else:
-            clamping = np.zeros((len(BODY_REGIONS), m), dtype=bool)
-            closing = np.zeros(m)
         separation, i, j, critical, violation, scale, lead, pairs, \
             limiting = _monitor(
                 read_only(human.positions), human.velocities,
@@ -517,8 +534,8 @@ class SeparationMonitor:
                 self._growth, config.uncertainty_sigmas,
                 config.hand_speed, self._constant, T_r, delay,
                 self._acceleration, self._period * config.lookahead_periods,
-                margin, age, self._pfl_limits, clamping, closing,
-                self._pressing_room, self._force_delay)
+                margin, age, self._pfl_limits, *self._boxes,
+                self._thickness, self._pressing_room, self._force_delay)
         protective, S_h, S_r, S_s, v_r, z_d = critical
         h, m, clamped, permissible, _ = limiting
         T_s = delay + lead
@@ -535,20 +552,6 @@ class SeparationMonitor:
             limiting_class=LIMITING_CLASSES[
                 0 if permissible <= 0 else 2 if clamped else 1],
             permissible_speed=float(permissible))
-
-    def clamping(self, capsule_ends, capsule_jacobians, command):
-        """(body capsules, robot capsules): whether a body part could be
-        pinned between the robot capsule and a fixed box (their gap
-        within the part's thickness); and (robot capsules,) the rate
-        [m/s] at which each capsule closes its gap at the unscaled
-        commanded joint velocities (0 where it opens it): a pinned part
-        is pressed only by the gap's closing (a finite difference over
-        CLOSING_STEP)."""
-        moved = capsule_ends + CLOSING_STEP * (capsule_jacobians @ command)
-        gaps, closing = box_gaps_and_closing(
-            capsule_ends, moved, self._box_rotations, self._box_centers,
-            self._box_halves, self._robot_radii, CLOSING_STEP)
-        return gaps[None, :] <= self._thickness[:, None], closing
 
 
 def validate_safety(config, fail):

@@ -71,12 +71,6 @@ def _point_segment_distance(p, a, b):
     return math.sqrt(gap)
 
 
-# Golden-section steps of tapered_closest_pair: the bracket shrinks to
-# 0.618^36 (3e-8) of the segment.
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
-_GOLDEN_STEPS = 36
-
-
 @numba.njit(cache=True, inline="always")
 def _less_margin(p1, q1, z1, w1, p2, q2, s, point):
     """distance - margin at the point s of the tapered segment."""
@@ -86,37 +80,86 @@ def _less_margin(p1, q1, z1, w1, p2, q2, s, point):
                                                      s * w1)
 
 
+@numba.njit(cache=True, inline="always")
+def _add_stationary(candidates, count, alpha, beta, gamma, slope):
+    """Adds to candidates[count:] the points s where sqrt(alpha s^2 +
+    beta s + gamma) (a distance along the first segment) has the
+    derivative `slope`, and its least point (a kink where the distance
+    reaches 0); returns the new count. With u = s - s0 the distance is
+    sqrt(alpha) sqrt(u^2 + delta^2), whose derivative is slope at u =
+    slope delta / sqrt(alpha - slope^2) (none where alpha <= slope^2: the
+    distance less the margin is monotone there)."""
+    if alpha <= _EPS:
+        return count
+    s0 = -beta / (2.0 * alpha)
+    candidates[count] = s0
+    count += 1
+    if alpha > slope * slope:
+        delta = math.sqrt(max(gamma / alpha - s0 * s0, 0.0))
+        candidates[count] = s0 + slope * delta / math.sqrt(
+            alpha - slope * slope)
+        count += 1
+    return count
+
+
 @numba.njit(cache=True)
 def tapered_closest_pair(p1, q1, z1, w1, p2, q2):
     """The segment [p1, q1] grown by a margin that varies linearly from z1
     at p1 to w1 at q1, against the segment [p2, q2]: (distance, s, t,
     margin) at the point s of the first segment where distance - margin
     is least (distance to the second segment's nearest point t; margin =
-    (1 - s) z1 + s w1). Equal margins: closest_pair's points. The
-    function of s is convex (a convex distance less a linear margin), so
-    a golden-section search finds its minimum (one evaluation a step)."""
+    (1 - s) z1 + s w1). Equal margins: closest_pair's points.
+
+    In closed form: along the first segment the distance to the second is
+    piecewise the distance to its line or to one of its ends, each the
+    square root of a quadratic in s, and distance - margin is convex, so
+    its least point is where one piece's derivative equals the margin's
+    slope, a kink, a point where the nearest point on the second segment
+    passes one of its ends, or an end of the first: those (at most 10)
+    candidates are evaluated and the least taken."""
     if abs(z1 - w1) <= 1e-9:
         distance, s, t = closest_pair(p1, q1, p2, q2)
         return distance, s, t, z1
-    point = np.empty(3)
-    low, high = 0.0, 1.0
-    left, right = high - _GOLDEN, _GOLDEN
-    f_left = _less_margin(p1, q1, z1, w1, p2, q2, left, point)
-    f_right = _less_margin(p1, q1, z1, w1, p2, q2, right, point)
-    for _ in range(_GOLDEN_STEPS):
-        if f_left <= f_right:
-            high, right, f_right = right, left, f_left
-            left = high - _GOLDEN * (high - low)
-            f_left = _less_margin(p1, q1, z1, w1, p2, q2, left, point)
-        else:
-            low, left, f_left = left, right, f_right
-            right = low + _GOLDEN * (high - low)
-            f_right = _less_margin(p1, q1, z1, w1, p2, q2, right, point)
-    s = 0.5 * (low + high)
+    a = b = c = e = f = rr = c2 = rr2 = 0.0
     for k in range(3):
-        point[k] = p1[k] + s * (q1[k] - p1[k])
+        d1, d2, r = q1[k] - p1[k], q2[k] - p2[k], p1[k] - p2[k]
+        r2 = p1[k] - q2[k]
+        a += d1 * d1
+        b += d1 * d2
+        c += d1 * r
+        e += d2 * d2
+        f += d2 * r
+        rr += r * r
+        c2 += d1 * r2
+        rr2 += r2 * r2
+    slope = w1 - z1
+    candidates = np.empty(10)
+    candidates[0], candidates[1] = 0.0, 1.0
+    count = 2
+    # The distances to the second segment's two ends.
+    count = _add_stationary(candidates, count, a, 2.0 * c, rr, slope)
+    count = _add_stationary(candidates, count, a, 2.0 * c2, rr2, slope)
+    if e > _EPS:
+        # The distance to its line, and where the nearest point on it,
+        # t(s) = (f + b s) / e, passes 0 and 1.
+        count = _add_stationary(candidates, count, a - b * b / e,
+                                2.0 * (c - b * f / e), rr - f * f / e,
+                                slope)
+        if abs(b) > _EPS:
+            candidates[count] = -f / b
+            candidates[count + 1] = (e - f) / b
+            count += 2
+    point = np.empty(3)
+    best_s, best = 0.0, np.inf
+    for i in range(count):
+        s = _clip(candidates[i])
+        value = _less_margin(p1, q1, z1, w1, p2, q2, s, point)
+        if value < best:
+            best_s, best = s, value
+    for k in range(3):
+        point[k] = p1[k] + best_s * (q1[k] - p1[k])
     distance, _, t = closest_pair(point, point, p2, q2)
-    return distance, s, t, (1.0 - s) * z1 + s * w1
+    return distance, best_s, t, (1.0 - best_s) * z1 + best_s * w1
 
 
 @numba.njit(cache=True)
@@ -214,29 +257,66 @@ def _point_box_distance(p, q, s, R, center, half):
     return math.sqrt(gap)
 
 
+@numba.njit(cache=True, inline="always")
+def _box_coordinate(R, k, point, origin):
+    """Coordinate k, in a box's frame (rotation R_WB), of point - origin."""
+    return R[0, k] * (point[0] - origin[0]) + R[1, k] * (
+        point[1] - origin[1]) + R[2, k] * (point[2] - origin[2])
+
+
+@numba.njit(cache=True, inline="always")
+def _excess_slope(s, start, step, half):
+    """Half the derivative in s of the squared distance from the point s
+    of a segment to a box, in the box's frame (start + s step, 3-tuples):
+    each coordinate's excess beyond the half extent times its rate."""
+    slope = 0.0
+    for k in range(3):
+        x = start[k] + s * step[k]
+        if x > half[k]:
+            slope += step[k] * (x - half[k])
+        elif x < -half[k]:
+            slope += step[k] * (x + half[k])
+    return slope
+
+
 @numba.njit(cache=True)
 def segment_box_distance(p, q, R, center, half):
     """The distance from the segment [p, q] to a box (rotation R_WB,
-    centre, half extents), 0 where they meet: a golden-section search
-    along the segment (the distance to a convex set is convex along a
-    line, one evaluation a step), to 3e-8 of its length."""
+    centre, half extents), 0 where they meet, in closed form. In the
+    box's frame each coordinate of the point s along the segment is linear
+    in s, and the squared distance, the sum of the coordinates' squared
+    excesses beyond the half extents, is convex with a derivative that is
+    linear between the points where a coordinate crosses a face's plane:
+    its least point lies between the last such cut (or 0) where the
+    derivative is not positive and the first (or 1) where it is, where
+    the derivative's line crosses 0."""
+    start = (_box_coordinate(R, 0, p, center),
+             _box_coordinate(R, 1, p, center),
+             _box_coordinate(R, 2, p, center))
+    step = (_box_coordinate(R, 0, q, p), _box_coordinate(R, 1, q, p),
+            _box_coordinate(R, 2, q, p))
     low, high = 0.0, 1.0
-    left, right = high - _GOLDEN, _GOLDEN
-    f_left = _point_box_distance(p, q, left, R, center, half)
-    f_right = _point_box_distance(p, q, right, R, center, half)
-    for _ in range(_GOLDEN_STEPS):
-        if f_left <= f_right:
-            high, right, f_right = right, left, f_left
-            left = high - _GOLDEN * (high - low)
-            f_left = _point_box_distance(p, q, left, R, center, half)
-        else:
-            low, left, f_left = left, right, f_right
-            right = low + _GOLDEN * (high - low)
-            f_right = _point_box_distance(p, q, right, R, center, half)
-    return min(_point_box_distance(p, q, 0.5 * (low + high), R, center,
-                                   half),
-               _point_box_distance(p, q, 0.0, R, center, half),
-               _point_box_distance(p, q, 1.0, R, center, half))
+    low_slope = _excess_slope(0.0, start, step, half)
+    high_slope = _excess_slope(1.0, start, step, half)
+    if low_slope >= 0.0:
+        s = 0.0
+    elif high_slope <= 0.0:
+        s = 1.0
+    else:
+        for k in range(3):
+            if abs(step[k]) <= _EPS:
+                continue
+            for face in (-half[k], half[k]):
+                cut = (face - start[k]) / step[k]
+                if low < cut < high:
+                    slope = _excess_slope(cut, start, step, half)
+                    if slope <= 0.0:
+                        low, low_slope = cut, slope
+                    else:
+                        high, high_slope = cut, slope
+        s = low - low_slope * (high - low) / (high_slope - low_slope)
+        s = min(max(s, low), high)
+    return _point_box_distance(p, q, s, R, center, half)
 
 
 @numba.njit(cache=True)
@@ -263,19 +343,6 @@ def capsule_box_gaps(ends, rotations, centers, halves, radii):
         for j in range(ends.shape[0]):
             gaps[j] = min(gaps[j], distances[j] - radii[j])
     return gaps
-
-
-@numba.njit(cache=True)
-def box_gaps_and_closing(ends, moved, rotations, centers, halves, radii, step):
-    """capsule_box_gaps at `ends`, and the rate [m/s] at which each gap
-    closes when its capsule moves to `moved` in `step` [s] (0 where it
-    opens)."""
-    gaps = capsule_box_gaps(ends, rotations, centers, halves, radii)
-    later = capsule_box_gaps(moved, rotations, centers, halves, radii)
-    closing = np.empty(ends.shape[0])
-    for j in range(ends.shape[0]):
-        closing[j] = max(gaps[j] - later[j], 0.0) / step
-    return gaps, closing
 
 
 @numba.njit(cache=True)
