@@ -259,17 +259,17 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
     the ramp's braking (lead_command [s] at the unscaled command).
     A robot capsule at rest at both motions (speed 0: the base) is
     measured but does not limit the scale.
-    Returns (S, h and m of the critical pair, [S_p, S_h, S_r, S_s, v_r,
-    Z_d] of that pair, violation, speed scale, every pair's S_p less what
+    Returns (S, h and m of the critical pair, (S_p, S_h, S_r, S_s, v_r,
+    Z_d) of that pair, violation, speed scale, every pair's S_p less what
     the human could have moved in the data's `age` (the S_p that holds
     for the body where it truly is at the control instant), and the pair
-    that limits the scale: [h, m, clamping, its permissible speed (0: it
-    is held by SSM), its scale])."""
+    that limits the scale: (h, m, clamping, its permissible speed (0: it
+    is held by SSM), its scale))."""
     best, critical_h, critical_m = np.inf, 0, 0
     pairs = np.empty((a.shape[0], starts.shape[0]))
-    least_margin, critical = np.inf, np.zeros(6)
+    least_margin, critical = np.inf, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     violation, scale = False, 1.0
-    limiting = np.array([-1.0, -1.0, 0.0, 0.0, 1.0])
+    limiting = (-1, -1, False, 0.0, 1.0)
     for h in range(a.shape[0]):
         for m in range(starts.shape[0]):
             radii = body_radii[h] + robot_radii[m]
@@ -304,7 +304,7 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
             if separation - protective < least_margin:
                 least_margin = separation - protective
                 critical_h, critical_m = h, m
-                critical[:] = (protective, S_h, S_r, S_s, v_measured, z)
+                critical = (protective, S_h, S_r, S_s, v_measured, z)
             if speed_measured[m] == 0.0 and speed_command[m] == 0.0:
                 # A capsule that cannot move (the base, welded to the
                 # table): no speed scale makes it safer or less safe.
@@ -344,24 +344,23 @@ def _separation_pairs(a, b, body_radii, velocity_a, velocity_b, start_extra,
                 limit = 0.0
             if pair_scale < scale:
                 scale = pair_scale
-                limiting[0], limiting[1] = h, m
-                limiting[2] = 1.0 if clamping[h, m] else 0.0
-                limiting[3], limiting[4] = limit, pair_scale
+                limiting = (h, m, clamping[h, m], limit, pair_scale)
     return best, critical_h, critical_m, critical, violation, scale, \
         pairs, limiting
 
 
 @numba.njit(cache=True)
 def _monitor(positions, velocities, position_sigma, velocity_sigma,
-             untracked, bones, longest, capsule_a, capsule_b, body_radii,
-             iso_speed, capsule_ends,
-             capsule_jacobians, robot_radii, qdot, command, measured,
-             velocity_sigmas, growth, uncertainty_sigmas,
-             hand_speed, constant, T_r, delay, acceleration, ahead_time,
-             margin, age, pfl_limits, box_rotations, box_centers,
-             box_halves, thickness, pressing_room, force_delay):
+             untracked, capsule_ends, capsule_jacobians, qdot, command, T_r,
+             age, margin, bones, longest, capsule_a, capsule_b, body_radii,
+             iso_speed, robot_radii, measured, velocity_sigmas, growth,
+             uncertainty_sigmas, hand_speed, constant, delay, acceleration,
+             ahead_time, pfl_limits, box_rotations, box_centers, box_halves,
+             thickness, pressing_room, force_delay):
     """SeparationMonitor.evaluate from the human state's arrays and the
-    robot's capsule ends and Jacobians: the per-capsule inputs of
+    robot's capsule ends and Jacobians at one instant (the arguments up to
+    `margin`; the rest are the monitor's own, SeparationMonitor._fixed):
+    the per-capsule inputs of
     _separation_pairs (the joints where joint_uncertainty places them,
     with their Z_d; in pfl mode, with fixed boxes, each pair's clamping
     class and each robot capsule's closing on the boxes), then its
@@ -400,10 +399,12 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma,
     speed_measured, speed_command = np.zeros(m), np.zeros(m)
     for i in range(m):
         for e in range(2):
-            speed_measured[i] = max(speed_measured[i], math.sqrt(
-                np.sum(end_velocity[i, e, 0] ** 2)))
-            speed_command[i] = max(speed_command[i], math.sqrt(
-                np.sum(end_velocity[i, e, 1] ** 2)))
+            measured_2 = command_2 = 0.0
+            for k in range(3):
+                measured_2 += end_velocity[i, e, 0, k] ** 2
+                command_2 += end_velocity[i, e, 1, k] ** 2
+            speed_measured[i] = max(speed_measured[i], math.sqrt(measured_2))
+            speed_command[i] = max(speed_command[i], math.sqrt(command_2))
     clamping = np.zeros((h, m), dtype=np.bool_)
     closing = np.zeros(m)
     if box_rotations.shape[0] > 0:
@@ -455,6 +456,8 @@ class SeparationMonitor:
                  sensor_latency, robot_mass=None, fixed_boxes=(),
                  force_limit=math.inf):
         self._config = config
+        self._period = float(control_period)
+        self._latency = float(sensor_latency)
         n = len(BODY_REGIONS)
         # pfl mode: each body capsule's permissible contact speeds for the
         # robot's effective mass (transient, clamping), and how far the
@@ -462,36 +465,38 @@ class SeparationMonitor:
         # (no clamping contact where that is not above 0).
         if config.mode == "pfl" and robot_mass is None:
             raise ValueError("pfl mode needs the robot's effective mass")
-        self._pfl_limits = np.array(
+        pfl_limits = np.array(
             capsule_speed_limits(BODY_REGIONS, robot_mass), dtype=float) \
             if config.mode == "pfl" else np.zeros((n, 2))
-        self._pressing_room = np.array(
+        pressing_room = np.array(
             [clamping_travel(name, force_limit) for name in BODY_REGIONS])
-        self._pfl_limits[self._pressing_room <= 0, 1] = 0.0
-        self._force_delay = control_period + config.stop_delay
+        pfl_limits[pressing_room <= 0, 1] = 0.0
         # The fixed boxes (rotations, centres, half sizes) where only
         # contact-limited pairs have a class to tell, none otherwise.
-        boxes = tuple(fixed_boxes) if np.any(self._pfl_limits > 0) else ()
-        self._boxes = (
+        boxes = tuple(fixed_boxes) if np.any(pfl_limits > 0) else ()
+        box_arrays = (
             read_only(np.array([b.R_WB for b in boxes]).reshape(-1, 3, 3)),
             read_only(np.array([b.p_WB for b in boxes]).reshape(-1, 3)),
             read_only(np.array([b.half_size for b in boxes]).reshape(-1, 3)))
-        self._thickness = read_only(2 * _CAPSULE_RADII +
-                                    CLAMPING_TOLERANCE)
-        self._robot_radii = np.asarray(robot_radii, dtype=float)
-        self._acceleration = float(acceleration)
-        self._period = float(control_period)
-        self._latency = float(sensor_latency)
-        self._constant = config.intrusion_distance + config.robot_uncertainty
-        self._iso_speed = np.where(_LIMB, config.hand_speed,
-                                   config.body_speed).astype(float)
+        iso_speed = np.where(_LIMB, config.hand_speed,
+                             config.body_speed).astype(float)
         # Each body capsule's acceleration bound (measured policy only:
         # the iso policy's speed does not grow).
-        self._growth = np.where(
+        growth = np.where(
             _TORSO, config.trunk_acceleration,
             config.max_acceleration).astype(float) * (
             config.speed_policy == "measured")
-        self._longest_bones = longest_bones(config.max_stature)
+        # _monitor's arguments that do not change from instant to instant.
+        self._fixed = (
+            BONES, longest_bones(config.max_stature), _CAPSULE_A, _CAPSULE_B,
+            _CAPSULE_RADII, iso_speed, np.asarray(robot_radii, dtype=float),
+            config.speed_policy == "measured", config.velocity_sigmas,
+            growth, config.uncertainty_sigmas, config.hand_speed,
+            config.intrusion_distance + config.robot_uncertainty,
+            config.stop_delay, float(acceleration),
+            self._period * config.lookahead_periods, pfl_limits,
+            *box_arrays, read_only(2 * _CAPSULE_RADII + CLAMPING_TOLERANCE),
+            pressing_room, self._period + config.stop_delay)
 
     def reaction_time(self, age):
         """T_r: the data's age (at least the sensors' latency) plus the
@@ -517,28 +522,20 @@ class SeparationMonitor:
         room left one lookahead ahead, at the faster of the measured and
         the commanded motion (0 when the current motion could not stop in
         that room)."""
-        config = self._config
         if not human.valid:
             return SsmResult.unknown()
-        age = human.age(time)
+        age = time - human.stamp
         T_r = self.reaction_time(age)
-        delay = config.stop_delay
         separation, i, j, critical, violation, scale, lead, pairs, \
             limiting = _monitor(
                 read_only(human.positions), human.velocities,
                 human.position_sigma, human.velocity_sigma, human.untracked,
-                BONES, self._longest_bones, _CAPSULE_A, _CAPSULE_B,
-                _CAPSULE_RADII, self._iso_speed, capsule_ends,
-                read_only(capsule_jacobians), self._robot_radii, qdot, command,
-                config.speed_policy == "measured", config.velocity_sigmas,
-                self._growth, config.uncertainty_sigmas,
-                config.hand_speed, self._constant, T_r, delay,
-                self._acceleration, self._period * config.lookahead_periods,
-                margin, age, self._pfl_limits, *self._boxes,
-                self._thickness, self._pressing_room, self._force_delay)
+                capsule_ends, read_only(capsule_jacobians), qdot, command,
+                T_r, age, margin, *self._fixed)
         protective, S_h, S_r, S_s, v_r, z_d = critical
         h, m, clamped, permissible, _ = limiting
-        T_s = delay + lead
+        config = self._config
+        T_s = config.stop_delay + lead
         return SsmResult(
             separation=separation, protective_distance=protective,
             terms={"S_h": S_h, "S_r": S_r, "S_s": S_s,
@@ -547,11 +544,10 @@ class SeparationMonitor:
             body_part=i, robot_part=j, reaction_time=float(T_r),
             stopping_time=T_s, human_speed=S_h / (T_r + T_s),
             robot_speed=v_r, violation=violation, speed_scale=scale,
-            pair_protective=pairs, limiting_body=int(h),
-            limiting_robot=int(m),
+            pair_protective=pairs, limiting_body=h, limiting_robot=m,
             limiting_class=LIMITING_CLASSES[
                 0 if permissible <= 0 else 2 if clamped else 1],
-            permissible_speed=float(permissible))
+            permissible_speed=permissible)
 
 
 def validate_safety(config, fail):

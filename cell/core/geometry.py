@@ -15,6 +15,10 @@ import numpy as np
 from cell.core.arrays import read_only
 
 _EPS = 1e-12
+# tapered_closest_pair: a distance whose least value along the segment is
+# below this (over the segment's length) is taken to reach 0 there, a
+# kink (the segments meet).
+_KINK = 1e-6
 
 
 @numba.njit(cache=True, inline="always")
@@ -82,22 +86,25 @@ def _less_margin(p1, q1, z1, w1, p2, q2, s, point):
 
 @numba.njit(cache=True, inline="always")
 def _add_stationary(candidates, count, alpha, beta, gamma, slope):
-    """Adds to candidates[count:] the points s where sqrt(alpha s^2 +
-    beta s + gamma) (a distance along the first segment) has the
-    derivative `slope`, and its least point (a kink where the distance
-    reaches 0); returns the new count. With u = s - s0 the distance is
-    sqrt(alpha) sqrt(u^2 + delta^2), whose derivative is slope at u =
-    slope delta / sqrt(alpha - slope^2) (none where alpha <= slope^2: the
-    distance less the margin is monotone there)."""
-    if alpha <= _EPS:
+    """Adds to candidates[count:] the point s in (0, 1), if any, where
+    sqrt(alpha s^2 + beta s + gamma) (a distance along the first segment)
+    has the derivative `slope`; returns the new count. With u = s - s0
+    (s0 the quadratic's least point) the distance is sqrt(alpha)
+    sqrt(u^2 + delta^2), whose derivative is slope at u = slope delta /
+    sqrt(alpha - slope^2) (u = 0 at a kink, delta = 0; none where alpha
+    <= slope^2: there the distance less the margin is monotone)."""
+    if alpha <= slope * slope or alpha <= _EPS:
         return count
     s0 = -beta / (2.0 * alpha)
-    candidates[count] = s0
-    count += 1
-    if alpha > slope * slope:
-        delta = math.sqrt(max(gamma / alpha - s0 * s0, 0.0))
-        candidates[count] = s0 + slope * delta / math.sqrt(
-            alpha - slope * slope)
+    delta = math.sqrt(max(gamma / alpha - s0 * s0, 0.0))
+    s = s0 + slope * delta / math.sqrt(alpha - slope * slope)
+    if 0.0 < s < 1.0:
+        candidates[count] = s
+        count += 1
+    # Where the segments meet, delta is 0 less its rounding (delta^2 is a
+    # difference of near-equal terms): the kink itself too.
+    if delta < _KINK and 0.0 < s0 < 1.0:
+        candidates[count] = s0
         count += 1
     return count
 
@@ -114,9 +121,9 @@ def tapered_closest_pair(p1, q1, z1, w1, p2, q2):
     piecewise the distance to its line or to one of its ends, each the
     square root of a quadratic in s, and distance - margin is convex, so
     its least point is where one piece's derivative equals the margin's
-    slope, a kink, a point where the nearest point on the second segment
-    passes one of its ends, or an end of the first: those (at most 10)
-    candidates are evaluated and the least taken."""
+    slope (or a kink), a point where the nearest point on the second
+    segment passes one of its ends, or an end of the first: those (at
+    most 10) candidates are evaluated and the least taken."""
     if abs(z1 - w1) <= 1e-9:
         distance, s, t = closest_pair(p1, q1, p2, q2)
         return distance, s, t, z1
@@ -136,23 +143,33 @@ def tapered_closest_pair(p1, q1, z1, w1, p2, q2):
     candidates = np.empty(10)
     candidates[0], candidates[1] = 0.0, 1.0
     count = 2
-    # The distances to the second segment's two ends.
-    count = _add_stationary(candidates, count, a, 2.0 * c, rr, slope)
-    count = _add_stationary(candidates, count, a, 2.0 * c2, rr2, slope)
-    if e > _EPS:
-        # The distance to its line, and where the nearest point on it,
-        # t(s) = (f + b s) / e, passes 0 and 1.
-        count = _add_stationary(candidates, count, a - b * b / e,
-                                2.0 * (c - b * f / e), rr - f * f / e,
-                                slope)
+    if e <= _EPS:
+        # The second segment is a point: the distance to it alone.
+        count = _add_stationary(candidates, count, a, 2.0 * c, rr, slope)
+    else:
+        # The nearest point on the second segment's line, t(s) = (f + b s)
+        # / e, runs from t0 to t1: the distance is to its end p2 where t
+        # < 0, to its end q2 where t > 1, to the line between, and the
+        # pieces meet where t passes 0 and 1.
+        t0, t1 = f / e, (f + b) / e
+        if min(t0, t1) < 0.0:
+            count = _add_stationary(candidates, count, a, 2.0 * c, rr, slope)
+        if max(t0, t1) > 1.0:
+            count = _add_stationary(candidates, count, a, 2.0 * c2, rr2,
+                                    slope)
+        if max(t0, t1) > 0.0 and min(t0, t1) < 1.0:
+            count = _add_stationary(candidates, count, a - b * b / e,
+                                    2.0 * (c - b * f / e), rr - f * f / e,
+                                    slope)
         if abs(b) > _EPS:
-            candidates[count] = -f / b
-            candidates[count + 1] = (e - f) / b
-            count += 2
+            for cut in (-f / b, (e - f) / b):
+                if 0.0 < cut < 1.0:
+                    candidates[count] = cut
+                    count += 1
     point = np.empty(3)
     best_s, best = 0.0, np.inf
     for i in range(count):
-        s = _clip(candidates[i])
+        s = candidates[i]
         value = _less_margin(p1, q1, z1, w1, p2, q2, s, point)
         if value < best:
             best_s, best = s, value
