@@ -10,6 +10,7 @@ once, each pair with its own distance, directions and speeds."""
 
 import dataclasses
 import math
+import typing
 
 import numba
 import numpy as np
@@ -27,7 +28,7 @@ from cell.core.geometry import (
     closest_pair,
     tapered_closest_pair,
 )
-from cell.core.skeleton import BODY_CAPSULES, UPPER_BODY, ImmutableValue
+from cell.core.skeleton import BODY_CAPSULES, UPPER_BODY
 
 SAFETY_MODES = ("paper", "ssm", "pfl")
 # How the pair that limits the speed scale is held: by S_p, or by contact
@@ -137,8 +138,11 @@ class SafetyConfig:
         default_factory=lambda: [0.1] * 6)
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
-class SsmResult(ImmutableValue):
+# An empty pair table (read-only: results share it).
+_NO_PAIRS = read_only(np.zeros((0, 0)))
+
+
+class SsmResult(typing.NamedTuple):
     """What the separation monitor found at one control instant.
 
     separation: S, the smallest body-robot surface distance [m] (inf
@@ -152,6 +156,9 @@ class SsmResult(ImmutableValue):
     period ahead (0: stop); pair_protective (body capsules, robot
     capsules): every pair's S_p less the human's travel in the data's age
     (empty when unknown), which the true body at this instant must keep.
+
+    A named tuple: immutable, and made every control period in a
+    fraction of a frozen dataclass's time.
     """
 
     separation: float
@@ -165,8 +172,7 @@ class SsmResult(ImmutableValue):
     robot_speed: float
     violation: bool
     speed_scale: float
-    pair_protective: np.ndarray = dataclasses.field(
-        default_factory=lambda: np.zeros((0, 0)))
+    pair_protective: np.ndarray = _NO_PAIRS
     # The pair that limits the speed scale, how ("ssm": S_p; "transient"
     # or "clamping": contact at the permissible speed, pfl mode) and that
     # speed [m/s].
@@ -174,6 +180,9 @@ class SsmResult(ImmutableValue):
     limiting_robot: int = -1
     limiting_class: str = "ssm"
     permissible_speed: float = 0.0
+
+    def __deepcopy__(self, memo):
+        return self
 
     @staticmethod
     def unknown():

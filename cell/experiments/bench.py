@@ -54,6 +54,22 @@ def _time_calls(function, repeats):
             float(np.percentile(samples, 99) * 1e6))
 
 
+def _time_in_turns(functions, repeats):
+    """_time_calls of several functions, called in turns (call i of each,
+    then call i + 1 of each), so that they meet the same moments of a
+    busy machine: [(median, p99) [us]] in their order."""
+    for function in functions:
+        function(0)
+    samples = np.empty((len(functions), repeats))
+    for i in range(repeats):
+        for k, function in enumerate(functions):
+            start = time.perf_counter()
+            function(i)
+            samples[k, i] = time.perf_counter() - start
+    return [(float(np.median(row) * 1e6), float(np.percentile(row, 99) * 1e6))
+            for row in samples]
+
+
 def _numpy_closest_points(p1, q1, p2, q2):
     """The segment-segment closest points (Ericson §5.1.9) as numpy
     broadcasts, without the degenerate cases: the baseline that the
@@ -166,42 +182,40 @@ def run_benchmarks(scenario, repeats=1000, cell_seconds=10.0,
                              lambda i: fusion.fuse(state, frames, 0.0),
                              repeats)))))
 
-    controller = PotentialFieldController(scenario.avoidance, control_plant)
     fused = state.fused
     reference = cell.sequencer.GetOutputPort("reference").Eval(
         cell.sequencer.GetMyContextFromRoot(
             cell.diagram.CreateDefaultContext()))
-    rows.append(dict(name="controller update (eqs. 1-4)",
-                     budget_us=CONTROL_PERIOD * 1e6, **dict(zip(
-                         ("median_us", "p99_us"), _time_calls(
-                             lambda i: controller.compute(
-                                 fused.stamp, fused, configurations[i],
-                                 np.zeros(6), reference), repeats)))))
-    # The same update with speed and separation monitoring against the
-    # robot's capsules (ssm mode: S, S_p per pair and the speed scale).
-    capsules = cell.station.capsules
+    # The plain update, the same with speed and separation monitoring
+    # against the robot's capsules (ssm mode: S, S_p per pair and the
+    # speed scale), and with the shield (pfl mode: each pair's
+    # permissible contact speed and clamping class against the cell's
+    # fixed boxes as well), timed in turns, so that the machine's
+    # slower and faster moments fall on all three alike and the shield's
+    # cost is their difference in one run.
     human = kalman_step(
         FilterState(HumanState.invalid(), np.zeros((15, 2, 2)),
-                    np.full(15, -np.inf)), fused, 10.0, 1.0, 0.5)
-    # ... and with the shield (pfl mode: each pair's permissible contact
-    # speed and clamping class against the cell's fixed boxes as well).
+                    np.full(15, -np.inf)), fused, 10.0, 1.0, 0.5).human
+    controllers = {"controller update (eqs. 1-4)": (
+        PotentialFieldController(scenario.avoidance, control_plant), None)}
     for name, mode in (("controller update with SSM", "ssm"),
                        ("controller update with the shield (pfl)", "pfl")):
-        monitored = PotentialFieldController(
+        controllers[name] = (PotentialFieldController(
             scenario.avoidance, control_plant,
-            dataclasses.replace(scenario.safety, mode=mode), capsules,
-            scenario.robot.speedj_acceleration,
+            dataclasses.replace(scenario.safety, mode=mode),
+            cell.station.capsules, scenario.robot.speedj_acceleration,
             fixed_boxes=cell.station.fixed_boxes,
-            force_limit=scenario.robot.force_limit)
-        rows.append(dict(name=name, budget_us=CONTROL_PERIOD * 1e6, **dict(
-            zip(("median_us", "p99_us"), _time_calls(
-                lambda i, monitored=monitored: monitored.compute(
-                    fused.stamp, fused, configurations[i], np.zeros(6),
-                    reference, human=human.human), repeats)))))
-    plain = next(r for r in rows if r["name"] == "controller update "
-                 "(eqs. 1-4)")
+            force_limit=scenario.robot.force_limit), human)
+    timings = _time_in_turns([
+        lambda i, controller=controller, human=human: controller.compute(
+            fused.stamp, fused, configurations[i], np.zeros(6), reference,
+            human=human) for controller, human in controllers.values()],
+        repeats)
+    for name, (median_us, p99_us) in zip(controllers, timings):
+        rows.append(dict(name=name, budget_us=CONTROL_PERIOD * 1e6,
+                         median_us=median_us, p99_us=p99_us))
     rows.append(dict(name="  the shield's cost over the plain update",
-                     median_us=rows[-1]["median_us"] - plain["median_us"]))
+                     median_us=timings[2][0] - timings[0][0]))
 
     # The paper's knnsearch for 9 points against 15 joints: numpy's
     # vectorized search and SciPy's k-d tree against the compiled loop the
