@@ -369,11 +369,11 @@ def _monitor(positions, velocities, position_sigma, velocity_sigma,
     """SeparationMonitor.evaluate from the human state's arrays and the
     robot's capsule ends and Jacobians at one instant (the arguments up to
     `margin`; the rest are the monitor's own, SeparationMonitor._fixed):
-    the per-capsule inputs of
-    _separation_pairs (the joints where joint_uncertainty places them,
-    with their Z_d; in pfl mode, with fixed boxes, each pair's clamping
-    class and each robot capsule's closing on the boxes), then its
-    result and the leading joint's braking time.
+    the per-capsule inputs of _separation_pairs (the joints where
+    joint_uncertainty places them, with their Z_d; in pfl mode, with
+    fixed boxes, each pair's clamping class and each robot capsule's
+    closing on the boxes), then its result and the leading joint's
+    braking time.
 
     A body part could be pinned between a robot capsule and a fixed box
     where their gap is within the part's thickness (h,); the part is
