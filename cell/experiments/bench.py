@@ -40,24 +40,12 @@ from cell.robot.ur3_station import (
 )
 
 
-def _time_calls(function, repeats):
-    """Median and p99 of one call [us], after one untimed call (a first
-    call loads the compiled kernels it uses: 0.3-0.9 s, which would be the
-    p99 of a short run)."""
-    function(0)
-    samples = np.empty(repeats)
-    for i in range(repeats):
-        start = time.perf_counter()
-        function(i)
-        samples[i] = time.perf_counter() - start
-    return (float(np.median(samples) * 1e6),
-            float(np.percentile(samples, 99) * 1e6))
-
-
 def _time_in_turns(functions, repeats):
-    """_time_calls of several functions, called in turns (call i of each,
-    then call i + 1 of each), so that they meet the same moments of a
-    busy machine: [(median, p99) [us]] in their order."""
+    """Median and p99 of one call [us] of each function, after one untimed
+    call each (a first call loads the compiled kernels it uses: 0.3-0.9 s,
+    which would be the p99 of a short run), called in turns (call i of
+    each, then call i + 1 of each), so that they meet the same moments of
+    a busy machine: [(median, p99)] in their order."""
     for function in functions:
         function(0)
     samples = np.empty((len(functions), repeats))
@@ -68,6 +56,11 @@ def _time_in_turns(functions, repeats):
             samples[k, i] = time.perf_counter() - start
     return [(float(np.median(row) * 1e6), float(np.percentile(row, 99) * 1e6))
             for row in samples]
+
+
+def _time_calls(function, repeats):
+    """(median, p99) of one call of `function` [us] (_time_in_turns)."""
+    return _time_in_turns([function], repeats)[0]
 
 
 def _numpy_closest_points(p1, q1, p2, q2):
