@@ -165,7 +165,7 @@ def command_faults(args):
     chosen = [not wanted or any(name in (f.kind, fault_name(f))
                                 for name in wanted) for f in CAMPAIGN]
     try:
-        faults = campaign_at_work(
+        faults, prefix = campaign_at_work(
             scenario, DEFAULT_TIME if args.time is None else args.time)
     except ValueError as e:
         raise CellInputError(args.scenario, str(e)) from None
@@ -177,7 +177,8 @@ def command_faults(args):
     def progress(i, n, name):
         bar.show(i, f"now {name}")
     try:
-        results = run_campaign(scenario, faults, args.window, progress)
+        results = run_campaign(scenario, faults, args.window, progress,
+                               prefix)
         bar.show(len(faults))
     finally:
         bar.close()

@@ -203,12 +203,23 @@ def fault_free_prefix(scenario, until):
     return cell, context
 
 
+class FirstMotion(typing.NamedTuple):
+    """Where a fault hits a working robot (first_motion)."""
+
+    time: float          # when the fault-free robot first moves [s]
+    joint: str           # its fastest joint then
+    travel: float        # how far that joint turns in the next seconds [deg]
+    prefix: tuple        # the fault-free run at `time`: fault_free_prefix's
+
+
 def first_motion(scenario, earliest, duration, search=60.0):
     """When the fault-free robot first moves (its fastest joint above
-    _MOVING rad/s) from `earliest` [s] on, that joint's name, and how far
-    it turns in the `duration` [s] that follow [deg]: where a fault hits a
-    working robot. Raises ValueError when it does not move within
-    `search` seconds."""
+    _MOVING rad/s) from `earliest` [s] on, that joint, and how far it
+    turns in the `duration` [s] that follow: where a fault hits a working
+    robot. The run's state at that instant is kept (with records of its
+    own), so that the faults starting then go on from it instead of
+    simulating the same seconds again. Raises ValueError when the robot
+    does not move within `search` seconds."""
     cell, simulator, context = _start(scenario, [])
     station = cell.station.GetMyContextFromRoot(context)
 
@@ -227,25 +238,33 @@ def first_motion(scenario, earliest, duration, search=60.0):
             break
         t += CONTROL_PERIOD
     joint = int(np.argmax(qdot))
+    # The log is shared by a context's copies (it is the run's sink):
+    # the kept state gets one that stops here.
+    kept = context.Clone()
+    cell.monitor.reset_log(kept, cell.monitor.log(context).copy())
     start, low, high = t, q[joint], q[joint]
     while t < start + duration:
         t += CONTROL_PERIOD
         simulator.AdvanceTo(t)
         angle = joints()[0][joint]
         low, high = min(low, angle), max(high, angle)
-    return start, JOINT_NAMES[joint], math.degrees(high - low)
+    return FirstMotion(start, JOINT_NAMES[joint], math.degrees(high - low),
+                       (cell, kept))
 
 
 def campaign_at_work(scenario, earliest, faults=CAMPAIGN):
     """The campaign's faults, each starting at first_motion from
     `earliest`; the joint_limit ones on the joint turning fastest then,
     its limits closing in within half of the way it turns while the fault
-    lasts (an SSM cell crawls). Raises ValueError as first_motion."""
+    lasts (an SSM cell crawls). Returns (the faults, the fault-free
+    prefix at their start, for run_campaign). Raises ValueError as
+    first_motion."""
     limit = next(f for f in faults if f.kind == "joint_limit")
-    time, joint, travel = first_motion(scenario, earliest, limit.duration)
-    return [dataclasses.replace(f, time=time, **(
-        {"robot_joint": joint, "angle": min(f.angle, travel / 2)}
-        if f.kind == "joint_limit" else {})) for f in faults]
+    motion = first_motion(scenario, earliest, limit.duration)
+    return [dataclasses.replace(f, time=motion.time, **(
+        {"robot_joint": motion.joint,
+         "angle": min(f.angle, motion.travel / 2)}
+        if f.kind == "joint_limit" else {})) for f in faults], motion.prefix
 
 
 def worst_case_operator(scenario, fault):
@@ -379,11 +398,16 @@ def run_fault(scenario, fault, window=None, baseline=None, prefix=None):
         unsafe_because=because, summary=summary.to_dict())
 
 
-def run_campaign(scenario, faults=CAMPAIGN, window=None, progress=None):
+def run_campaign(scenario, faults=CAMPAIGN, window=None, progress=None,
+                 prefix=None):
     """run_fault for each fault; a fault whose run raises is recorded with
-    its error and safe = False, and the campaign goes on."""
+    its error and safe = False, and the campaign goes on. prefix: a
+    fault-free run already simulated to the faults' start
+    (campaign_at_work's), else one is made per start time."""
     results = []
-    traces, prefixes = {}, {}
+    traces = {}
+    prefixes = {} if prefix is None else {
+        prefix[1].get_time(): prefix}
     for i, fault in enumerate(faults):
         if progress:
             progress(i, len(faults), fault_name(fault))

@@ -32,6 +32,7 @@ from cell.core.skeleton import (
 )
 from cell.experiments.fault_campaign import (
     fault_free_prefix,
+    first_motion,
     run_fault,
     verdict,
 )
@@ -380,6 +381,25 @@ class TestSharedPrefix(unittest.TestCase):
                          "fusion (non-finite joints rejected)")
         self.assertGreater(alone["summary"]["simulated_time"], 4.9)
 
+
+    def test_the_first_motions_run_is_the_prefix_of_the_faults_there(self):
+        # first_motion keeps its run's state where the robot first moves,
+        # and goes on past it to measure the joint's travel: the kept
+        # records stop at that instant, and a fault going on from them
+        # equals one going on from a prefix simulated to it on its own.
+        scenario = load_scenario(ROOT / "diagrams" / "responsive.yaml")
+        motion = first_motion(scenario, 2.0, 1.0)
+        cell, kept = motion.prefix
+        self.assertEqual(kept.get_time(), motion.time)
+        recorded = cell.monitor.log(kept).array()[:, C["time"]]
+        self.assertLessEqual(recorded.max(), motion.time)
+        fault = Fault("nan_joints", "master", time=motion.time,
+                      duration=1.0, joint="HandRight")
+        alone = run_fault(scenario, fault, window=1.0,
+                          prefix=fault_free_prefix(scenario, motion.time))
+        shared = run_fault(scenario, fault, window=1.0, prefix=motion.prefix)
+        self.assert_same(alone.to_dict(), shared.to_dict())
+        self.assertGreater(motion.travel, 0.5)
 
     def test_a_fault_that_needs_more_state_does_not_take_the_prefix(self):
         # A joint_limit fault's guard keeps one more number (its joint's
