@@ -8,7 +8,11 @@ import unittest
 import numba
 
 import cell
-from cell.core.kernel_cache import kernel_cache_dir, source_digest
+from cell.core.kernel_cache import (
+    kernel_cache_dir,
+    prune_kernel_caches,
+    source_digest,
+)
 
 
 class TestKernelCache(unittest.TestCase):
@@ -30,6 +34,34 @@ class TestKernelCache(unittest.TestCase):
             self.assertNotIn(source_digest(root), (before, changed))
             self.assertEqual(pathlib.Path(kernel_cache_dir(root)).name,
                              f"kernels-{source_digest(root)}")
+
+    def test_old_versions_are_removed_but_the_last_used(self):
+        # Five old versions, used one a minute, and the one in use, made
+        # first: it stays (and is marked used now), with the two used
+        # last; anything else in the folder is left alone.
+        with tempfile.TemporaryDirectory() as folder:
+            root = pathlib.Path(folder)
+            current = root / "kernels-current"
+            current.mkdir()
+            os.utime(current, (1000.0, 1000.0))
+            for k in range(5):
+                old = root / f"kernels-old{k}"
+                (old / "control").mkdir(parents=True)
+                (old / "control" / "safety.nbi").write_bytes(b"x")
+                os.utime(old, (2000.0 + 60 * k, 2000.0 + 60 * k))
+            (root / "geometry.cpython-311.pyc").write_bytes(b"x")
+            prune_kernel_caches(current, keep=2)
+            self.assertEqual(
+                sorted(p.name for p in root.iterdir()),
+                ["geometry.cpython-311.pyc", "kernels-current",
+                 "kernels-old3", "kernels-old4"])
+            self.assertGreater(current.stat().st_mtime, 1e9)
+            # A folder not made yet (the first run of a version): the one
+            # used last is kept beside it. A missing parent is no error.
+            prune_kernel_caches(root / "kernels-new", keep=1)
+            self.assertEqual(sorted(p.name for p in root.iterdir()),
+                             ["geometry.cpython-311.pyc", "kernels-current"])
+            prune_kernel_caches(root / "missing" / "kernels-x")
 
     def test_the_cell_points_numba_there(self):
         root = pathlib.Path(cell.__file__).parent
