@@ -127,7 +127,7 @@ class TestTruthBesidePerception(unittest.TestCase):
 
 class TestGuessedIsNotSeen(unittest.TestCase):
     def test_the_hidden_spine_base_lies_within_its_bones_bound(self):
-        # The table hides the operator's spine base from both Kinects:
+        # The forearms hide the operator's spine base from both Kinects:
         # they only infer it, all the time. The safety layer places it by
         # its bone (within about 0.35 m of the spine mid, not 20 m, 10 s
         # at the hand speed, around the guess), and the true spine base

@@ -18,7 +18,7 @@ class TestJointUncertainty(unittest.TestCase):
     def test_the_bones_bound_a_joint_never_tracked(self):
         # A skeleton 0.3 m per joint along z (in UPPER_BODY order), every
         # joint at sigma 0.01 and tracked but the spine base, never
-        # tracked (the table hides it): it is placed at the spine mid,
+        # tracked (the forearms hide it): it is placed at the spine mid,
         # with the spine mid's Z_d plus the longest the bone between them
         # can be, by hand.
         n = len(UPPER_BODY)
