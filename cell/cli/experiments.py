@@ -199,9 +199,15 @@ def command_faults(args):
 
 def command_stopping(args):
     from cell.assembly.diagram import build_cell
-    from cell.robot.stopping import format_stopping_table, stopping_table
+    from cell.robot.stopping import (
+        LEAD_SPEEDS,
+        SWEEP_SPEEDS,
+        format_stopping_table,
+        stopping_table,
+    )
     scenario = options.load(args.scenario, args)
-    rows = stopping_table(scenario, build_cell(scenario).q_home)
+    rows = stopping_table(scenario, build_cell(scenario).q_home,
+                          SWEEP_SPEEDS if args.sweep else LEAD_SPEEDS)
     print(f"speedj stops of the simulated UR3 (acceleration "
           f"{scenario.robot.speedj_acceleration} rad/s^2, stop_delay "
           f"{scenario.safety.stop_delay * 1e3:.0f} ms), from home:")
@@ -396,8 +402,14 @@ def add_parsers(commands):
         description="Measures the simulated UR3's stop (a speedj command "
                     "held, then zero) for several joint directions and "
                     "speeds, and prints stopping time and TCP distance "
-                    "beside the model the SSM layer uses for T_s and S_s.")
+                    "beside the model the SSM layer uses for T_s and S_s, "
+                    "the joints' return after the stop, and where the "
+                    "model's margins are least.")
     options.optional_scenario(p)
+    p.add_argument("--sweep", action="store_true",
+                   help="every leading-joint speed from 0.01 to 1.00 rad/s "
+                        "in 0.01 steps (400 stops, about a minute) instead "
+                        "of 0.1, 0.2, 0.4 and 0.8")
     p.add_argument("--json", metavar="FILE", help="also write JSON")
     options.scenario_options(p, cycles=False)
     p.set_defaults(run=command_stopping)

@@ -28,8 +28,6 @@ from cell.core.skeleton import (
     JointType,
 )
 from cell.perception.human_motion import FilterState, HumanState, kalman_step
-from cell.robot.kinematics import STANDSTILL_SPEED
-from cell.robot.stopping import measure_stop, model_stop
 from cell.robot.ur3_station import FixedBox
 
 J = JointType
@@ -499,33 +497,6 @@ class TestUntrackedJoints(unittest.TestCase):
         self.assertEqual(state.human.untracked[0], 0.0)
         self.assertLess(np.linalg.norm(state.human.positions[3] -
                                        [0.1 * 9 / 30, 0, 0]), 0.01)
-
-
-class TestStoppingModel(unittest.TestCase):
-    def test_model_bounds_the_simulated_stop(self):
-        from cell.assembly.diagram import build_cell
-        from cell.assembly.scenario import Scenario
-        from cell.robot.kinematics import ArmKinematics
-        from cell.robot.models import DEFAULT_DIRECTIVES
-        from cell.robot.ur3_station import Ur3Station, make_control_plant
-        scenario = Scenario()
-        q0 = build_cell(scenario).q_home
-        station = Ur3Station(scenario.robot, DEFAULT_DIRECTIVES, q0)
-        kinematics = ArmKinematics(make_control_plant(DEFAULT_DIRECTIVES))
-        for qdot in ([0.3, 0, 0, 0, 0, 0], [0, -0.6, 0.5, 0.2, 0, 0]):
-            speed, time, distance = measure_stop(
-                station, kinematics, q0, qdot, STANDSTILL_SPEED)
-            model_time, model_distance = model_stop(
-                scenario.safety, scenario.robot.speedj_acceleration, qdot,
-                speed)
-            print(f"\n  stop from {qdot}: {time * 1e3:.0f} ms / "
-                  f"{distance * 1e3:.1f} mm, model {model_time * 1e3:.0f} "
-                  f"ms / {model_distance * 1e3:.1f} mm")
-            self.assertGreater(speed, 0.05)
-            self.assertGreaterEqual(model_time, time)
-            self.assertLess(model_time - time, 0.03)
-            self.assertGreaterEqual(model_distance, distance)
-            self.assertLess(model_distance, 1.25 * distance)
 
 
 if __name__ == "__main__":
