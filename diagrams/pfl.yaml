@@ -16,11 +16,15 @@ model_directives: package://hrc_cell/cell.dmd.yaml
 
 robot:
   time_step: 0.008            # CB3 servo period (the paper's UR3); 0.002 = e-Series
-  # rad/s^2 of the leading axis: twice the paper cell's, so the arm
-  # brakes in half the time (T_s) and the head's S_p shrinks with it; UR
-  # allows up to 40, and `hrc-cell stopping diagrams/pfl.yaml` shows the
-  # stopping model still bounding the simulated stop at 6.
-  speedj_acceleration: 6.0
+  # rad/s^2 of the leading axis: four times the paper cell's, so the arm
+  # brakes in a quarter of the time (T_s) and the head's S_p shrinks with
+  # it. UR allows up to 40; the UR3's own category-0 stop brakes its base
+  # and shoulder at about 20 (183 deg/s in 154-159 ms, user manual
+  # Appendix A). The PD servo lags such a ramp by more than the paper
+  # cell's 20 ms, hence safety.stop_delay below: `hrc-cell stopping
+  # diagrams/pfl.yaml --sweep` shows the model bounding every simulated
+  # stop from 0.05 to 1.0 rad/s.
+  speedj_acceleration: 12.0
   # The safety configuration's force limit at its lowest, 50 N (UR's
   # default is 150 N): a hand pinned under the gripper (140 N at 75 N/mm)
   # is then sensed at 0.7 mm and may take 1.2 mm more while the arm
@@ -110,6 +114,12 @@ task:
 
 safety:
   mode: pfl
+  # The servo's and PD's lag before the ramp bites, in T_s = stop_delay +
+  # speed / speedj_acceleration: at 12 rad/s^2 the paper cell's 20 ms is
+  # short of the simulated stop (32 ms from 0.1 rad/s against 28.3);
+  # 28 ms bounds every stop of `hrc-cell stopping diagrams/pfl.yaml
+  # --sweep`, by 0.5 ms at the least (the shoulder from 0.15 rad/s).
+  stop_delay: 0.028
   # The head keeps S_p (contact with it is never permitted) and limits the
   # arm more than any other pair: its S_h from its measured speed toward
   # the robot plus two sigmas, growing at max_acceleration up to ISO's

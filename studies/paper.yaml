@@ -34,6 +34,7 @@ grid:
   # The shield as diagrams/pfl.yaml runs it (docs/safety.md): its
   # braking, speed policy, force limit and the Kinects' gaze.
   implies:
-    pfl: [robot.speedj_acceleration=6, safety.speed_policy=measured,
+    pfl: [robot.speedj_acceleration=12, safety.stop_delay=0.028,
+          safety.speed_policy=measured,
           robot.force_limit=50, "kinects.0.look_at=[0.55, 0.0, 0.4]",
           "kinects.1.look_at=[0.55, 0.0, 0.4]"]

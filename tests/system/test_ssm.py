@@ -163,7 +163,8 @@ class TestGuessedIsNotSeen(unittest.TestCase):
 
 # The paper's cell under the shield, as diagrams/pfl.yaml sets it.
 PFL = ("safety.mode=pfl", "safety.speed_policy=measured",
-       "robot.speedj_acceleration=6", "robot.force_limit=50",
+       "robot.speedj_acceleration=12", "safety.stop_delay=0.028",
+       "robot.force_limit=50",
        "kinects.0.look_at=[0.55, 0.0, 0.4]",
        "kinects.1.look_at=[0.55, 0.0, 0.4]")
 
@@ -180,7 +181,8 @@ class TestPowerAndForceLimitingCell(unittest.TestCase):
         summary, data = window("intrusions.yaml", 20.0, *PFL)
         ssm, _ = window("intrusions.yaml", 20.0, "safety.mode=ssm",
                         "safety.speed_policy=measured",
-                        "robot.speedj_acceleration=6")
+                        "robot.speedj_acceleration=12",
+                        "safety.stop_delay=0.028")
         driven = [c for c in summary.contacts if c["robot_driven"]]
         print(f"\n  pfl, intrusions.yaml 20 s: arm moving "
               f"{summary.moving_share:.0%} (ssm {ssm.moving_share:.0%}), "

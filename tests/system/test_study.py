@@ -110,11 +110,13 @@ class TestStudyFile(unittest.TestCase):
     def test_a_grid_value_brings_what_it_implies(self):
         # The committed study's pfl cell runs the shield as
         # diagrams/pfl.yaml sets it; the other cells keep the base
-        # scenario's braking, speed policy, force limit and gaze.
+        # scenario's braking, stop delay, speed policy, force limit and
+        # gaze.
         loaded = load_study(ROOT / "studies" / "paper.yaml")
 
         def settings(scenario):
             return (scenario.robot.speedj_acceleration,
+                    scenario.safety.stop_delay,
                     scenario.safety.speed_policy, scenario.robot.force_limit,
                     [list(k.look_at) for k in scenario.kinects])
         modes = {}

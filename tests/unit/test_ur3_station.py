@@ -2,6 +2,7 @@
 clipping, holding under gravity, and bad input."""
 
 import math
+from pathlib import Path
 import tempfile
 import unittest
 
@@ -10,7 +11,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from cell.control.safety import SafetyConfig
+from cell.assembly.scenario import load_scenario
 from cell.core.errors import CellInputError
 from cell.core.rates import CONTROL_PERIOD
 from cell.robot.kinematics import VELOCITY_LIMITS, flange_pose_dh
@@ -22,6 +23,7 @@ from cell.robot.ur3_station import (
     set_station_configuration,
 )
 
+ROOT = Path(__file__).resolve().parents[2]
 Q_START = np.array([2.7, -1.65, 1.0, -0.92, -1.571, -2.0])
 
 
@@ -285,20 +287,28 @@ class TestPinnedHand(unittest.TestCase):
     """The shield's model of the force limit's stop (cell/control/
     safety.py: the force reaches the station one control period late, the
     arm goes on for the stop delay, then brakes on the ramp) against the
-    simulated station pressing a pinned hand."""
+    simulated station pressing a pinned hand, with diagrams/pfl.yaml's
+    robot (its speedj acceleration, the 50 N force limit) and stop
+    delay."""
 
     LEVER = 0.3
 
+    @classmethod
+    def setUpClass(cls):
+        scenario = load_scenario(ROOT / "diagrams" / "pfl.yaml")
+        cls.config, cls.safety = scenario.robot, scenario.safety
+
     def peak_force(self, speed):
-        """The base joint driven at `speed` [rad/s] into the hand, force
-        limit 50 N, speedj at 6 rad/s^2: the peak force [N]."""
-        config = RobotConfig(speedj_acceleration=6.0, force_limit=50.0)
+        """The base joint driven at `speed` [rad/s] into the hand: the
+        peak force [N]."""
+        acceleration = self.config.speedj_acceleration
         builder = DiagramBuilder()
-        station = builder.AddSystem(Ur3Station(config, DEFAULT_DIRECTIVES,
-                                               Q_START))
+        station = builder.AddSystem(Ur3Station(self.config,
+                                               DEFAULT_DIRECTIVES, Q_START))
         # Contact after 0.3 s at full speed.
         hand = builder.AddSystem(PinnedHand(
-            Q_START[0] + speed * (speed / 6.0 / 2 + 0.3), self.LEVER))
+            Q_START[0] + speed * (speed / acceleration / 2 + 0.3),
+            self.LEVER))
         builder.Connect(station.GetOutputPort("q"), hand.get_input_port())
         builder.Connect(hand.get_output_port(),
                         station.GetInputPort("contact_force"))
@@ -310,7 +320,7 @@ class TestPinnedHand(unittest.TestCase):
         station.GetInputPort("qdot_command").FixValue(mine, [speed, 0, 0, 0,
                                                              0, 0])
         station.GetInputPort("gripper_command").FixValue(mine, [0.085])
-        simulator.AdvanceTo(speed / 6.0 + 0.3 + 0.5)
+        simulator.AdvanceTo(speed / acceleration + 0.3 + 0.5)
         return hand.peak(hand.GetMyContextFromRoot(context))
 
     def test_the_shields_closing_speed_keeps_a_pinned_hand_within_140_n(
@@ -318,9 +328,10 @@ class TestPinnedHand(unittest.TestCase):
         # The hand takes (140 - 50) N / 75 N/mm = 1.2 mm past the limit:
         # the shield's largest closing speed v for it solves
         # v (T + d) + v^2 / (2 r a) = 1.2 mm.
-        room = (140.0 - 50.0) / 75e3
-        delay = CONTROL_PERIOD + SafetyConfig().stop_delay
-        a = 1.0 / (2 * self.LEVER * 6.0)
+        self.assertEqual(self.config.force_limit, 50.0)
+        room = (140.0 - self.config.force_limit) / 75e3
+        delay = CONTROL_PERIOD + self.safety.stop_delay
+        a = 1.0 / (2 * self.LEVER * self.config.speedj_acceleration)
         v = (-delay + math.sqrt(delay ** 2 + 4 * a * room)) / (2 * a)
         allowed = self.peak_force(v / self.LEVER)
         faster = self.peak_force(2 * v / self.LEVER)
