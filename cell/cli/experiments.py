@@ -36,7 +36,11 @@ def command_study(args):
         return 0 if row["error"] is None else 1
 
     from cell.cli.progress import StudyProgress
-    from cell.experiments.study_report import format_report, write_figures
+    from cell.experiments.study_report import (
+        format_report,
+        write_contacts,
+        write_figures,
+    )
     from cell.experiments.study_runner import run_study
     out = Path(args.out or Path(args.study).with_suffix(""))
     store, ran, wall = run_study(
@@ -53,7 +57,8 @@ def command_study(args):
     print(report)
     (out / "report.txt").write_text(report + "\n")
     print(f"wrote {out / 'report.txt'}")
-    for path in write_figures(table, loaded, out):
+    for path in (write_contacts(table, loaded, out),
+                 *write_figures(table, loaded, out)):
         print(f"wrote {path}")
     return 0
 
@@ -297,7 +302,8 @@ def add_parsers(commands):
                     "of single-threaded worker processes, or a running "
                     "cluster with --scheduler. Each finished trial is "
                     "written to OUT/trials as Parquet; a rerun skips the "
-                    "finished ones. Prints a summary per grid cell and "
+                    "finished ones. Prints a summary per grid cell, "
+                    "lists every contact in OUT/contacts.csv and "
                     "writes figures beside the results. --trial K reruns "
                     "one trial in this process, with its log.")
     p.add_argument("study", help="study YAML, e.g. studies/paper.yaml")

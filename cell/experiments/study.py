@@ -42,6 +42,22 @@ METRICS = {
     "head_contacts": "int64", "hands_tracked_share": "float64",
     "wall_time": "float64", "error": "string",
 }
+# Every contact of a trial, judged against ISO/TS 15066 Annex A
+# (cell/task/contacts.py), in its row's "contacts" list: where and when,
+# its class, the robot's and the relative speed, what the region allows;
+# within_limits and relative_within_limits are null where the robot never
+# moved into the body.
+CONTACT_FIELDS = {
+    "time": "float64", "end": "float64", "body_capsule": "string",
+    "robot_capsule": "string", "region": "string", "class": "string",
+    "robot_driven": "bool_", "peak_relative_speed": "float64",
+    "robot_speed": "float64", "penetration": "float64",
+    "pressed": "float64", "energy": "float64", "force": "float64",
+    "pressure": "float64", "speed_limit": "float64",
+    "energy_limit": "float64", "force_limit": "float64",
+    "pressure_limit": "float64", "robot_mass": "float64",
+    "within_limits": "bool_", "relative_within_limits": "bool_",
+}
 
 
 @dataclasses.dataclass
@@ -325,7 +341,7 @@ def run_trial_summary(loaded, trial, log_path=None):
         duration = loaded.study.duration or None
         summary = simulate(scenario, duration=duration,
                            log_path=log_path).summary
-        row.update(_metrics(summary))
+        row.update(trial_metrics(summary))
         row["error"] = None
     except Exception as e:  # Every failure is a result of the study.
         row.update({k: (0 if kind == "int64" else math.nan)
@@ -335,7 +351,9 @@ def run_trial_summary(loaded, trial, log_path=None):
     return row, scenario, summary
 
 
-def _metrics(summary):
+def trial_metrics(summary):
+    """A trial's row from its RunSummary: the METRICS it measured, and its
+    contacts (CONTACT_FIELDS of each)."""
     return {
         "cycles_completed": len(summary.cycles),
         "mean_cycle_time": float(summary.mean_cycle_time),
@@ -357,4 +375,6 @@ def _metrics(summary):
             summary.relative_speed_above_limits["count"]),
         "head_contacts": int(summary.head_contacts["count"]),
         "hands_tracked_share": float(summary.hands_tracked_share),
+        "contacts": [{name: c[name] for name in CONTACT_FIELDS}
+                     for c in summary.contacts],
     }

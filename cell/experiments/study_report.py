@@ -3,11 +3,13 @@ moving and S_p violations, each with the share of trials that had one and
 a 95 % upper bound on that rate, stops), the safety evidence per cell
 (contacts beyond Annex A's limits and with the head, S_p violations
 against the true body, motion without an estimate, how much the arm
-moved and how far the task got) and
+moved and how far the task got), the contacts by class, every contact
+listed in contacts.csv, and
 figures beside the results (cycle-time distributions, clearance and
 separation histograms, the Pareto front of cycle time against safety
 margin across the grid)."""
 
+import csv
 from pathlib import Path
 
 import numpy as np
@@ -15,9 +17,18 @@ import numpy as np
 from cell.experiments.study_runner import clopper_pearson_upper
 
 
+def _objects(values):
+    """A 1-D object array of `values` (numpy would make a list of equal
+    lists, such as the trials' contacts, a 2-D array)."""
+    column = np.empty(len(values), dtype=object)
+    for i, value in enumerate(values):
+        column[i] = value
+    return column
+
+
 def _groups(table, loaded):
     """(label, rows as a dict of numpy columns) per grid cell."""
-    data = {name: np.array(table.column(name).to_pylist(), dtype=object)
+    data = {name: _objects(table.column(name).to_pylist())
             for name in table.column_names}
     grid = [axis.field for axis in loaded.study.grid]
     if not grid:
@@ -97,7 +108,8 @@ def format_report(table, loaded):
             f"{f['trials_with_violation']:5d} "
             f"{f['violation_rate_upper95']:6.3f} "
             f"{f['stops']:6d} {f['clearance_p5']:9.3f}")
-    return "\n".join(lines + [""] + _format_evidence(groups, width))
+    return "\n".join(lines + [""] + _format_evidence(groups, width) + [""]
+                     + _format_contacts(groups, width))
 
 
 # The evidence columns of a trial (study.METRICS), absent from the rows of
@@ -149,6 +161,65 @@ def _format_evidence(groups, width):
                      f" {100 * f['moving_share']:6.0f}% "
                      f"{f['task_progress']:8.1f}")
     return lines
+
+
+CONTACT_CLASSES = ("transient", "clamping")
+
+
+def contact_figures(rows):
+    """A group's contacts by class (CONTACT_CLASSES): those the robot
+    drove, those of them beyond Annex A's limits at its own speed and at
+    the relative speed; the contacts it did not move into; and how many of
+    the trials that ran list their contacts (a study run before the list
+    has none)."""
+    ok = np.array([e is None for e in rows["error"]], dtype=bool)
+    listed = [c for c in rows.get("contacts", _objects([None] * len(ok)))[ok]
+              if c is not None]
+    contacts = [c for trial in listed for c in trial]
+    figures = {"listed": len(listed), "trials": int(ok.sum()),
+               "not_driven": sum(1 for c in contacts
+                                 if not c["robot_driven"])}
+    for name in CONTACT_CLASSES:
+        driven = [c for c in contacts
+                  if c["robot_driven"] and c["class"] == name]
+        figures[name] = (
+            len(driven), sum(1 for c in driven if not c["within_limits"]),
+            sum(1 for c in driven if not c["relative_within_limits"]))
+    return figures
+
+
+def _format_contacts(groups, width):
+    """The contacts block of the report: per cell and class, the contacts
+    the robot drove / beyond the limits / beyond at the relative speed."""
+    lines = [f"{'contacts':{width}s} {'transient':>18s} {'clamping':>18s} "
+             f"{'not driven':>10s} {'listed in':>16s}",
+             f"{'':{width}s}" + f" {'driven/beyond/rel.':>18s}" * 2]
+    for label, rows in groups:
+        f = contact_figures(rows)
+        cells = "".join(f" {f'{d}/{b}/{r}':>18s}"
+                        for d, b, r in (f[n] for n in CONTACT_CLASSES))
+        listed = f"{f['listed']} of {f['trials']} trials"
+        lines.append(f"{label:{width}s}{cells} {f['not_driven']:10d} "
+                     f"{listed:>16s}")
+    return lines
+
+
+def write_contacts(table, loaded, out):
+    """Every listed contact of the study, one line each, to
+    out/contacts.csv: the trial, its grid cell, then the contact's
+    fields (study.CONTACT_FIELDS). Returns the path."""
+    from cell.experiments.study import CONTACT_FIELDS
+    path = Path(out) / "contacts.csv"
+    grid = [axis.field for axis in loaded.study.grid]
+    data = table.to_pylist()
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["trial", *grid, *CONTACT_FIELDS])
+        for row in data:
+            for contact in row.get("contacts") or ():
+                writer.writerow([row["trial"], *(row[g] for g in grid),
+                                 *(contact[n] for n in CONTACT_FIELDS)])
+    return path
 
 
 def pareto_front(points):

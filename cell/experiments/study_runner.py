@@ -17,7 +17,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from cell.core.errors import CellInputError
-from cell.experiments.study import METRICS, run_trial
+from cell.experiments.study import CONTACT_FIELDS, METRICS, run_trial
 
 _TRIALS = "trials"
 _MANIFEST = "study.json"
@@ -26,7 +26,8 @@ _MANIFEST = "study.json"
 def result_schema(loaded):
     """The results' Arrow schema: trial, seed, one column per drawn or
     grid field (floats for normal and uniform draws, text otherwise),
-    then the metrics."""
+    the metrics, then the list of the trial's contacts (null where the
+    trial failed)."""
     numeric = {d.field for d in loaded.study.randomize
                if d.distribution != "choice"}
     fields = [pa.field("trial", pa.int64()), pa.field("seed", pa.int64())]
@@ -34,6 +35,9 @@ def result_schema(loaded):
                for c in loaded.columns()]
     fields += [pa.field(name, getattr(pa, kind)())
                for name, kind in METRICS.items()]
+    fields.append(pa.field("contacts", pa.list_(pa.struct(
+        [pa.field(name, getattr(pa, kind)())
+         for name, kind in CONTACT_FIELDS.items()]))))
     return pa.schema(fields)
 
 
@@ -157,10 +161,15 @@ def dask_engine(workers=None, scheduler=None, report=None):
 
 def row_differences(old, new):
     """{column: (old, new)} where two rows of the same trial differ (NaN
-    equal to NaN; the wall time is not a result)."""
+    equal to NaN, in the contacts' lists too; the wall time is not a
+    result)."""
     def same(a, b):
         if isinstance(a, float) and isinstance(b, float):
             return a == b or (math.isnan(a) and math.isnan(b))
+        if isinstance(a, list) and isinstance(b, list):
+            return len(a) == len(b) and all(map(same, a, b))
+        if isinstance(a, dict) and isinstance(b, dict):
+            return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
         return a == b
     return {k: (old[k], new.get(k)) for k in old
             if k != "wall_time" and not same(old[k], new.get(k))}

@@ -22,24 +22,31 @@ import pyarrow.parquet as pq
 from cell.assembly.scenario import load_scenario
 from cell.core.errors import CellInputError
 from cell.experiments.study import (
+    CONTACT_FIELDS,
     METRICS,
     GridAxis,
     load_study,
     run_trial,
+    trial_metrics,
     trial_scenario,
     trial_values,
 )
 from cell.experiments.study_report import (
+    contact_figures,
     figure_omissions,
     format_report,
     group_figures,
     pareto_front,
+    write_contacts,
 )
 from cell.experiments.study_runner import (
     clopper_pearson_upper,
     read_results,
+    result_schema,
+    row_differences,
     run_study,
 )
+from tests.system.shared_runs import window
 
 ROOT = Path(__file__).resolve().parents[2]
 SMALL = ROOT / "tests" / "system" / "data" / "small_study.yaml"
@@ -184,9 +191,12 @@ class TestStudyFile(unittest.TestCase):
             "min_clearance": [0.1, -0.01, 0.05]})
         lines = format_report(table, loaded).splitlines()
         # The cycle block, then the evidence block: a study run before the
-        # evidence columns says they were not recorded.
-        self.assertEqual(len(lines), 5)
+        # evidence columns says they were not recorded; then the contacts
+        # by class, none listed.
+        self.assertEqual(len(lines), 10)
         self.assertTrue(lines[4].startswith("evidence: not recorded"))
+        self.assertEqual(lines[8].split()[-4:], ["0", "of", "1", "trials"])
+        self.assertEqual(lines[9].split()[-4:], ["0", "of", "2", "trials"])
         self.assertTrue(lines[1].startswith(
             "avoidance.rho=0.5, avoidance.v_max=0.3 "))
         self.assertTrue(lines[2].startswith(
@@ -206,7 +216,7 @@ class TestStudyFile(unittest.TestCase):
         for name, values in evidence.items():
             table = table.append_column(name, pa.array(values))
         lines = format_report(table, loaded).splitlines()
-        self.assertEqual(len(lines), 8)
+        self.assertEqual(len(lines), 13)
         one = lines[6][len("avoidance.rho=0.5, avoidance.v_max=0.3"):]
         two = lines[7][len("avoidance.rho=0.5, avoidance.v_max=0.6"):]
         self.assertEqual(one.split()[:5], ["0/0/0.950", "1/1/1.000",
@@ -264,6 +274,91 @@ class TestStudyFile(unittest.TestCase):
              "safety.mode=ssm: 0 of 2 trials finished a cycle, not shown"])
 
 
+class TestContactsListed(unittest.TestCase):
+    """Every contact of a trial in its row, with its class, in the report
+    and in contacts.csv."""
+
+    def test_a_trials_contacts_go_through_its_row_to_the_csv(self):
+        # The intruding operator's hand meets the moving arm (paper mode):
+        # its row, stored and read back as a study stores it, lists the
+        # summary's contacts field by field.
+        summary, _ = window("intrusions.yaml", 16.0)
+        self.assertGreaterEqual(len(summary.contacts), 1)
+        loaded = load_study(SMALL)
+        row = {"trial": 0, "seed": 1, "avoidance.rho": "0.4",
+               "error": None, **trial_metrics(summary)}
+        folder = Path(tempfile.mkdtemp(prefix="hrc-study-"))
+        self.addCleanup(shutil.rmtree, folder, True)
+        (folder / "trials").mkdir()
+        pq.write_table(pa.Table.from_pylist([row], result_schema(loaded)),
+                       folder / "trials" / "trial-000000.parquet")
+        table = read_results(folder)
+        stored = table.column("contacts").to_pylist()[0]
+        self.assertEqual(len(stored), len(summary.contacts))
+        for mine, theirs in zip(stored, summary.contacts):
+            for name in CONTACT_FIELDS:
+                self.assertTrue(same(mine[name], theirs[name]), name)
+            self.assertIn(mine["class"], ("transient", "clamping"))
+        # The report's classes add up to the summary's own counts.
+        groups = {"error": np.array([None], dtype=object),
+                  "contacts": np.empty(1, dtype=object)}
+        groups["contacts"][0] = stored
+        f = contact_figures(groups)
+        driven = sum(1 for c in summary.contacts if c["robot_driven"])
+        self.assertEqual(f["transient"][0] + f["clamping"][0], driven)
+        self.assertEqual(f["transient"][1] + f["clamping"][1],
+                         summary.contacts_above_limits["count"])
+        self.assertEqual(f["transient"][2] + f["clamping"][2],
+                         summary.relative_speed_above_limits["count"])
+        self.assertEqual(f["not_driven"], len(summary.contacts) - driven)
+        self.assertEqual((f["listed"], f["trials"]), (1, 1))
+        # One line per contact in contacts.csv, its time and class.
+        import csv
+        with open(write_contacts(table, loaded, folder)) as text:
+            lines = list(csv.DictReader(text))
+        self.assertEqual(len(lines), len(summary.contacts))
+        for line, contact in zip(lines, summary.contacts):
+            self.assertEqual(line["trial"], "0")
+            self.assertEqual(line["avoidance.rho"], "0.4")
+            self.assertEqual(line["class"], contact["class"])
+            self.assertAlmostEqual(float(line["time"]), contact["time"])
+        # A resumed study compares the lists, NaN equal to NaN.
+        again = dict(row, contacts=[dict(c, energy_limit=math.nan)
+                                    for c in row["contacts"]])
+        self.assertEqual(row_differences(again, dict(again)), {})
+        moved = dict(again, contacts=[dict(again["contacts"][0],
+                                           time=-1.0)])
+        self.assertEqual(list(row_differences(again, moved)), ["contacts"])
+
+    def test_the_report_counts_contacts_by_class(self):
+        # Cell rho=0.4: a driven transient contact within the limits, a
+        # driven clamping one beyond them (and beyond at the relative
+        # speed), one the robot did not move into; cell rho=0.3: one trial
+        # from before the list (null) and one with no contact.
+        def contact(kind, driven, within):
+            return {"class": kind, "robot_driven": driven,
+                    "within_limits": within if driven else None,
+                    "relative_within_limits": within if driven else None}
+        table = pa.table({
+            "avoidance.rho": ["0.4", "0.4", "0.3", "0.3"],
+            "error": pa.array([None] * 4, pa.string()),
+            "mean_cycle_time": [120.0, 130.0, 125.0, 128.0],
+            "contacts_while_moving": [1, 1, 0, 0],
+            "ssm_violations": [0, 0, 0, 0],
+            "protective_stops": [0, 0, 0, 0],
+            "min_clearance": [-0.01, -0.02, 0.1, 0.1],
+            "contacts": [[contact("transient", True, True),
+                          contact("transient", False, None)],
+                         [contact("clamping", True, False)], None, []]})
+        lines = format_report(table, load_study(SMALL)).splitlines()
+        block = lines[lines.index(next(
+            line for line in lines if line.startswith("contacts "))):]
+        self.assertEqual(block[2].split()[1:], [
+            "1/0/0", "1/1/1", "1", "2", "of", "2", "trials"])
+        self.assertEqual(block[3].split()[1:], [
+            "0/0/0", "0/0/0", "0", "1", "of", "2", "trials"])
+
+
 class TestStudyOnDask(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
@@ -293,7 +388,7 @@ class TestStudyOnDask(unittest.TestCase):
         self.assertEqual(table.num_rows, 4)
         self.assertEqual(table.column_names, [
             "trial", "seed", "operator.stature", "operator.peak_hand_speed",
-            "avoidance.rho", *METRICS])
+            "avoidance.rho", *METRICS, "contacts"])
         types = {f.name: str(f.type) for f in table.schema}
         for name in ("trial", "seed", "cycles_completed",
                      "contacts_while_moving", "ssm_violations",
@@ -307,6 +402,8 @@ class TestStudyOnDask(unittest.TestCase):
         # Each trial ran its 4 s and measured a real clearance.
         clearance = np.array(table.column("min_clearance").to_pylist())
         self.assertTrue(np.all((clearance > 0) & (clearance < 1.0)))
+        # No body touched the robot, so no trial lists a contact.
+        self.assertEqual(table.column("contacts").to_pylist(), [[]] * 4)
         report = format_report(table, self.loaded)
         self.assertIn("avoidance.rho=0.4", report)
         # Each trial's 4 s saw both hands from both sensors in most steps.
