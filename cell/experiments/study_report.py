@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cell.experiments.study import CONTACT_FIELDS
 from cell.experiments.study_runner import clopper_pearson_upper
 
 
@@ -208,7 +209,6 @@ def write_contacts(table, loaded, out):
     """Every listed contact of the study, one line each, to
     out/contacts.csv: the trial, its grid cell, then the contact's
     fields (study.CONTACT_FIELDS). Returns the path."""
-    from cell.experiments.study import CONTACT_FIELDS
     path = Path(out) / "contacts.csv"
     grid = [axis.field for axis in loaded.study.grid]
     data = table.to_pylist()
