@@ -193,7 +193,7 @@ def _format_contacts(groups, width):
     """The contacts block of the report: per cell and class, the contacts
     the robot drove / beyond the limits / beyond at the relative speed."""
     lines = [f"{'contacts':{width}s} {'transient':>18s} {'clamping':>18s} "
-             f"{'not driven':>10s} {'listed in':>16s}",
+             f"{'not driven':>10s} {'listed in':>22s}",
              f"{'':{width}s}" + f" {'driven/beyond/rel.':>18s}" * 2]
     for label, rows in groups:
         f = contact_figures(rows)
@@ -201,7 +201,7 @@ def _format_contacts(groups, width):
                         for d, b, r in (f[n] for n in CONTACT_CLASSES))
         listed = f"{f['listed']} of {f['trials']} trials"
         lines.append(f"{label:{width}s}{cells} {f['not_driven']:10d} "
-                     f"{listed:>16s}")
+                     f"{listed:>22s}")
     return lines
 
 
