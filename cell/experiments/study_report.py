@@ -44,9 +44,14 @@ def _groups(table, loaded):
     return groups
 
 
+def _ran(rows):
+    """The mask of a group's trials that ran (no error)."""
+    return np.array([e is None for e in rows["error"]], dtype=bool)
+
+
 def _finite_values(rows, name):
     """The finite values of one column over the trials that ran."""
-    ok = np.array([e is None for e in rows["error"]], dtype=bool)
+    ok = _ran(rows)
     values = np.array(rows[name][ok], dtype=float)
     return values[np.isfinite(values)]
 
@@ -57,7 +62,7 @@ def group_figures(rows):
     while moving and S_p violations (events, trials with one, the 95 %
     upper bound on the per-trial rate), protective stops, and the 5th
     percentile of the minimum clearance."""
-    ok = np.array([e is None for e in rows["error"]], dtype=bool)
+    ok = _ran(rows)
     n = int(ok.sum())
     cycle = _finite_values(rows, "mean_cycle_time")
     contacts = np.array(rows["contacts_while_moving"][ok], dtype=int)
@@ -128,7 +133,7 @@ def evidence_figures(rows):
     moving samples without an estimate (events, trials with one, the 95 %
     upper bound on that share of trials), the mean share of the run the
     arm moved and the mean robot operations finished."""
-    ok = np.array([e is None for e in rows["error"]], dtype=bool)
+    ok = _ran(rows)
     n = int(ok.sum())
     figures = {}
     for name in COUNTED_EVIDENCE:
@@ -173,7 +178,7 @@ def contact_figures(rows):
     the relative speed; the contacts it did not move into; and how many of
     the trials that ran list their contacts (a study run before the list
     has none)."""
-    ok = np.array([e is None for e in rows["error"]], dtype=bool)
+    ok = _ran(rows)
     listed = [c for c in rows.get("contacts", _objects([None] * len(ok)))[ok]
               if c is not None]
     contacts = [c for trial in listed for c in trial]
