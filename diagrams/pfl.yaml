@@ -120,6 +120,11 @@ safety:
   # 28 ms bounds every stop of `hrc-cell stopping diagrams/pfl.yaml
   # --sweep`, by 0.5 ms at the least (the shoulder from 0.15 rad/s).
   stop_delay: 0.028
+  # S >= S_p one control period ahead, the least that keeps it at every
+  # update: T_r already holds the period in which the next decision takes
+  # effect, and stop_delay the measured lag of the stop. The default's
+  # second period asks 0.026 m more of the head (16 ms at 1.6 m/s).
+  lookahead_periods: 1.0
   # The head keeps S_p (contact with it is never permitted) and limits the
   # arm more than any other pair: its S_h from its measured speed toward
   # the robot plus two sigmas, growing at max_acceleration up to ISO's

@@ -164,7 +164,7 @@ class TestGuessedIsNotSeen(unittest.TestCase):
 # The paper's cell under the shield, as diagrams/pfl.yaml sets it.
 PFL = ("safety.mode=pfl", "safety.speed_policy=measured",
        "robot.speedj_acceleration=12", "safety.stop_delay=0.028",
-       "robot.force_limit=50",
+       "safety.lookahead_periods=1", "robot.force_limit=50",
        "kinects.0.look_at=[0.55, 0.0, 0.4]",
        "kinects.1.look_at=[0.55, 0.0, 0.4]")
 
@@ -175,9 +175,10 @@ class TestPowerAndForceLimitingCell(unittest.TestCase):
         # 2.0 m/s. Under pfl the arm keeps working where ssm stands
         # still, and every contact it drove stays within Annex A's limits
         # (judged from the true bodies, cell/task/contacts.py), none with
-        # the head. (What slows it is the head's S_p, contact with the
-        # head never being permitted, and the parts that could be pinned
-        # against the table, which it closes on slowly.)
+        # the head. What slows it is not the hands driven at it, whose
+        # contact is permitted at their transient speed, but the head's
+        # S_p (contact with the head is never permitted) and the torso,
+        # which could be pinned against the table.
         summary, data = window("intrusions.yaml", 20.0, *PFL)
         ssm, _ = window("intrusions.yaml", 20.0, "safety.mode=ssm",
                         "safety.speed_policy=measured",
@@ -195,14 +196,17 @@ class TestPowerAndForceLimitingCell(unittest.TestCase):
         self.assertGreater(summary.moving_share, 0.5)
         self.assertGreater(summary.moving_share, ssm.moving_share + 0.3)
         limited = data[:, C["speed_scale"]] < 0.999
-        head = data[limited, C["limiting_body"]] == BODY_REGIONS.index(
-            "head")
+        body = data[limited, C["limiting_body"]]
+        head = body == BODY_REGIONS.index("head")
+        hands = np.isin(body, [BODY_REGIONS.index("hand_left"),
+                               BODY_REGIONS.index("hand_right")])
         pinned = data[limited, C["limiting_class"]] == \
             LIMITING_CLASSES.index("clamping")
         print(f"  slowed {np.mean(limited):.0%} of the time: by the head "
               f"{np.mean(head):.0%}, by a part that could be pinned "
-              f"{np.mean(pinned):.0%}")
-        self.assertGreater(np.mean(head | pinned), 0.9)
+              f"{np.mean(pinned):.0%}, by a hand {np.mean(hands):.0%}")
+        self.assertGreater(np.mean(head), 0.2)
+        self.assertLess(np.mean(hands), 0.1)
 
 
 # The operator bends over the stations at 17 s, while the robot carries

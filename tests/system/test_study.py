@@ -117,14 +117,16 @@ class TestStudyFile(unittest.TestCase):
     def test_a_grid_value_brings_what_it_implies(self):
         # The committed study's pfl cell runs the shield as
         # diagrams/pfl.yaml sets it; the other cells keep the base
-        # scenario's braking, stop delay, speed policy, force limit and
-        # gaze.
+        # scenario's braking, stop delay, speed policy, the human's
+        # acceleration bounds, look-ahead, force limit and gaze.
         loaded = load_study(ROOT / "studies" / "paper.yaml")
 
         def settings(scenario):
-            return (scenario.robot.speedj_acceleration,
-                    scenario.safety.stop_delay,
-                    scenario.safety.speed_policy, scenario.robot.force_limit,
+            safety = scenario.safety
+            return (scenario.robot.speedj_acceleration, safety.stop_delay,
+                    safety.speed_policy, safety.max_acceleration,
+                    safety.trunk_acceleration, safety.lookahead_periods,
+                    scenario.robot.force_limit,
                     [list(k.look_at) for k in scenario.kinects])
         modes = {}
         for trial in range(3):

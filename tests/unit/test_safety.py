@@ -121,6 +121,27 @@ class TestProtectiveDistance(unittest.TestCase):
             slack = again.separation - ahead - again.protective_distance
             self.assertEqual(slack >= -1e-9, fits, (factor, slack))
 
+    def test_one_period_ahead_leaves_the_next_stop_in_time(self):
+        # The scale chosen now, run for a control period, must leave the
+        # next update room to stop on the same data a period older: S >=
+        # S_p there at the measured speed. One period of look-ahead is the
+        # least that does (pfl.yaml's); without it the next S_p is broken.
+        human = human_with_right_hand([0.9, 0, 0.05], [1.0, 0, 0.05],
+                                      [1.2, 0, 0.05])
+        command = np.array([1.0, 0, 0, 0, 0, 0])
+        now = 0.1                                 # data older than latency
+        for periods, keeps in ((1.0, True), (2.0, True), (0.0, False)):
+            config = SafetyConfig(mode="ssm", lookahead_periods=periods)
+            monitor = SeparationMonitor(config, [0.05], 3.0, PERIOD, LATENCY)
+            scale = monitor.evaluate(now, human, self.ends, self.jacobians,
+                                     np.zeros(6), command).speed_scale
+            self.assertGreater(scale, 0.05)
+            moved = self.ends + [scale * PERIOD, 0.0, 0.0]
+            later = monitor.evaluate(now + PERIOD, human, moved,
+                                     self.jacobians, command * scale,
+                                     np.zeros(6))
+            self.assertEqual(not later.violation, keeps, (periods, scale))
+
     def evaluate_untracked(self, joint, seconds):
         untracked = np.zeros(len(UPPER_BODY))
         untracked[U[joint]] = seconds
