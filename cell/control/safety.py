@@ -115,9 +115,11 @@ class SafetyConfig:
     # Below this speed scale the robot stops instead of creeping.
     min_speed_scale: float = 0.05
     # The controller keeps S >= S_p this many control periods ahead (of
-    # human and robot motion): a new skeleton arrives every 33 ms, so up
-    # to three control updates see the same data while S_p grows, and the
-    # arm's measured deceleration lags the speedj ramp by a few ms.
+    # human and robot motion). One is the least that keeps it at every
+    # update (T_r holds the period in which the next decision takes
+    # effect, stop_delay the stop's measured lag; the shield runs at 1);
+    # the default's second period is a margin the SSM cells' results were
+    # measured with.
     lookahead_periods: float = 2.0
     # White acceleration noise of the human-motion Kalman filter [m/s^2].
     kalman_acceleration_noise: float = 10.0

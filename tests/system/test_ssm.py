@@ -19,6 +19,7 @@ from cell.control.body_bounds import joint_bounds
 from cell.control.safety import BODY_REGIONS, LIMITING_CLASSES
 from cell.core.faults import Fault
 from cell.core.skeleton import UPPER_BODY, UPPER_BODY_INDICES, JointType
+from cell.experiments.study import load_study
 from cell.robot.kinematics import STANDSTILL_SPEED
 from cell.task.monitor import COLUMNS
 from tests.system.shared_runs import (
@@ -161,12 +162,15 @@ class TestGuessedIsNotSeen(unittest.TestCase):
         self.assertLess(max(hands), 0.2)
 
 
-# The paper's cell under the shield, as diagrams/pfl.yaml sets it.
-PFL = ("safety.mode=pfl", "safety.speed_policy=measured",
-       "robot.speedj_acceleration=12", "safety.stop_delay=0.028",
-       "safety.lookahead_periods=1", "robot.force_limit=50",
-       "kinects.0.look_at=[0.55, 0.0, 0.4]",
-       "kinects.1.look_at=[0.55, 0.0, 0.4]")
+def _shield_overrides():
+    """The paper's cell under the shield: the study's pfl cell's overrides
+    (test_study checks that they give diagrams/pfl.yaml's settings)."""
+    study = load_study(ROOT / "studies" / "paper.yaml")
+    mode = next(a for a in study.study.grid if a.field == "safety.mode")
+    return ("safety.mode=pfl", *mode.implies["pfl"])
+
+
+PFL = _shield_overrides()
 
 
 class TestPowerAndForceLimitingCell(unittest.TestCase):
