@@ -32,9 +32,9 @@ grid:
 - field: safety.mode
   values: [paper, ssm, pfl]
   # The shield as diagrams/pfl.yaml runs it (docs/safety.md): its
-  # braking, speed policy, force limit and the Kinects' gaze.
+  # braking, speed policy, look-ahead, force limit and the Kinects' gaze.
   implies:
     pfl: [robot.speedj_acceleration=12, safety.stop_delay=0.028,
-          safety.speed_policy=measured,
+          safety.speed_policy=measured, safety.lookahead_periods=1,
           robot.force_limit=50, "kinects.0.look_at=[0.55, 0.0, 0.4]",
           "kinects.1.look_at=[0.55, 0.0, 0.4]"]
