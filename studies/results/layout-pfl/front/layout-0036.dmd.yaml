@@ -6,17 +6,9 @@ directives:
     child: table::top
     parent: world
 - add_model: {file: 'package://hrc_cell/ur3.urdf', name: ur3}
-- add_weld:
-    X_PC:
-      translation: [0.0, 0.0, 0.0]
-    child: ur3::base_link
-    parent: world
+- add_weld: {child: 'ur3::base_link', parent: world}
 - add_model: {file: 'package://hrc_cell/robotiq_2f85.urdf', name: gripper}
-- add_weld:
-    X_PC:
-      translation: [0.0, 0.0, 0.0]
-    child: gripper::gripper_base
-    parent: ur3::tool0
+- add_weld: {child: 'gripper::gripper_base', parent: 'ur3::tool0'}
 - add_model: {file: 'package://hrc_cell/station.urdf', name: station_a}
 - add_weld:
     X_PC:
@@ -54,20 +46,8 @@ directives:
     child: station_C::plate
     parent: world
 - add_model: {file: 'package://hrc_cell/cube_large.urdf', name: cube_A}
-- add_weld:
-    X_PC:
-      translation: [0.0, 0.0, 0.0]
-    child: cube_A::body
-    parent: station_A::slot
+- add_weld: {child: 'cube_A::body', parent: 'station_A::slot'}
 - add_model: {file: 'package://hrc_cell/cube_medium.urdf', name: cube_B}
-- add_weld:
-    X_PC:
-      translation: [0.0, 0.0, 0.0]
-    child: cube_B::body
-    parent: station_B::slot
+- add_weld: {child: 'cube_B::body', parent: 'station_B::slot'}
 - add_model: {file: 'package://hrc_cell/cube_small.urdf', name: cube_C}
-- add_weld:
-    X_PC:
-      translation: [0.0, 0.0, 0.0]
-    child: cube_C::body
-    parent: station_C::slot
+- add_weld: {child: 'cube_C::body', parent: 'station_C::slot'}

@@ -12,7 +12,8 @@ robot:
   time_step: 0.008
   kp: [2000.0, 2000.0, 1000.0, 200.0, 200.0, 100.0]
   kd: [100.0, 100.0, 50.0, 10.0, 10.0, 5.0]
-  speedj_acceleration: 6.0
+  speedj_acceleration: 12.0
+  max_tracking_lead: 0.05
   command_timeout: 0.05
   force_limit: 50.0
   gripper_speed: 0.1
@@ -23,6 +24,7 @@ robot:
 operator:
   stature: 1.75
   position: [0.8583722888593354, 0.02046515565896853]
+  heading_deg: 0.0
   floor_z: -0.9
   durations:
     take_A: 2.0
@@ -201,10 +203,10 @@ safety:
   uncertainty_sigmas: 3.4
   max_stature: 2.0
   robot_uncertainty: 0.005
-  stop_delay: 0.02
+  stop_delay: 0.028
   resume_hysteresis: 0.02
   min_speed_scale: 0.05
-  lookahead_periods: 2.0
+  lookahead_periods: 1.0
   kalman_acceleration_noise: 10.0
   robot_mass_model: ts
   part_mass: 0.1
